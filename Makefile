@@ -1,0 +1,27 @@
+# The two commands: `make demo` and `make test`. Both set up .venv on first use.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.demograsp-installed
+PYTEST_ARGS ?=
+
+.PHONY: demo test test-slow bench clean-venv
+
+$(STAMP): pyproject.toml scripts/bootstrap.sh
+	bash scripts/bootstrap.sh $(VENV)
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/demograsp demo
+
+test: $(STAMP)
+	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -m "slow" $(PYTEST_ARGS)
+
+bench: $(STAMP)
+	$(PY) benchmarks/sim_bench.py
+	$(PY) benchmarks/library_bench.py
+
+clean-venv:
+	rm -rf $(VENV)
