@@ -14,6 +14,7 @@ __all__ = [
     "NotFoundError",
     "UnreachableError",
     "FormatError",
+    "NotBuiltError",
 ]
 
 
@@ -37,3 +38,9 @@ class UnreachableError(DemoGraspError):
 
 class FormatError(DemoGraspError):
     """Data on disk or on the wire has an unknown or damaged format."""
+
+
+class NotBuiltError(DemoGraspError):
+    """A command whose component is not part of this build yet (the message says which)."""
+
+    exit_code = 3

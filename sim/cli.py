@@ -1,0 +1,25 @@
+"""``demograsp sim ...``: the PyBullet HSR world's commands.
+
+Subcommands come from a registry of ``(module, function)`` pairs; each function adds one
+subparser. The modules must stay light at import time (heavy imports inside handlers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from demograsp.cligroup import add_group
+
+__all__ = ["register", "SIM_COMMANDS"]
+
+# name -> (module, function adding the subcommand)
+SIM_COMMANDS: dict[str, tuple[str, str]] = {
+    "serve": ("sim.service_cli", "add_serve_command"),
+}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    _, group = add_group(sub, "sim", "the simulated Toyota HSR world: scenes, camera frames, grasps, demonstrations")
+    for module, func in SIM_COMMANDS.values():
+        getattr(importlib.import_module(module), func)(group)
