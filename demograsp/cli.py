@@ -23,7 +23,6 @@ COMMAND_MODULES = (
     "library.cli",
     "grasper.cli",
     "sim.cli",
-    "demograsp.demo",
 )
 
 
