@@ -22,6 +22,7 @@ __all__ = [
     "TABLE_TOP_Z",
     "TABLE_X",
     "TABLE_Y",
+    "TABLE_CENTER_XY",
     "TABLE_FRICTION",
     "AREA_COUNT",
     "AREA_MARGIN_M",
@@ -34,11 +35,15 @@ __all__ = [
     "create_world",
     "add_table",
     "build_scene",
+    "SceneKind",
+    "SCENES",
+    "scene_kind",
 ]
 
 TABLE_TOP_Z = 0.45
 TABLE_X = (0.7, 1.3)
 TABLE_Y = (-0.5, 0.5)
+TABLE_CENTER_XY = ((TABLE_X[0] + TABLE_X[1]) / 2, (TABLE_Y[0] + TABLE_Y[1]) / 2)
 TABLE_FRICTION = 0.8
 AREA_COUNT = 3
 AREA_MARGIN_M = 0.08  # kept free along the table edges so objects stay reachable and on the table
@@ -268,3 +273,36 @@ def build_scene(
         f"could not settle objects {', '.join(names)} with seed {seed} after {PLACEMENT_ATTEMPTS} draws "
         f"(last: {problem}); try another seed or fewer objects"
     )
+
+
+@dataclass(frozen=True)
+class SceneKind:
+    """A named way of building scenes (chosen by name from :data:`SCENES`)."""
+
+    name: str
+    description: str
+    min_objects: int
+    max_objects: int
+
+    def build(
+        self, client: int, specs: Sequence[ObjectSpec], seed: int, area: int | None = None, settle_s: float = 1.0
+    ) -> Scene:
+        """Check the object count for this kind, then :func:`build_scene`."""
+        if not self.min_objects <= len(specs) <= self.max_objects:
+            wanted = str(self.min_objects) if self.min_objects == self.max_objects else f"{self.min_objects} to {self.max_objects}"
+            raise InputError(f"scene kind {self.name!r} takes {wanted} objects, got {len(specs)}")
+        return build_scene(client, specs, seed, area=area, settle_s=settle_s)
+
+
+SCENES: dict[str, SceneKind] = {
+    "single": SceneKind("single", "one object in one of the three areas (trial i uses area i % 3), as in the paper", 1, 1),
+    "multi": SceneKind("multi", "2 to 6 objects spread over the front half without overlap", 2, MAX_OBJECTS),
+}
+
+
+def scene_kind(name: str) -> SceneKind:
+    """The scene kind registered under ``name``; NotFoundError lists the kinds."""
+    try:
+        return SCENES[name]
+    except KeyError:
+        raise NotFoundError(f"unknown scene kind {name!r}; choose one of {', '.join(SCENES)}") from None
