@@ -75,7 +75,7 @@ class FingerGeometry:
 def _finger(name, xyz, lengths, radii, rpy=(0.0, 0.0, 0.0)) -> FingerGeometry:
     if name == "thumb":
         joints = ("thumb_cmc_abd", "thumb_cmc_flex", "thumb_mcp", "thumb_ip")
-        limits = ((-0.5, 0.9), (-0.4, 1.1), (-0.2, 1.0), (-0.3, 1.4))
+        limits = ((-0.5, 1.2), (-0.4, 1.1), (-0.2, 1.0), (-0.3, 1.4))
     else:
         joints = (f"{name}_mcp_abd", f"{name}_mcp_flex", f"{name}_pip", f"{name}_dip")
         limits = ((-0.35, 0.35), (-0.3, 1.6), (0.0, 1.9), (0.0, 1.4))
