@@ -87,7 +87,8 @@ def _derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
             f'<geometry><box size="{_fmt(extents)}"/></geometry>'
         )
     else:
-        collision = f'{origin}<geometry><mesh filename="{data_dir / recipe.collision_mesh}" scale="{scale}"/></geometry>'
+        mesh = data_dir / recipe.collision_mesh
+        collision = f'{origin}<geometry><mesh filename="{mesh}" scale="{scale}"/></geometry>'
     # solid box inertia about the bounding-box centre: a fair stand-in for these shapes
     m = recipe.mass_kg
     ex, ey, ez = extents

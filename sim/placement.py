@@ -114,10 +114,12 @@ def sample_placements(
                     and corners[:, 1].min() >= bounds[2]
                     and corners[:, 1].max() <= bounds[3]
                 )
-                if on_table and not any(footprints_overlap(corners, other, clearance_m) for _, other in placed.values()):
+                clear = not any(footprints_overlap(corners, other, clearance_m) for _, other in placed.values())
+                if on_table and clear:
                     c, s = np.cos(yaw), np.sin(yaw)
                     origin = centre - np.array([[c, -s], [s, c]]) @ fp.centre_xy
-                    placed[i] = (Placement(float(origin[0]), float(origin[1]), yaw, (float(centre[0]), float(centre[1]))), corners)
+                    place = Placement(float(origin[0]), float(origin[1]), yaw, (float(centre[0]), float(centre[1])))
+                    placed[i] = (place, corners)
                     break
             else:
                 break  # this object found no room: start over with fresh draws

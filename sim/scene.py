@@ -70,7 +70,7 @@ def table_area(area: int | None) -> tuple[float, float, float, float]:
         raise InputError(f"area {area!r} is not one of 0, 1, 2 (the thirds of the table's front half along y)")
     x_front, x_back = TABLE_X[0], (TABLE_X[0] + TABLE_X[1]) / 2
     width = (TABLE_Y[1] - TABLE_Y[0]) / AREA_COUNT
-    y_lo, y_hi = (TABLE_Y[0], TABLE_Y[1]) if area is None else (TABLE_Y[0] + area * width, TABLE_Y[0] + (area + 1) * width)
+    y_lo, y_hi = TABLE_Y if area is None else (TABLE_Y[0] + area * width, TABLE_Y[0] + (area + 1) * width)
     # the margin applies only along the table's own edges, not between areas
     return (
         x_front + AREA_MARGIN_M,
@@ -289,13 +289,16 @@ class SceneKind:
     ) -> Scene:
         """Check the object count for this kind, then :func:`build_scene`."""
         if not self.min_objects <= len(specs) <= self.max_objects:
-            wanted = str(self.min_objects) if self.min_objects == self.max_objects else f"{self.min_objects} to {self.max_objects}"
+            wanted = f"{self.min_objects} to {self.max_objects}"
+            if self.min_objects == self.max_objects:
+                wanted = str(self.min_objects)
             raise InputError(f"scene kind {self.name!r} takes {wanted} objects, got {len(specs)}")
         return build_scene(client, specs, seed, area=area, settle_s=settle_s)
 
 
 SCENES: dict[str, SceneKind] = {
-    "single": SceneKind("single", "one object in one of the three areas (trial i uses area i % 3), as in the paper", 1, 1),
+    "single": SceneKind("single", "one object in one of the three areas (trial i uses area i % 3), as in the paper",
+                        1, 1),
     "multi": SceneKind("multi", "2 to 6 objects spread over the front half without overlap", 2, MAX_OBJECTS),
 }
 
