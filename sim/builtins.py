@@ -132,4 +132,9 @@ def builtin_specs():
     """ObjectSpecs of the built-ins, writing their derived URDFs on first use."""
     from sim.objects import ObjectSpec
 
-    return {name: ObjectSpec(name, path, 1.0, "builtin") for name, path in _write_all(cache_dir() / "builtin_objects")}
+    target = cache_dir() / "builtin_objects"
+    written = _write_all(target)
+    if not all(path.is_file() for _, path in written):  # the cache was cleaned while we ran
+        _write_all.cache_clear()
+        written = _write_all(target)
+    return {name: ObjectSpec(name, path, 1.0, "builtin") for name, path in written}

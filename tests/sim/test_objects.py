@@ -179,3 +179,9 @@ def test_object_folder_must_exist_and_hold_objects(tmp_path):
         folder_objects(tmp_path / "absent")
     with pytest.raises(NotFoundError, match="holds no objects"):
         folder_objects(tmp_path)
+
+
+def test_builtin_urdfs_are_rewritten_when_the_cache_is_cleaned():
+    spec = builtin_objects()["duck"]
+    spec.urdf_path.unlink()
+    assert builtin_objects()["duck"].urdf_path.is_file()
