@@ -15,6 +15,7 @@ __all__ = ["register", "SIM_COMMANDS"]
 
 # name -> (module, function adding the subcommand)
 SIM_COMMANDS: dict[str, tuple[str, str]] = {
+    "scene": ("sim.scene_cli", "add_scene_command"),
     "serve": ("sim.service_cli", "add_serve_command"),
 }
 
