@@ -184,7 +184,7 @@ def look_at(eye_world, target_world, up_world=(0.0, 0.0, 1.0)) -> np.ndarray:
     z = np.asarray(target_world, dtype=float) - eye
     z /= np.linalg.norm(z)
     up = np.asarray(up_world, dtype=float)
-    x = np.cross(z, -up)
+    x = np.cross(z, up)
     if np.linalg.norm(x) < 1e-9:  # looking straight along up: pick any right vector
         x = np.cross(z, [1.0, 0.0, 0.0])
     x /= np.linalg.norm(x)

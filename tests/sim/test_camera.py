@@ -116,3 +116,14 @@ def test_intrinsics_round_trip_open3d_json():
     np.testing.assert_allclose(np.asarray(o3d_k.intrinsic_matrix), k.matrix())
     with pytest.raises(FormatError, match="intrinsic_matrix"):
         CameraIntrinsics.from_open3d_json({"width": 640})
+
+
+def test_look_at_gives_an_upright_optical_frame(client):
+    T = look_at([0.0, 0.0, 1.0], [1.0, 0.0, 1.0])
+    np.testing.assert_allclose(T[:3, 0], [0, -1, 0], atol=1e-12)  # x right
+    np.testing.assert_allclose(T[:3, 1], [0, 0, -1], atol=1e-12)  # y down
+    left_high = _sphere(client, [1.0, 0.2, 1.15], radius=0.03)
+    frame = render(client, T, HSR_HEAD_INTRINSICS.scaled(0.5))
+    rows, cols = np.nonzero(frame.segmentation == left_high)
+    k = frame.intrinsics
+    assert cols.mean() < k.cx and rows.mean() < k.cy  # world-left appears left, world-up appears up
