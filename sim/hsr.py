@@ -27,7 +27,7 @@ from sim.kinematics import (
     forward_kinematics,
 )
 
-__all__ = ["HSR", "opening_to_motor", "motor_to_opening", "finger_joint_positions"]
+__all__ = ["HSR", "opening_to_motor", "motor_to_opening", "fingertip_depth", "finger_joint_positions"]
 
 # Friction of the fingertip pads: with PyBullet's product rule an object of friction 0.5..1
 # sees 1..2, enough to hold about 1 kg with the gripper's force.
@@ -38,6 +38,9 @@ GRIP_TORQUE_NM = 3.0
 # Target opening when closing: past zero so the position error keeps squeezing the object.
 CLOSED_TARGET_M = -0.03
 _POSITION_GAIN = 0.3
+_GEAR_FORCE = 100.0
+# Only the motor-driven joints squeeze with the grip torque; the distal joints hold their pads.
+_SQUEEZING_JOINTS = ("hand_motor_joint", "hand_l_proximal_joint", "hand_r_proximal_joint")
 
 
 def finger_joint_positions(motor_rad: float) -> dict[str, float]:
@@ -52,28 +55,35 @@ def finger_joint_positions(motor_rad: float) -> dict[str, float]:
     return q
 
 
-def _opening_table() -> tuple[np.ndarray, np.ndarray]:
-    """Fingertip distance along the palm y axis over the motor's range (monotonic part only)."""
+def _opening_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fingertip distance (palm y) and depth (palm z) over the motor's range (monotonic part only)."""
     spec = JOINTS_BY_NAME["hand_motor_joint"]
     motors = np.linspace(spec.lower, spec.upper, 600)
-    openings = []
+    openings, depths = [], []
     for m in motors:
         q = finger_joint_positions(float(m))
         left = forward_kinematics("hand_l_finger_tip_frame", q)
         right = forward_kinematics("hand_r_finger_tip_frame", q)
         T_palm = forward_kinematics("hand_palm_link", q)
-        openings.append(float((np.linalg.inv(T_palm) @ (right[:, 3] - left[:, 3]))[1]))
+        T_palm_inv = np.linalg.inv(T_palm)
+        openings.append(float((T_palm_inv @ (right[:, 3] - left[:, 3]))[1]))
+        depths.append(float((T_palm_inv @ left[:, 3])[2]))
     openings = np.asarray(openings)
     start = int(np.argmin(openings))  # below this the fingers would cross
-    return motors[start:], openings[start:]
+    return motors[start:], openings[start:], np.asarray(depths)[start:]
 
 
-_MOTORS, _OPENINGS = _opening_table()
+_MOTORS, _OPENINGS, _DEPTHS = _opening_table()
 
 
 def opening_to_motor(opening_m: float) -> float:
     """``hand_motor_joint`` angle whose fingertips are ``opening_m`` apart (negative: squeezing)."""
     return float(np.interp(opening_m, _OPENINGS, _MOTORS, left=_MOTORS[0], right=_MOTORS[-1]))
+
+
+def fingertip_depth(opening_m: float) -> float:
+    """How far in front of the palm (along its z) the fingertips reach at an opening (m)."""
+    return float(np.interp(opening_m, _OPENINGS, _DEPTHS))
 
 
 def motor_to_opening(motor_rad: float) -> float:
@@ -114,6 +124,13 @@ class HSR:
                 spinningFriction=PAD_SPINNING_FRICTION, frictionAnchor=True, physicsClientId=client,
             )
         self._grip_torque = None
+        # One motor drives both fingers on the real hand: a gear constraint keeps the two
+        # proximal joints equal, so a pinched object is centred, not left to drift.
+        self.finger_gear = p.createConstraint(
+            body_id, self.joint_index["hand_l_proximal_joint"], body_id, self.joint_index["hand_r_proximal_joint"],
+            p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=client,
+        )
+        p.changeConstraint(self.finger_gear, gearRatio=-1, maxForce=_GEAR_FORCE, erp=0.2, physicsClientId=client)
         self.command()
 
     @classmethod
@@ -194,17 +211,37 @@ class HSR:
 
         if q:
             self.targets.update(self._coupled(q))
-        fingers = set(FINGER_JOINTS)
+        squeezing = _SQUEEZING_JOINTS if self._grip_torque is not None else ()
         for name in self.movable:
             spec = JOINTS_BY_NAME[name]
-            force = spec.effort
-            if name in fingers and self._grip_torque is not None:
-                force = self._grip_torque
+            force = self._grip_torque if name in squeezing else spec.effort
             p.setJointMotorControl2(
                 self.body_id, self.joint_index[name], p.POSITION_CONTROL, targetPosition=self.targets[name],
                 force=force, maxVelocity=spec.velocity, positionGain=_POSITION_GAIN, velocityGain=1.0,
                 physicsClientId=self.client,
             )
+
+    def step(self, steps: int = 1) -> None:
+        """Advance the physics, keeping each distal joint coupled to its proximal joint as it is now.
+
+        On the real hand a linkage ties them; here the distal targets follow the measured
+        proximal angles each step, so a finger blocked by an object keeps its pad upright.
+        """
+        import pybullet as p
+
+        spec = JOINTS_BY_NAME["hand_l_distal_joint"]
+        for _ in range(steps):
+            for side in ("l", "r"):
+                proximal = p.getJointState(self.body_id, self.joint_index[f"hand_{side}_proximal_joint"],
+                                           physicsClientId=self.client)[0]
+                name = f"hand_{side}_distal_joint"
+                self.targets[name] = float(np.clip(-proximal + DISTAL_OFFSET_RAD, spec.lower, spec.upper))
+                p.setJointMotorControl2(
+                    self.body_id, self.joint_index[name], p.POSITION_CONTROL, targetPosition=self.targets[name],
+                    force=spec.effort, maxVelocity=spec.velocity * 4, positionGain=_POSITION_GAIN, velocityGain=1.0,
+                    physicsClientId=self.client,
+                )
+            p.stepSimulation(physicsClientId=self.client)
 
     def point_head_at(self, target_world: Sequence[float]) -> None:
         """Turn the head (pan, tilt within limits) so the camera's optical axis passes through a point."""

@@ -39,6 +39,8 @@ __all__ = [
     "CAMERA_LINK",
     "chain_to",
     "joint_transform",
+    "joint_origin",
+    "joint_motion",
     "forward_kinematics",
 ]
 
@@ -158,16 +160,25 @@ def _origin(name: str) -> np.ndarray:
 
 def joint_transform(joint: JointSpec, q: float = 0.0) -> np.ndarray:
     """T_parent_child of ``joint`` at position ``q`` (URDF: origin, then the motion)."""
-    T = _origin(joint.name).copy()
+    T = _origin(joint.name)
     if joint.kind == _FIXED:
-        return T
-    axis = np.asarray(joint.axis, dtype=float)
+        return T.copy()
+    return T @ joint_motion(joint, q)
+
+
+def joint_origin(joint: JointSpec) -> np.ndarray:
+    """T_parent_jointframe: the joint's fixed origin (a copy)."""
+    return _origin(joint.name).copy()
+
+
+def joint_motion(joint: JointSpec, q: float) -> np.ndarray:
+    """The joint's own motion at ``q``, in its joint frame (identity for fixed joints)."""
     M = np.eye(4)
     if joint.kind == _PRI:
-        M[:3, 3] = axis * q
-    else:
-        M[:3, :3] = _axis_angle(axis, q)
-    return T @ M
+        M[:3, 3] = np.asarray(joint.axis, dtype=float) * q
+    elif joint.kind == _REV:
+        M[:3, :3] = _axis_angle(np.asarray(joint.axis, dtype=float), q)
+    return M
 
 
 def forward_kinematics(link: str, q: dict[str, float]) -> np.ndarray:

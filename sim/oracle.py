@@ -1,0 +1,156 @@
+"""Oracle grasps: candidates computed from the object's TRUE pose and collision mesh.
+
+No perception is involved, so these are for tests and benchmarks only (they measure the
+simulated robot and physics, never the DemoGrasp pipeline). The candidates pinch the
+object across its horizontal cross-section at a chosen height: from above across the
+narrow axis, from the side across the narrow axis, then across the wide axis when the
+gripper can open that far.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.grasping import GraspCandidate
+from sim.hsr import fingertip_depth
+from sim.kinematics import MAX_OPENING_M
+
+__all__ = ["oracle_grasps", "OPENING_MARGIN_M"]
+
+OPENING_MARGIN_M = 0.03  # approach this much wider than the object (1.5 cm each side)
+PAD_CONTACT_FROM_TIP_M = 0.015  # pinch this far back from the fingertips
+TIP_TABLE_CLEARANCE_M = 0.008
+PALM_OBJECT_CLEARANCE_M = 0.008
+_BAND_M = 0.01  # half-height of the slice whose width is measured
+_SURFACE_SAMPLES = 6000
+
+
+@dataclass(frozen=True)
+class _Section:
+    """A slice of the object's vertices: centre, widths along two horizontal axes."""
+
+    centre: np.ndarray
+    width_along: dict[str, float]
+
+
+def _horizontal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Major and minor horizontal axes of a point set: the minor one is the direction of least width."""
+    angles = np.radians(np.arange(0.0, 180.0, 1.0))
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    s = points[:, :2] @ directions.T
+    widths = s.max(axis=0) - s.min(axis=0)
+    k = int(np.argmin(widths))
+    minor = np.append(directions[k], 0.0)
+    major = np.array([-minor[1], minor[0], 0.0])
+    return major, minor
+
+
+def _section(points: np.ndarray, z: float, axes: dict[str, np.ndarray]) -> _Section | None:
+    band = points[np.abs(points[:, 2] - z) <= _BAND_M]
+    if len(band) < 4:
+        return None
+    centre = np.zeros(3)
+    widths = {}
+    for name, axis in axes.items():
+        s = band @ axis
+        widths[name] = float(s.max() - s.min())
+        centre += axis * (s.max() + s.min()) / 2
+    centre[2] = z
+    return _Section(centre, widths)
+
+
+def _frame(approach: np.ndarray, closing: np.ndarray, position: np.ndarray) -> np.ndarray:
+    """hand_palm_link pose: z = approach, y = finger closing direction."""
+    z = approach / np.linalg.norm(approach)
+    y = closing - z * (closing @ z)
+    y /= np.linalg.norm(y)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = np.cross(y, z), y, z, position
+    return T
+
+
+def _opening(width: float) -> float | None:
+    opening = width + OPENING_MARGIN_M
+    if opening > MAX_OPENING_M:
+        opening = MAX_OPENING_M if width + 0.01 <= MAX_OPENING_M else None
+    return opening
+
+
+def _top_down(points, z_lo, z_hi, closing_name, axes) -> GraspCandidate | None:
+    """From above, fingers closing along ``axes[closing_name]``."""
+    width_guess = _section(points, z_hi - 0.03, axes)
+    if width_guess is None:
+        return None
+    depth = fingertip_depth(width_guess.width_along[closing_name]) - PAD_CONTACT_FROM_TIP_M
+    # Pinch as deep as the palm allows, but keep the fingertips off the table.
+    z = max(z_hi + PALM_OBJECT_CLEARANCE_M - depth, z_lo + PAD_CONTACT_FROM_TIP_M + TIP_TABLE_CLEARANCE_M)
+    section = _section(points, z, axes)
+    if section is None:
+        return None
+    opening = _opening(section.width_along[closing_name])
+    if opening is None:
+        return None
+    depth = fingertip_depth(section.width_along[closing_name]) - PAD_CONTACT_FROM_TIP_M
+    position = section.centre + np.array([0.0, 0.0, depth])
+    T = _frame(np.array([0.0, 0.0, -1.0]), axes[closing_name], position)
+    return GraspCandidate(T, opening, f"top_{closing_name}")
+
+
+def _side(points, z_lo, z_hi, closing_name, axes, robot_xy) -> GraspCandidate | None:
+    """Horizontally from the robot's side, fingers closing along ``axes[closing_name]`` at mid height."""
+    z = float(np.clip((z_lo + z_hi) / 2, z_lo + 0.035, z_hi - 0.015))
+    section = _section(points, z, axes)
+    if section is None:
+        return None
+    opening = _opening(section.width_along[closing_name])
+    if opening is None:
+        return None
+    other = "minor" if closing_name == "major" else "major"
+    approach = axes[other].copy()
+    if approach[:2] @ (section.centre[:2] - robot_xy) < 0:
+        approach = -approach  # come from the robot's side of the object
+    depth = fingertip_depth(section.width_along[closing_name]) - PAD_CONTACT_FROM_TIP_M
+    half_extent = section.width_along[other] / 2
+    # Pinch through the centre unless the palm would hit the object first.
+    back = max(0.0, half_extent + PALM_OBJECT_CLEARANCE_M - depth)
+    grip = section.centre - approach * back
+    T = _frame(approach, axes[closing_name], grip - approach * depth)
+    return GraspCandidate(T, opening, f"side_{closing_name}")
+
+
+def oracle_grasps(scene, target_name: str, robot_xy=(0.0, 0.0)) -> list[GraspCandidate]:
+    """Grasp candidates for one object of a scene, from its true pose and collision mesh.
+
+    Args:
+        scene: the :class:`sim.scene.Scene`.
+        target_name: which object.
+        robot_xy: where the robot's base is (side grasps come from this side).
+
+    Returns:
+        Candidates in order of preference: top-down narrow, side narrow, top-down wide, side wide
+        (those the gripper can open for).
+    """
+    from sim.objects import object_mesh
+
+    placed = scene.object_named(target_name)
+    mesh = object_mesh(placed.spec, collision=True)
+    T = scene.pose(target_name)
+    # Surface samples, not vertices: flat sides of a mesh have vertices only at their edges.
+    import trimesh
+
+    samples, _ = trimesh.sample.sample_surface(mesh, _SURFACE_SAMPLES, seed=0)
+    samples = np.vstack([samples, mesh.vertices])
+    points = samples @ T[:3, :3].T + T[:3, 3]
+    major, minor = _horizontal_axes(points)
+    axes = {"minor": minor, "major": major}
+    z_lo, z_hi = float(points[:, 2].min()), float(points[:, 2].max())
+    robot_xy = np.asarray(robot_xy, dtype=float)
+    makers = (
+        lambda: _top_down(points, z_lo, z_hi, "minor", axes),
+        lambda: _side(points, z_lo, z_hi, "minor", axes, robot_xy),
+        lambda: _top_down(points, z_lo, z_hi, "major", axes),
+        lambda: _side(points, z_lo, z_hi, "major", axes, robot_xy),
+    )
+    return [c for c in (make() for make in makers) if c is not None]
