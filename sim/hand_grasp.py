@@ -34,6 +34,7 @@ class GraspConfig:
     step_rad: float = 0.04
     bisection_steps: int = 8
     min_fingers: int = 3  # thumb plus at least two fingers
+    min_grip: float = 0.3  # thumb and fingers must push from opposing sides (see HandGrasp.grip)
 
 
 # Open posture, and how each finger closes: a sequence of phases, each a rate per joint
@@ -63,6 +64,9 @@ class HandGrasp:
         fingers_in_contact: fingers with a segment within the contact tolerance.
         min_distance_m: smallest hand-object signed distance (negative = penetration).
         opposition: |cos| of the thumb-tip-to-index-tip direction with the object's narrow axis.
+        grip: how much the thumb's contact opposes the other fingers': minus the cosine between
+            the object's surface normal at the thumb's most distal touching segment and the mean
+            normal at the other fingers' (1 = squeezing from opposite sides, -1 = a flat press).
     """
 
     kind: str
@@ -71,10 +75,11 @@ class HandGrasp:
     fingers_in_contact: list[str]
     min_distance_m: float
     opposition: float
+    grip: float = 0.0
 
     def score(self) -> float:
         thumb = 1.0 if "thumb" in self.fingers_in_contact else -10.0
-        return len(self.fingers_in_contact) + thumb + 2.0 * self.opposition
+        return len(self.fingers_in_contact) + thumb + 2.0 * self.opposition + self.grip
 
 
 @dataclass(frozen=True)
@@ -130,8 +135,15 @@ def _rotation(x_axis, y_axis) -> np.ndarray:
 
 # Where the object's centre line sits in front of the palm (hand frame): distances from
 # the wrist along the fingers (the thumb wraps the proximal side), and across the palm.
-_PALM_X = (0.055, 0.07, 0.085)
-_PALM_Y = (0.0, 0.012)
+_PALM_X = (0.045, 0.06, 0.075, 0.09)
+_PALM_Y = (0.0, 0.015)
+_SIDE_ROLL = (0.0, 0.35)  # hand turned about the palm normal, fingers pointing a little down
+
+
+def _roll(R: np.ndarray, angle: float) -> np.ndarray:
+    """R turned by ``angle`` about its own z axis (the palm normal)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _side_placements(obj: _ObjectFrame):
@@ -141,9 +153,10 @@ def _side_placements(obj: _ObjectFrame):
     for sign in (1.0, -1.0):
         approach = sign * obj.long  # palm normal, hand -> object
         R = _rotation(np.cross(up, -approach), up)  # x = y cross z with z = -approach
-        for x in _PALM_X:
-            for y in _PALM_Y:
-                out.append((R, obj.centre + 0.1 * obj.half_extent[2] * up, np.array([x, y, 0.0])))
+        for roll in _SIDE_ROLL:
+            for x in _PALM_X:
+                for y in _PALM_Y:
+                    out.append((_roll(R, roll), obj.centre + 0.1 * obj.half_extent[2] * up, np.array([x, y, 0.0])))
     return out
 
 
@@ -187,6 +200,18 @@ def finger_distances(hand: Hand, object_id: int, links: list[int], horizon_m: fl
         if points:
             out[k] = min(pt[8] for pt in points)
     return out
+
+
+def _contact_normal(hand: Hand, object_id: int, finger: str, tol_m: float) -> np.ndarray:
+    """Object surface normal (towards the hand) at the finger's most distal touching segment."""
+    import pybullet as p
+
+    for link in reversed(hand.finger_links(finger)):
+        points = p.getClosestPoints(hand.body_id, object_id, tol_m, linkIndexA=link, physicsClientId=hand.client)
+        if points:
+            closest = min(points, key=lambda pt: pt[8])
+            return np.asarray(closest[7], dtype=float)
+    return np.zeros(3)
 
 
 def _hand_distance(hand: Hand, object_id: int) -> float:
@@ -260,7 +285,8 @@ def _close_finger(hand: Hand, object_id: int, finger: str, config: GraspConfig) 
                 # a touching segment stops its own joint and every more proximal one
                 active &= segment > int(np.flatnonzero(touching).max())
         hand.reset_joints(dict(zip(joints, q)))
-        stopped |= {j for j, on, s in zip(joints, active, segment) if not on and q[joints.index(j)] < upper[joints.index(j)] - 1e-6}
+        # joints stopped by a touch stay put in later phases (those at a limit cannot move on anyway)
+        stopped |= {j for j, on in zip(joints, active) if not on}
 
 
 def _try_placement(hand, object_id, kind, R, centre_object, palm_point, axes, config) -> HandGrasp | None:
@@ -298,12 +324,18 @@ def _try_placement(hand, object_id, kind, R, centre_object, palm_point, axes, co
     min_d = float(finger_distances(hand, object_id, all_links).min())
     touching = [f for f in FINGER_NAMES
                 if finger_distances(hand, object_id, hand.finger_links(f)).min() <= config.contact_tol_m + 1e-4]
+    normals = {f: _contact_normal(hand, object_id, f, config.contact_tol_m + 1e-4) for f in touching}
+    others = [normals[f] for f in touching if f != "thumb"]
+    grip = -1.0
+    if "thumb" in normals and others:
+        mean = np.mean(others, axis=0)
+        grip = -float(normals["thumb"] @ mean) / max(float(np.linalg.norm(mean)), 1e-9)
     kp = hand.keypoints_world()
     names = list(KEYPOINT_NAMES)
     pinch = kp[names.index("index_tip")] - kp[names.index("thumb_tip")]
     # the object frame is the world frame here
     opposition = abs(float(pinch @ axes.narrow)) / max(float(np.linalg.norm(pinch)), 1e-9)
-    return HandGrasp(kind.name, T_object_hand.copy(), hand.joint_positions(), touching, min_d, opposition)
+    return HandGrasp(kind.name, T_object_hand.copy(), hand.joint_positions(), touching, min_d, opposition, grip)
 
 
 def pose_grasp(hand: Hand, object_id: int, vertices_object: np.ndarray, kind_name: str,
@@ -330,13 +362,16 @@ def pose_grasp(hand: Hand, object_id: int, vertices_object: np.ndarray, kind_nam
             continue
         if len(grasp.fingers_in_contact) < config.min_fingers or "thumb" not in grasp.fingers_in_contact:
             continue
+        if grasp.grip < config.min_grip:
+            continue
         if best is None or grasp.score() > best.score():
             best = grasp
     if best is None:
         size = np.round(2 * axes.half_extent, 3).tolist()
         raise UnreachableError(
             f"no {kind_name!r} hand grasp found for this object (size {size} m along its narrow, long, up axes): "
-            "the thumb and two fingers could not all touch it; try the other --grasp kind or a hand-sized object"
+            "the thumb and two fingers could not close on it from opposite sides; "
+            "try the other --grasp kind or a hand-sized object"
         )
     hand.set_pose(best.T_object_hand)
     hand.reset_joints(best.joint_positions)

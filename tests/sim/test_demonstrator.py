@@ -10,7 +10,7 @@ import pytest
 
 pybullet = pytest.importorskip("pybullet")
 
-from demograsp.errors import InputError, NotFoundError  # noqa: E402
+from demograsp.errors import InputError, NotFoundError, UnreachableError  # noqa: E402
 from sim.demo_folder import GT_MASK_PATH, MASK_HAND, MASK_OBJECT, read_demo_folder  # noqa: E402
 from sim.demonstrator import DemoConfig, record_demo  # noqa: E402
 from sim.hand import FINGER_NAMES, KEYPOINT_NAMES, Hand  # noqa: E402
@@ -48,8 +48,8 @@ def test_grasp_touches_with_thumb_and_fingers_without_penetration(name, kind):
                     for pt in pybullet.getClosestPoints(hand.body_id, body, 0.01, linkIndexA=link,
                                                         physicsClientId=client)]
             assert near and min(near) <= 0.0015, finger
-        # Thumb and index close across the object, not side by side.
-        assert grasp.opposition > 0.4
+        # Thumb and index close across the object, not side by side; thumb and fingers squeeze.
+        assert grasp.opposition > 0.4 and grasp.grip >= 0.3
     finally:
         pybullet.disconnect(client)
 
@@ -162,6 +162,24 @@ def test_unknown_object_and_occupied_out_dir(tmp_path):
     with pytest.raises(InputError, match="not a demonstration folder"):
         record_demo(DemoConfig(**SMALL), tmp_path / "busy", overwrite=True)
     assert (tmp_path / "busy" / "notes.txt").read_text() == "mine"
+
+
+_SLAB_URDF = """<?xml version="1.0"?>
+<robot name="slab"><link name="base_link">
+<inertial><mass value="5"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
+<visual><origin xyz="0 0 0.15"/><geometry><box size="0.45 0.5 0.3"/></geometry></visual>
+<collision><origin xyz="0 0 0.15"/><geometry><box size="0.45 0.5 0.3"/></geometry></collision>
+</link></robot>
+"""
+
+
+def test_an_object_too_big_for_a_hand_is_refused(tmp_path):
+    (tmp_path / "objects" / "Slab").mkdir(parents=True)
+    (tmp_path / "objects" / "Slab" / "model.urdf").write_text(_SLAB_URDF)
+    config = DemoConfig(object_name="Slab", object_dirs=[tmp_path / "objects"], grasp="side", **SMALL)
+    with pytest.raises(UnreachableError, match="no 'side' hand grasp.*opposite sides"):
+        record_demo(config, tmp_path / "demo")
+    assert not (tmp_path / "demo").exists() and not (tmp_path / "demo.partial").exists()
 
 
 def test_interrupted_recording_leaves_no_folder(tmp_path):
