@@ -152,17 +152,23 @@ def _move_linear(robot, q_from: dict[str, float], q_to: dict[str, float], second
     return n
 
 
-def _held(scene, robot, body: int) -> tuple[bool, str]:
-    """Whether the object is off the table and pinched by both fingers now; else why not."""
+def _held(scene, robot, target_name: str, vertices: np.ndarray) -> tuple[bool, str]:
+    """Whether the object is off the table and pinched by both fingers now; else why not.
+
+    ``vertices`` are the object's collision-mesh vertices in its own frame (PyBullet's
+    bounding boxes include collision margins, too loose to tell "just above the table").
+    """
     import pybullet as p
 
     from sim.scene import TABLE_TOP_Z
 
-    lo, _ = p.getAABB(body, physicsClientId=scene.client)
+    body = scene.object_named(target_name).body_id
+    T = scene.pose(target_name)
+    lowest = float((vertices @ T[:3, :3].T)[:, 2].min() + T[2, 3])
     touching = robot.finger_contacts(body)
     on_table = bool(p.getContactPoints(body, scene.table_id, physicsClientId=scene.client))
-    if on_table or lo[2] < TABLE_TOP_Z + CLEAR_MARGIN_M:
-        return False, f"object not off the table (lowest point {lo[2] - TABLE_TOP_Z:+.3f} m above the top)"
+    if on_table or lowest < TABLE_TOP_Z + CLEAR_MARGIN_M:
+        return False, f"object not off the table (lowest point {lowest - TABLE_TOP_Z:+.3f} m above the top)"
     if not (touching["l"] and touching["r"]):
         return False, f"object not between both fingers (left {touching['l']}, right {touching['r']})"
     return True, ""
@@ -188,7 +194,10 @@ def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCand
         NotFoundError: no object of that name in the scene.
         InputError: a candidate asks for an opening the gripper cannot make.
     """
-    body = scene.object_named(target_name).body_id
+    from sim.objects import object_mesh
+
+    placed = scene.object_named(target_name)
+    vertices = np.asarray(object_mesh(placed.spec, collision=True).vertices)
     t0 = time.perf_counter()
     attempts, reasons, plan = 0, [], None
     last = None
@@ -219,12 +228,12 @@ def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCand
     steps += _move_linear(robot, plan.q_grasp, q_up, plan.lift_m / LIFT_SPEED_M_S)
     steps += _step(robot, SETTLE_S)
 
-    ok, why = _held(scene, robot, body)
+    ok, why = _held(scene, robot, target_name, vertices)
     reason, detail = ("success", "lifted and held") if ok else ("missed", why)
     if ok:
         T_start = _T_palm_object(scene, robot, target_name)
         steps += _step(robot, HOLD_S)
-        ok, why = _held(scene, robot, body)
+        ok, why = _held(scene, robot, target_name, vertices)
         slip = float(np.linalg.norm((_T_palm_object(scene, robot, target_name) - T_start)[:3, 3]))
         if ok and slip > MAX_SLIP_M:
             ok, why = False, f"object slid {slip:.3f} m in the hand while held"

@@ -28,14 +28,14 @@ from sim.kinematics import (
     joint_origin,
 )
 
-__all__ = ["IKResult", "solve_whole_body_ik", "palm_pose_jacobian", "robot_collisions"]
+__all__ = ["IKResult", "solve_whole_body_ik", "palm_pose_jacobian", "robot_collisions", "posture_distance"]
 
 POSITION_TOLERANCE_M = 0.002
 ANGLE_TOLERANCE_RAD = 0.01
 _ROTATION_WEIGHT = 0.15  # metres per unit of rotation-matrix difference (about 1 rad ~ 0.2 m)
 _POSTURE_WEIGHT = 0.02
 _BASE_PULL_WEIGHT = 0.05  # weak pull towards where the base is now: drive as little as needed
-_BASE_CLEARANCE_M = 0.03  # kept between the base cylinder and any obstacle's footprint
+_BASE_CLEARANCE_M = 0.01  # kept between the base cylinder and any obstacle's footprint
 _BASE_PENALTY_WEIGHT = 10.0
 _HOPELESS_AFTER = 4
 _HOPELESS_M = 0.05
@@ -211,6 +211,23 @@ def _seed(arm_seed, T_target, yaw: float | None = None) -> np.ndarray:
         errors.append(_pose_error(palm_pose_jacobian(x)[0], T_target)[1])
     x[7] = rolls[int(np.argmin(errors))]
     return x
+
+
+def posture_distance(T_world_palm: np.ndarray, base_xy=(0.0, 0.0)) -> float:
+    """How far (rad) a palm orientation is from the nearest seed posture with the base facing it.
+
+    Lets a caller pick, of two symmetric grasps, the one the arm reaches without winding
+    the wrist to its limits.
+    """
+    T = np.asarray(T_world_palm, dtype=float)
+    towards = T[:2, 3] - np.asarray(base_xy, dtype=float)
+    facing = float(np.arctan2(towards[1], towards[0]))
+    best = np.inf
+    for seed in _ARM_SEEDS:
+        x = np.array([0.0, 0.0, facing, 0.3, *seed])
+        x[7] = 0.0
+        best = min(best, _pose_error(palm_pose_jacobian(x)[0], T)[1])
+    return float(best)
 
 
 def robot_collisions(

@@ -15,16 +15,22 @@ import numpy as np
 
 from sim.grasping import GraspCandidate
 from sim.hsr import fingertip_depth
+from sim.ik import posture_distance
 from sim.kinematics import MAX_OPENING_M
+from sim.scene import TABLE_TOP_Z
 
 __all__ = ["oracle_grasps", "OPENING_MARGIN_M"]
 
 OPENING_MARGIN_M = 0.03  # approach this much wider than the object (1.5 cm each side)
-PAD_CONTACT_FROM_TIP_M = 0.015  # pinch this far back from the fingertips
-TIP_TABLE_CLEARANCE_M = 0.008
+PAD_CONTACT_FROM_TIP_M = 0.012  # pinch this far back from the fingertips
+TIP_TABLE_CLEARANCE_M = 0.01  # includes the 2 mm the pads reach past the fingertip frames
 PALM_OBJECT_CLEARANCE_M = 0.008
 _BAND_M = 0.01  # half-height of the slice whose width is measured
 _SURFACE_SAMPLES = 6000
+_SLAB_M = 0.015  # half-width of the slab across the middle where the pinch width is measured
+
+
+_HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -47,17 +53,27 @@ def _horizontal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return major, minor
 
 
-def _section(points: np.ndarray, z: float, axes: dict[str, np.ndarray]) -> _Section | None:
+def _section(
+    points: np.ndarray, z: float, axes: dict[str, np.ndarray], closing: str, com: np.ndarray
+) -> _Section | None:
+    """The slice at height ``z`` through the centre of mass along the non-closing axis.
+
+    The width across ``closing`` is measured only in a slab through the centre of mass, so
+    a curved object (a banana) is pinched where it is and with its weight on the pinch line.
+    """
     band = points[np.abs(points[:, 2] - z) <= _BAND_M]
     if len(band) < 4:
         return None
-    centre = np.zeros(3)
-    widths = {}
-    for name, axis in axes.items():
-        s = band @ axis
-        widths[name] = float(s.max() - s.min())
-        centre += axis * (s.max() + s.min()) / 2
+    other = "major" if closing == "minor" else "minor"
+    s_other = band @ axes[other]
+    at = float(np.clip(com @ axes[other], s_other.min(), s_other.max()))
+    slab = band[np.abs(s_other - at) <= _SLAB_M]
+    if len(slab) < 4:
+        return None
+    s_close = slab @ axes[closing]
+    centre = axes[closing] * (s_close.max() + s_close.min()) / 2 + axes[other] * at
     centre[2] = z
+    widths = {closing: float(s_close.max() - s_close.min()), other: float(s_other.max() - s_other.min())}
     return _Section(centre, widths)
 
 
@@ -78,15 +94,23 @@ def _opening(width: float) -> float | None:
     return opening
 
 
-def _top_down(points, z_lo, z_hi, closing_name, axes) -> GraspCandidate | None:
+def _top_down(points, z_lo, z_hi, closing_name, axes, com) -> GraspCandidate | None:
     """From above, fingers closing along ``axes[closing_name]``."""
-    width_guess = _section(points, z_hi - 0.03, axes)
+    width_guess = _section(points, z_hi - 0.03, axes, closing_name, com)
     if width_guess is None:
         return None
     depth = fingertip_depth(width_guess.width_along[closing_name]) - PAD_CONTACT_FROM_TIP_M
-    # Pinch as deep as the palm allows, but keep the fingertips off the table.
-    z = max(z_hi + PALM_OBJECT_CLEARANCE_M - depth, z_lo + PAD_CONTACT_FROM_TIP_M + TIP_TABLE_CLEARANCE_M)
-    section = _section(points, z, axes)
+    # Pinch as deep as the palm allows, but keep the fingertips off the table ...
+    z_floor = max(z_lo, TABLE_TOP_Z)
+    z_low = max(z_hi + PALM_OBJECT_CLEARANCE_M - depth, z_floor + PAD_CONTACT_FROM_TIP_M + TIP_TABLE_CLEARANCE_M)
+    # ... and, within the lowest 2 cm of that, where the object is widest (the equator of a
+    # rounded object): pads squeezing above it would push the object down and slip off.
+    best = None
+    for z in np.arange(z_low, max(z_low, min(z_low + 0.02, z_hi - 0.01)) + 1e-9, 0.004):
+        section = _section(points, float(z), axes, closing_name, com)
+        if section is not None and (best is None or section.width_along[closing_name] > best.width_along[closing_name] + 1e-3):
+            best = section
+    section = best
     if section is None:
         return None
     opening = _opening(section.width_along[closing_name])
@@ -98,10 +122,10 @@ def _top_down(points, z_lo, z_hi, closing_name, axes) -> GraspCandidate | None:
     return GraspCandidate(T, opening, f"top_{closing_name}")
 
 
-def _side(points, z_lo, z_hi, closing_name, axes, robot_xy) -> GraspCandidate | None:
+def _side(points, z_lo, z_hi, closing_name, axes, com, robot_xy) -> GraspCandidate | None:
     """Horizontally from the robot's side, fingers closing along ``axes[closing_name]`` at mid height."""
     z = float(np.clip((z_lo + z_hi) / 2, z_lo + 0.035, z_hi - 0.015))
-    section = _section(points, z, axes)
+    section = _section(points, z, axes, closing_name, com)
     if section is None:
         return None
     opening = _opening(section.width_along[closing_name])
@@ -143,14 +167,26 @@ def oracle_grasps(scene, target_name: str, robot_xy=(0.0, 0.0)) -> list[GraspCan
     samples, _ = trimesh.sample.sample_surface(mesh, _SURFACE_SAMPLES, seed=0)
     samples = np.vstack([samples, mesh.vertices])
     points = samples @ T[:3, :3].T + T[:3, 3]
+    import pybullet as p
+
+    com = np.asarray(p.getBasePositionAndOrientation(placed.body_id, physicsClientId=scene.client)[0])
     major, minor = _horizontal_axes(points)
     axes = {"minor": minor, "major": major}
     z_lo, z_hi = float(points[:, 2].min()), float(points[:, 2].max())
     robot_xy = np.asarray(robot_xy, dtype=float)
     makers = (
-        lambda: _top_down(points, z_lo, z_hi, "minor", axes),
-        lambda: _side(points, z_lo, z_hi, "minor", axes, robot_xy),
-        lambda: _top_down(points, z_lo, z_hi, "major", axes),
-        lambda: _side(points, z_lo, z_hi, "major", axes, robot_xy),
+        lambda: _top_down(points, z_lo, z_hi, "minor", axes, com),
+        lambda: _side(points, z_lo, z_hi, "minor", axes, com, robot_xy),
+        lambda: _top_down(points, z_lo, z_hi, "major", axes, com),
+        lambda: _side(points, z_lo, z_hi, "major", axes, com, robot_xy),
     )
-    return [c for c in (make() for make in makers) if c is not None]
+    firsts, twins = [], []
+    for candidate in (make() for make in makers):
+        if candidate is None:
+            continue
+        # The gripper is symmetric: the same grasp turned half a turn about the approach axis.
+        twin = GraspCandidate(candidate.T_world_palm @ _HALF_TURN_Z, candidate.opening_m, candidate.label + "_turned")
+        pair = sorted((candidate, twin), key=lambda c: posture_distance(c.T_world_palm, robot_xy))
+        firsts.append(pair[0])
+        twins.append(pair[1])
+    return firsts + twins
