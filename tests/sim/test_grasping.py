@@ -1,0 +1,90 @@
+"""Grasp execution with the simulated HSR, judged by the physics: oracle grasps of the built-ins."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.objects import builtin_objects
+
+SEEDS = range(10)
+
+
+def _trial(name: str, seed: int):
+    import pybullet as p
+
+    from sim.grasping import execute_grasp
+    from sim.hsr import HSR
+    from sim.oracle import oracle_grasps
+    from sim.scene import build_scene, create_world, trial_area
+
+    client = create_world()
+    try:
+        scene = build_scene(client, [builtin_objects()[name]], seed=seed, area=trial_area(seed))
+        robot = HSR.load(client)
+        result = execute_grasp(scene, robot, name, oracle_grasps(scene, name))
+        lifted_z = scene.pose(name)[2, 3] - scene.objects[0].T_world_object[2, 3]
+        return result, lifted_z
+    finally:
+        p.disconnect(client)
+
+
+@pytest.mark.parametrize("name", sorted(builtin_objects()))
+def test_oracle_grasp_of_each_builtin_succeeds(name):
+    outcomes = [_trial(name, seed) for seed in SEEDS]
+    successes = [r for r, _ in outcomes if r.success]
+    report = [(r.reason, r.label, r.detail) for r, _ in outcomes]
+    assert len(successes) >= 9, f"{name}: {len(successes)}/10 succeeded: {report}"
+    for result, lifted_z in outcomes:
+        assert result.planning_attempts >= 1
+        if result.success:
+            assert lifted_z > 0.05  # the physics moved it up with the hand
+            assert result.timings_s["sim_time"] > 3.0
+
+
+@pytest.fixture
+def scene_and_robot():
+    import pybullet as p
+
+    from sim.hsr import HSR
+    from sim.scene import build_scene, create_world
+
+    client = create_world()
+    scene = build_scene(client, [builtin_objects()["block"]], seed=0, area=1)
+    yield scene, HSR.load(client)
+    p.disconnect(client)
+
+
+def test_unreachable_candidate_is_reported_not_raised(scene_and_robot):
+    from sim.grasping import GraspCandidate, execute_grasp
+
+    scene, robot = scene_and_robot
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[:3, 3] = [0.85, 0.0, 2.0]
+    result = execute_grasp(scene, robot, "block", [GraspCandidate(T, 0.08, "too_high")])
+    assert not result.success and result.reason == "unreachable"
+    assert result.planning_attempts == 1
+    assert "too_high: unreachable" in result.attempt_reasons[0]
+
+
+def test_grasp_that_closes_on_air_is_missed(scene_and_robot):
+    from sim.grasping import GraspCandidate, execute_grasp
+    from sim.oracle import oracle_grasps
+
+    scene, robot = scene_and_robot
+    good = oracle_grasps(scene, "block")[0]
+    T = good.T_world_palm.copy()
+    T[1, 3] += 0.15  # 15 cm to the side of the block: nothing between the fingers
+    result = execute_grasp(scene, robot, "block", [GraspCandidate(T, good.opening_m, "beside")])
+    assert result.reason == "missed", result.detail
+
+
+def test_impossible_opening_and_unknown_object_are_input_errors(scene_and_robot):
+    from demograsp.errors import InputError, NotFoundError
+    from sim.grasping import GraspCandidate, execute_grasp
+
+    scene, robot = scene_and_robot
+    with pytest.raises(InputError, match="opening 0.2000 m is outside"):
+        execute_grasp(scene, robot, "block", [GraspCandidate(np.eye(4), 0.2)])
+    with pytest.raises(NotFoundError, match="no object 'teapot'"):
+        execute_grasp(scene, robot, "teapot", [])
