@@ -12,7 +12,8 @@ __all__ = ["add_record_demo_command"]
 def _run(args: argparse.Namespace) -> int:
     import sys
 
-    from sim.demonstrator import DemoConfig, NullProgress, TqdmProgress, record_demo
+    from demograsp.progress import progress_bar
+    from sim.demonstrator import DemoConfig, record_demo
 
     config = DemoConfig(
         object_name=args.object, object_dirs=list(args.object_dir), grasp=args.grasp, frames=args.frames,
@@ -26,7 +27,8 @@ def _run(args: argparse.Namespace) -> int:
             raise InputError(f"--object-dir {d}: no such folder")
     for warning in config.validate():
         print(f"record-demo: warning: {warning}", file=sys.stderr)
-    progress = NullProgress() if args.json or args.quiet else TqdmProgress(config.frames_kept())
+    progress = progress_bar(config.frames_kept(), "record-demo", unit="frame",
+                            enabled=not (args.json or args.quiet), leave=True)
     summary = record_demo(config, args.out, overwrite=args.overwrite, progress=progress)
     if args.json:
         print(json.dumps(summary.to_dict(), indent=2))

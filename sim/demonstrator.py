@@ -16,18 +16,15 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from demograsp.errors import InputError
+from demograsp.progress import NullProgress, Progress
 
 __all__ = [
     "DemoConfig",
     "DemoSummary",
-    "Progress",
-    "NullProgress",
-    "TqdmProgress",
     "record_demo",
     "FRAMES_TYPICAL",
     "FRAMES_ALLOWED",
@@ -122,36 +119,6 @@ class DemoSummary:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-class Progress(Protocol):
-    def update(self, n: int = 1) -> None: ...
-    def close(self) -> None: ...
-
-
-class NullProgress:
-    """Progress reporting that does nothing."""
-
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-class TqdmProgress:
-    """A tqdm bar on stderr."""
-
-    def __init__(self, total: int, desc: str = "record-demo"):
-        from tqdm import tqdm
-
-        self._bar = tqdm(total=total, desc=desc, unit="frame")
-
-    def update(self, n: int = 1) -> None:
-        self._bar.update(n)
-
-    def close(self) -> None:
-        self._bar.close()
 
 
 def _rotation(axis: str, angle: float) -> np.ndarray:
