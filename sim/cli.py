@@ -18,6 +18,7 @@ SIM_COMMANDS: dict[str, tuple[str, str]] = {
     "scene": ("sim.scene_cli", "add_scene_command"),
     "serve": ("sim.service_cli", "add_serve_command"),
     "record-demo": ("sim.demo_cli", "add_record_demo_command"),
+    "evaluate": ("sim.evaluation_cli", "add_evaluate_command"),
 }
 
 
