@@ -1,0 +1,212 @@
+"""``demograsp library serve``: the library on zenoh (keys in library/keys.py).
+
+Queryables answer head, log, manifests, records and blobs by version or hash, and accept
+records to add (the one writer). Every new version, whoever committed it (this service or
+a ``demograsp library add`` beside it), is published on ``library/events``. A malformed
+query gets an error reply, is reported on ``errors/library``, and the service keeps running.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Callable
+
+from demograsp.errors import DemoGraspError, FormatError, InputError
+from demograsp.keys import DEFAULT_NAMESPACE
+from demograsp.protocol.messages import ErrorReport
+from library.format import validate_hash, validate_name
+from library.keys import PROCESS, LibraryKeys
+from library.messages import EVENT_TYPE, decode_bundle, encode_blob, encode_log, encode_version
+from library.record_codec import decode_record
+from library.store import Library
+
+__all__ = ["LibraryService", "serve", "main"]
+
+
+def _version_param(query, lib: Library) -> int | None:
+    raw = query.parameters.get("version")
+    if raw is None or raw == "head":
+        return None
+    try:
+        return int(raw)
+    except ValueError:
+        raise InputError(f"selector parameter version={raw[:40]!r}: expected a version number or 'head'") from None
+
+
+class LibraryService:
+    """Serves one :class:`Library` on an open zenoh session.
+
+    Args:
+        library: the store (opened with ``threadsafe=True``: zenoh calls back on its threads).
+        session: an open ``zenoh.Session``.
+        namespace: key prefix ``demograsp/<namespace>/``.
+        poll_s: how often to look for versions committed by other processes.
+    """
+
+    def __init__(self, library: Library, session, namespace: str = DEFAULT_NAMESPACE, poll_s: float = 0.1):
+        self.library = library
+        self.session = session
+        self.keys = LibraryKeys(namespace)
+        self.poll_s = poll_s
+        self._publish_lock = threading.Lock()
+        self._published = library.head().number
+        self.errors_reported = 0
+        self._events = session.declare_publisher(self.keys.events)
+        self._errors = session.declare_publisher(self.keys.errors)
+        handlers: dict[str, Callable] = {
+            self.keys.head: self._head, self.keys.log: self._log, self.keys.manifests: self._manifest,
+            self.keys.records: self._record, self.keys.blobs: self._blob, self.keys.add: self._add,
+        }
+        self._queryables = [session.declare_queryable(key, self._wrap(fn)) for key, fn in handlers.items()]
+
+    def _wrap(self, fn):
+        def callback(query):
+            with query:
+                key = str(query.key_expr)
+                try:
+                    if any(c in key for c in "*$"):
+                        raise InputError(f"query {key!r}: ask for one concrete key (no wildcards)")
+                    query.reply(key, fn(query))
+                except DemoGraspError as exc:
+                    self._report(query, key, f"{type(exc).__name__}: {exc}")
+                except Exception as exc:  # a bug must not take the service down; it is reported
+                    self._report(query, key, f"internal error {type(exc).__name__}: {exc}")
+        return callback
+
+    def _report(self, query, what: str, why: str) -> None:
+        payload = ErrorReport(PROCESS, what, why).to_bytes()
+        self.errors_reported += 1
+        query.reply_err(payload)
+        self._errors.put(payload)
+
+    # Handlers: query -> reply payload -------------------------------------------------
+
+    def _head(self, query) -> bytes:
+        return encode_version(self.library.head())
+
+    def _log(self, query) -> bytes:
+        try:
+            since = int(query.parameters.get("since") or 0)
+        except ValueError:
+            raise InputError("selector parameter since=: expected a version number") from None
+        return encode_log(self.library.log(since))
+
+    def _manifest(self, query) -> bytes:
+        chunk = self.keys.last_chunk(query.key_expr)
+        try:
+            number = None if chunk == "head" else int(chunk)
+        except ValueError:
+            raise InputError(f"manifests/{chunk[:40]}: expected a version number or 'head'") from None
+        info = self.library.version(number)
+        return encode_blob(info.hash, self.library.blobs.get(info.hash), number=info.number)
+
+    def _record(self, query) -> bytes:
+        name = validate_name(self.keys.last_chunk(query.key_expr))
+        view = self.library.checkout(_version_param(query, self.library))
+        rid = view.record_id(name)
+        return encode_blob(rid, self.library.blobs.get(rid), name=name, version=view.number)
+
+    def _blob(self, query) -> bytes:
+        digest = validate_hash(self.keys.last_chunk(query.key_expr), "blob key")
+        return encode_blob(digest, self.library.blobs.get(digest))
+
+    def _add(self, query) -> bytes:
+        if query.payload is None:
+            raise InputError("library/add: the query needs a record bundle payload")
+        document, blobs, message = decode_bundle(query.payload.to_bytes())
+
+        def fetch(ref: dict) -> bytes:
+            try:
+                return blobs[ref["sha256"]]
+            except (KeyError, TypeError):
+                raise FormatError(f"record bundle lacks blob {str(ref.get('sha256'))[:16]}...") from None
+
+        record = decode_record(document, fetch, what="record bundle")
+        info = self.library.add(record, message=message)
+        self.publish_new_versions()
+        return encode_version(info)
+
+    # Events ---------------------------------------------------------------------------
+
+    def publish_new_versions(self) -> int:
+        """Publish an event for every version committed since the last one published."""
+        with self._publish_lock:
+            count = 0
+            for info in self.library.log(self._published + 1):
+                self._events.put(encode_version(info, EVENT_TYPE))
+                self._published = info.number
+                count += 1
+            return count
+
+    def run(self, stop: threading.Event) -> None:
+        """Publish new versions until ``stop`` is set."""
+        while not stop.wait(self.poll_s):
+            if self.library.catalog.head_number() > self._published:
+                self.publish_new_versions()
+
+    def close(self) -> None:
+        for q in self._queryables:
+            q.undeclare()
+        self._events.undeclare()
+        self._errors.undeclare()
+
+
+def serve(conf, library_dir: Path, namespace: str = DEFAULT_NAMESPACE, stop: threading.Event | None = None,
+          announce=print) -> None:
+    """Open a session with ``conf`` (a ``zenoh.Config``) and serve ``library_dir`` until ``stop``."""
+    from demograsp.transport import open_session
+
+    stop = stop or threading.Event()
+    library = Library(library_dir, threadsafe=True)
+    try:
+        with open_session(conf) as session:
+            service = LibraryService(library, session, namespace)
+            head = library.head()
+            announce(f"library {library.root} serving version {head.number} ({head.hash[:12]}) "
+                     f"on {service.keys.all}")
+            try:
+                service.run(stop)
+            finally:
+                service.close()
+    finally:
+        library.close()
+
+
+def add_serve_args(parser: argparse.ArgumentParser) -> None:
+    from demograsp.transport import add_transport_args
+
+    add_transport_args(parser)
+
+
+def run_from_args(args) -> int:
+    """Serve with parsed flags (``--library`` + transport flags) until SIGINT/SIGTERM."""
+    from demograsp.transport import zenoh_config_from_args
+
+    conf = zenoh_config_from_args(args)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    serve(conf, Path(args.library), args.namespace, stop, announce=lambda s: print(s, flush=True))
+    return 0
+
+
+def main() -> int:
+    from library.cli import default_library_dir
+
+    parser = argparse.ArgumentParser(prog="python -m library.service", description=__doc__.splitlines()[0])
+    parser.add_argument("--library", type=Path, default=default_library_dir())
+    add_serve_args(parser)
+    args = parser.parse_args()
+    try:
+        return run_from_args(args)
+    except DemoGraspError as exc:
+        print(f"library serve: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
