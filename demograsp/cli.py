@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "library.cli",
     "grasper.cli",
     "sim.cli",
+    "demograsp.demo",
 )
 
 

@@ -13,7 +13,13 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["WorldConfig", "SimWorld"]
+__all__ = ["WorldConfig", "SimWorld", "GO_POSE"]
+
+# The HSR's travel ("go") pose: arm down beside the torso, hand turned away, so the head
+# camera sees the table unobstructed (with all arm joints at 0 the raised arm hides ~17%
+# of the image).
+GO_POSE = {"arm_lift_joint": 0.0, "arm_flex_joint": 0.0, "arm_roll_joint": -1.5708,
+           "wrist_flex_joint": -1.5708, "wrist_roll_joint": 0.0}
 
 
 @dataclass
@@ -76,6 +82,7 @@ class SimWorld:
         self.scene = build_scene(self.client, self._specs, seed=seed,
                                  area=area if len(self._specs) == 1 else None)
         self.robot = HSR.load(self.client)
+        self.robot.reset_joints(GO_POSE)
         self.robot.point_head_at([TABLE_CENTER_XY[0] - 0.15, TABLE_CENTER_XY[1], TABLE_TOP_Z])
         self._rng = np.random.default_rng(seed)
         self.resets += 1
