@@ -38,6 +38,7 @@ GRIP_TORQUE_NM = 3.0
 # Target opening when closing: past zero so the position error keeps squeezing the object.
 CLOSED_TARGET_M = -0.03
 _POSITION_GAIN = 0.3
+SOLVER_ITERATIONS = 200
 _GEAR_FORCE = 100.0
 # Only the motor-driven joints squeeze with the grip torque; the distal joints hold their pads.
 _SQUEEZING_JOINTS = ("hand_motor_joint", "hand_l_proximal_joint", "hand_r_proximal_joint")
@@ -146,6 +147,9 @@ class HSR:
         body = p.loadURDF(
             str(urdf_path()), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client
         )
+        # The stiff finger chain (light links, geared, high torque) needs more solver
+        # iterations than PyBullet's default 50, or a pinched object levers the pads open.
+        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS, physicsClientId=client)
         robot = cls(client, body)
         x, y, yaw = (float(v) for v in base_pose)
         robot.reset_joints({"odom_x": x, "odom_y": y, "odom_t": yaw})
@@ -283,9 +287,9 @@ class HSR:
         self._grip_torque = None
         self.command({"hand_motor_joint": opening_to_motor(opening_m)})
 
-    def close_gripper(self, torque_nm: float = GRIP_TORQUE_NM) -> None:
+    def close_gripper(self, torque_nm: float | None = None) -> None:
         """Drive the fingers closed with a bounded torque, so they squeeze what lies between them."""
-        self._grip_torque = float(torque_nm)
+        self._grip_torque = float(GRIP_TORQUE_NM if torque_nm is None else torque_nm)
         self.command({"hand_motor_joint": opening_to_motor(CLOSED_TARGET_M)})
 
     def gripper_opening(self) -> float:
