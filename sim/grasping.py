@@ -108,7 +108,7 @@ def plan_grasp(scene, robot, target_name: str, candidate: GraspCandidate) -> Gra
     Raises:
         InputError: the candidate's opening is outside the gripper's range.
     """
-    robot._check_opening(candidate.opening_m)
+    robot.check_opening(candidate.opening_m)
     target = scene.object_named(target_name).body_id
     others = scene.obstacle_ids(exclude=target_name)
     fingers = {"hand_motor_joint": opening_to_motor(candidate.opening_m)}

@@ -157,7 +157,7 @@ class HSR:
 
     # -- state -------------------------------------------------------------------------
 
-    def _coupled(self, q: Mapping[str, float]) -> dict[str, float]:
+    def coupled(self, q: Mapping[str, float]) -> dict[str, float]:
         """Add the joints that follow others on the real robot (torso, fingers)."""
         unknown = sorted(set(q) - set(self.movable))
         if unknown:
@@ -173,7 +173,7 @@ class HSR:
         """Teleport the named joints (zero velocity) and hold them there with the motors."""
         import pybullet as p
 
-        q = self._coupled(q)
+        q = self.coupled(q)
         for name, value in q.items():
             p.resetJointState(self.body_id, self.joint_index[name], float(value), 0.0, physicsClientId=self.client)
         self.command(q)
@@ -214,7 +214,7 @@ class HSR:
         import pybullet as p
 
         if q:
-            self.targets.update(self._coupled(q))
+            self.targets.update(self.coupled(q))
         squeezing = _SQUEEZING_JOINTS if self._grip_torque is not None else ()
         for name in self.movable:
             spec = JOINTS_BY_NAME[name]
@@ -264,7 +264,8 @@ class HSR:
             q["head_tilt_joint"] = float(np.clip(q["head_tilt_joint"] + tilt_err, tilt_spec.lower, tilt_spec.upper))
         self.reset_joints({"head_pan_joint": q["head_pan_joint"], "head_tilt_joint": q["head_tilt_joint"]})
 
-    def _check_opening(self, opening_m: float) -> None:
+    def check_opening(self, opening_m: float) -> None:
+        """Raise InputError unless the fingertips can be ``opening_m`` apart (0 .. 0.135 m)."""
         if not 0.0 <= opening_m <= MAX_OPENING_M:
             raise InputError(
                 f"gripper opening {opening_m:.4f} m is outside 0 .. {MAX_OPENING_M} m (the HSR fingertips' range); "
@@ -277,13 +278,13 @@ class HSR:
         Raises:
             InputError: opening outside 0 .. 0.135 m.
         """
-        self._check_opening(opening_m)
+        self.check_opening(opening_m)
         self._grip_torque = None
         self.reset_joints({"hand_motor_joint": opening_to_motor(opening_m)})
 
     def open_gripper(self, opening_m: float) -> None:
         """Drive the fingers (physically, when stepped) to ``opening_m``."""
-        self._check_opening(opening_m)
+        self.check_opening(opening_m)
         self._grip_torque = None
         self.command({"hand_motor_joint": opening_to_motor(opening_m)})
 

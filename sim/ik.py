@@ -28,7 +28,10 @@ from sim.kinematics import (
     joint_origin,
 )
 
-__all__ = ["IKResult", "solve_whole_body_ik", "palm_pose_jacobian", "robot_collisions", "posture_distance"]
+__all__ = [
+    "IKResult", "solve_whole_body_ik", "palm_pose_jacobian", "palm_pose", "robot_collisions", "posture_distance",
+    "current_whole_body",
+]
 
 POSITION_TOLERANCE_M = 0.002
 ANGLE_TOLERANCE_RAD = 0.01
@@ -150,6 +153,7 @@ def _base_penetration(x: float, y: float, boxes) -> np.ndarray:
 
 
 def _solve(x0, T_target, x_pref, boxes, posture_weight, base_xy, max_nfev=100):
+    """Bounded least squares from ``x0``; ``posture_weight`` 0 drops the posture and base pulls (polish)."""
     from scipy.optimize import least_squares
 
     p_t, R_t = T_target[:3, 3], T_target[:3, :3]
@@ -244,7 +248,7 @@ def robot_collisions(
     import pybullet as p
 
     client, body = robot.client, robot.body_id
-    q = robot._coupled(q)
+    q = robot.coupled(q)
     saved = {n: p.getJointState(body, robot.joint_index[n], physicsClientId=client)[:2] for n in q}
     for name, value in q.items():
         p.resetJointState(body, robot.joint_index[name], float(value), physicsClientId=client)
