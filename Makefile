@@ -20,7 +20,8 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -m "slow" $(PYTEST_ARGS)
 
 bench: $(STAMP)
-	$(PY) benchmarks/sim_bench.py
+	$(PY) benchmarks/render_bench.py
+	$(PY) benchmarks/oracle_bench.py
 	$(PY) benchmarks/library_bench.py
 
 clean-venv:
