@@ -20,8 +20,7 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -m "slow" $(PYTEST_ARGS)
 
 bench: $(STAMP)
-	$(PY) benchmarks/render_bench.py
-	$(PY) benchmarks/oracle_bench.py
+	$(PY) benchmarks/sim_bench.py
 	$(PY) benchmarks/library_bench.py
 
 clean-venv:

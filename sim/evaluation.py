@@ -42,6 +42,7 @@ class TrialResult:
     planning_attempts: int
     timings_s: dict[str, float] = field(default_factory=dict)
     detail: str = ""
+    lifted_m: float = 0.0  # how far the target's frame rose from its settled pose, at the end
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -65,12 +66,13 @@ def run_trial(specs, target: str, seed: int, area: int | None, source: str = "or
         robot = HSR.load(client)
         candidates = GRASP_SOURCES[source](scene, target)
         result = execute_grasp(scene, robot, target, candidates)
+        lifted_m = float(scene.pose(target)[2, 3] - scene.object_named(target).T_world_object[2, 3])
     finally:
         p.disconnect(client)
     timings = dict(result.timings_s)
     timings["trial"] = time.perf_counter() - t0
     return TrialResult(target, [s.name for s in specs], seed, area, bool(result.success), result.reason,
-                       int(result.planning_attempts), timings, result.detail)
+                       int(result.planning_attempts), timings, result.detail, lifted_m)
 
 
 def run_trials(names: Sequence[str], trials: int, seed0: int = 0, object_dirs=(), others: int = 0,

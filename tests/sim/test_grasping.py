@@ -10,35 +10,18 @@ from sim.objects import builtin_objects
 SEEDS = range(10)
 
 
-def _trial(name: str, seed: int):
-    import pybullet as p
-
-    from sim.grasping import execute_grasp
-    from sim.hsr import HSR
-    from sim.oracle import oracle_grasps
-    from sim.scene import build_scene, create_world, trial_area
-
-    client = create_world()
-    try:
-        scene = build_scene(client, [builtin_objects()[name]], seed=seed, area=trial_area(seed))
-        robot = HSR.load(client)
-        result = execute_grasp(scene, robot, name, oracle_grasps(scene, name))
-        lifted_z = scene.pose(name)[2, 3] - scene.objects[0].T_world_object[2, 3]
-        return result, lifted_z
-    finally:
-        p.disconnect(client)
-
-
 @pytest.mark.parametrize("name", sorted(builtin_objects()))
 def test_oracle_grasp_of_each_builtin_succeeds(name):
-    outcomes = [_trial(name, seed) for seed in SEEDS]
-    successes = [r for r, _ in outcomes if r.success]
-    report = [(r.reason, r.label, r.detail) for r, _ in outcomes]
+    from sim.evaluation import run_trial
+
+    outcomes = [run_trial([builtin_objects()[name]], name, seed, seed % 3) for seed in SEEDS]
+    successes = [r for r in outcomes if r.success]
+    report = [(r.reason, r.detail) for r in outcomes]
     assert len(successes) >= 9, f"{name}: {len(successes)}/10 succeeded: {report}"
-    for result, lifted_z in outcomes:
+    for result in outcomes:
         assert result.planning_attempts >= 1
         if result.success:
-            assert lifted_z > 0.05  # the physics moved it up with the hand
+            assert result.lifted_m > 0.05  # the physics moved it up with the hand
             assert result.timings_s["sim_time"] > 3.0
 
 
