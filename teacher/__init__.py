@@ -1,1 +1,4 @@
-"""teacher."""
+"""The teacher: a demonstration folder in, an object-plus-hand library record out.
+
+Not built yet: see ``demograsp teach --help``.
+"""
