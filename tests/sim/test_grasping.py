@@ -71,3 +71,22 @@ def test_impossible_opening_and_unknown_object_are_input_errors(scene_and_robot)
         execute_grasp(scene, robot, "block", [GraspCandidate(np.eye(4), 0.2)])
     with pytest.raises(NotFoundError, match="no object 'teapot'"):
         execute_grasp(scene, robot, "teapot", [])
+
+
+def test_gripper_holds_a_one_kilogram_object(tmp_path):
+    """The finger pads' friction and grip hold 1 kg (the issue's figure) through lift and 3 s hold."""
+    from sim.evaluation import run_trial
+    from sim.objects import folder_objects
+
+    folder = tmp_path / "objects" / "HeavyBox"
+    folder.mkdir(parents=True)
+    (folder / "model.urdf").write_text(
+        '<robot name="heavy"><link name="base"><inertial><origin xyz="0 0 0.05"/><mass value="1.0"/>'
+        '<inertia ixx="0.0012" iyy="0.0012" izz="0.0006" ixy="0" ixz="0" iyz="0"/></inertial>'
+        '<visual><origin xyz="0 0 0.05"/><geometry><box size="0.06 0.06 0.10"/></geometry></visual>'
+        '<collision><origin xyz="0 0 0.05"/><geometry><box size="0.06 0.06 0.10"/></geometry></collision>'
+        '<contact><lateral_friction value="0.8"/></contact></link></robot>')
+    spec = folder_objects(tmp_path / "objects")["HeavyBox"]
+    results = [run_trial([spec], "HeavyBox", seed, seed % 3) for seed in range(3)]
+    assert sum(r.success for r in results) >= 2, [(r.reason, r.detail) for r in results]
+    assert all(r.lifted_m > 0.05 for r in results if r.success)
