@@ -206,6 +206,8 @@ class Record:
         if not isinstance(self.thumbnail_png, (bytes, bytearray)):
             raise InputError(f"record {self.name!r}: thumbnail_png must be PNG bytes")
         object.__setattr__(self, "thumbnail_png", bytes(self.thumbnail_png))
+        if not self.thumbnail_png.startswith(b"\x89PNG\r\n\x1a\n"):
+            raise InputError(f"record {self.name!r}: thumbnail_png is not a PNG image (bad signature)")
         quality = {}
         for k, v in dict(self.quality).items():
             if not isinstance(k, str) or not isinstance(v, (int, float)) or not np.isfinite(v):

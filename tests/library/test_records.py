@@ -1,0 +1,151 @@
+"""Record format: folders, validation, size limits, format versions, codecs."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import sqlite3
+
+import numpy as np
+import pytest
+
+from demograsp.errors import FormatError, InputError, NotFoundError
+from library.codecs import decode_npz, decode_ply, encode_npz, encode_ply, png_size
+from library.format import LIMITS
+from library.record import Geometry, Grasp
+from library.record_codec import encode_record, read_record_dir, write_record_dir
+from library.store import Library
+
+
+def _state(lib):
+    return lib.head().number, sorted(lib.blobs.hashes())
+
+
+def test_record_folder_round_trip(tmp_path, make_record):
+    rec = make_record("mug", 2, n_grasps=2)
+    folder = write_record_dir(rec, tmp_path / "mug")
+    doc = json.loads((folder / "record.json").read_text())
+    assert doc["schema"] == "demograsp.library.record/1" and doc["format_version"] == 1
+    assert all("file" in g["hand"]["mesh"] for g in doc["grasps"])
+    assert encode_record(read_record_dir(folder)).record_id == encode_record(rec).record_id
+
+
+@pytest.mark.parametrize("damage, match", [
+    (lambda d, doc: (d / "record.json").write_text("{not json"), "not valid UTF-8 JSON"),
+    (lambda d, doc: (d / doc["geometry"]["mesh"]["file"]).unlink(), "missing or not a regular file"),
+    (lambda d, doc: _set(d, doc, lambda x: x["geometry"]["mesh"].update(file="../../etc/passwd")), "plain file name"),
+    (lambda d, doc: _set(d, doc, lambda x: x.update(name="../evil")), "object name"),
+    (lambda d, doc: _set(d, doc, lambda x: x["grasps"][0].update(kind="pinch")), "grasp kind"),
+    (lambda d, doc: _set(d, doc, lambda x: x["grasps"][0].update(T_object_palm=[1] * 16)), "rigid"),
+    (lambda d, doc: _set(d, doc, lambda x: x.update(format_version=7)), "newer than this software"),
+    (lambda d, doc: _set(d, doc, lambda x: x.pop("geometry")), "missing or malformed field"),
+    (lambda d, doc: (d / doc["geometry"]["cloud"]["file"]).write_bytes(b"PK\x03\x04garbage"), "sha256"),
+])
+def test_malformed_record_folder_refused_and_nothing_written(tmp_path, make_record, lib, damage, match):
+    folder = write_record_dir(make_record("mug", 1), tmp_path / "mug")
+    doc = json.loads((folder / "record.json").read_text())
+    lib.add(make_record("drill", 2))
+    before = _state(lib)
+    damage(folder, doc)
+    with pytest.raises((FormatError, InputError), match=match):
+        lib.add(read_record_dir(folder))
+    assert _state(lib) == before
+
+
+def _set(folder, doc, edit):
+    edit(doc)
+    (folder / "record.json").write_text(json.dumps(doc))
+
+
+def test_oversized_record_refused_with_nothing_written(lib, make_record, monkeypatch):
+    before = _state(lib)
+    monkeypatch.setattr(LIMITS, "max_points", 100)
+    with pytest.raises(InputError, match="300 points exceed the limit of 100"):
+        make_record("big", 1, n_points=300)
+    monkeypatch.undo()
+    rec = make_record("big", 1, n_points=2000)
+    monkeypatch.setattr(LIMITS, "max_record_bytes", 20_000)
+    with pytest.raises(InputError, match="exceed the limit of 20000 bytes"):
+        lib.add(rec)
+    monkeypatch.setattr(LIMITS, "max_blob_bytes", 1000)
+    with pytest.raises(InputError, match="exceeds the blob limit"):
+        lib.add(rec)
+    assert _state(lib) == before
+
+
+def test_record_values_validated(make_record, make_grasp):
+    rec = make_record("mug", 1)
+    g = rec.geometry
+    with pytest.raises(InputError, match="normals: expected shape"):
+        Geometry(g.vertices_m, g.faces, g.points_m, g.normals[:5])
+    with pytest.raises(InputError, match="NaN"):
+        Geometry(g.vertices_m, g.faces, np.full((3, 3), np.nan), np.zeros((3, 3)))
+    with pytest.raises(InputError, match="face indices out of range"):
+        Geometry(g.vertices_m, g.faces + 100, g.points_m, g.normals)
+    grasp = make_grasp(1)
+    with pytest.raises(InputError, match="opening_m"):
+        Grasp(grasp.T_object_palm, 3.0, "side", grasp.hand)
+    with pytest.raises(InputError, match="needs 1-256"):
+        dataclasses.replace(rec, grasps=())
+    with pytest.raises(InputError, match="not a PNG"):
+        encode_record(dataclasses.replace(rec, thumbnail_png=b"GIF89a..."))
+
+
+def test_unknown_format_version_is_an_explicit_error(library_dir, make_record):
+    with Library(library_dir) as lib:
+        lib.add(make_record("mug", 1))
+    info = library_dir / "library.json"
+    original = info.read_text()
+    info.write_text(json.dumps({**json.loads(original), "format_version": 2}))
+    with pytest.raises(FormatError, match="format version 2 is newer than this software reads"):
+        Library(library_dir)
+    info.write_text(json.dumps({**json.loads(original), "format_version": "x"}))
+    with pytest.raises(FormatError, match="unknown library format version 'x'"):
+        Library(library_dir)
+    info.write_text(original)
+    db = sqlite3.connect(library_dir / "catalog.sqlite")
+    db.execute("UPDATE meta SET value='9' WHERE key='format_version'")
+    db.commit()
+    db.close()
+    with pytest.raises(FormatError, match="version 9 is newer"):
+        Library(library_dir)
+
+
+def test_open_refuses_missing_or_foreign_folders(tmp_path):
+    with pytest.raises(NotFoundError, match="no library at"):
+        Library(tmp_path / "absent", create=False)
+    (tmp_path / "photos").mkdir()
+    (tmp_path / "photos" / "cat.jpg").write_bytes(b"x")
+    with pytest.raises(InputError, match="not a library"):
+        Library(tmp_path / "photos")
+
+
+def test_npz_is_deterministic_and_never_unpickles():
+    arrays = {"a": np.arange(6, dtype=np.float32).reshape(2, 3), "b": np.array([1, 2], np.int32)}
+    assert encode_npz(arrays) == encode_npz(dict(reversed(list(arrays.items()))))
+    back = decode_npz(encode_npz(arrays), "t")
+    np.testing.assert_array_equal(back["a"], arrays["a"])
+    buf = io.BytesIO()
+    np.savez(buf, evil=np.array([{"x": 1}], dtype=object))
+    with pytest.raises(FormatError, match="unreadable npz|not a stored numeric"):
+        decode_npz(buf.getvalue(), "evil.npz")
+    with pytest.raises(FormatError, match="exceed the limit"):
+        decode_npz(encode_npz({"a": np.zeros(1000)}), "big.npz", max_bytes=100)
+
+
+def test_ply_reads_binary_and_ascii(make_record):
+    g = make_record("mug", 1).geometry
+    v, f = decode_ply(encode_ply(g.vertices_m, g.faces), "t")
+    np.testing.assert_allclose(v, g.vertices_m, atol=1e-7)
+    np.testing.assert_array_equal(f, g.faces)
+    ascii_ply = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\n"
+                 "property double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                 "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n").encode()
+    v, f = decode_ply(ascii_ply, "ascii")
+    assert v.shape == (3, 3) and f.tolist() == [[0, 1, 2]]
+    with pytest.raises(FormatError, match="out of range"):
+        decode_ply(ascii_ply.replace(b"3 0 1 2", b"3 0 1 9"), "bad")
+    with pytest.raises(FormatError, match="not a PLY"):
+        decode_ply(b"solid stl", "stl")
+    assert png_size(make_record("mug", 1).thumbnail_png, "t") == (32, 32)
