@@ -18,13 +18,6 @@ from sim.camera import (
 )
 
 
-@pytest.fixture
-def client():
-    cid = p.connect(p.DIRECT)
-    yield cid
-    p.disconnect(cid)
-
-
 def _sphere(client, center, radius=0.01, rgba=(1, 0, 0, 1)):
     vis = p.createVisualShape(p.GEOM_SPHERE, radius=radius, rgbaColor=rgba, physicsClientId=client)
     return p.createMultiBody(0, -1, vis, basePosition=list(center), physicsClientId=client)

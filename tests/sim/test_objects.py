@@ -24,21 +24,6 @@ from sim.objects import (
 HSR_MAX_OPENING_M = 0.135
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cache(tmp_path_factory):
-    """Derived built-in URDFs go to a fresh cache, so the tests exercise writing them."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DEMOGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
-        yield
-
-
-@pytest.fixture
-def client():
-    cid = p.connect(p.DIRECT)
-    yield cid
-    p.disconnect(cid)
-
-
 def _pose(x, y, z, yaw):
     T = np.eye(4)
     T[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]

@@ -26,13 +26,6 @@ from sim.scene import (
 from sim.scene_cli import add_scene_command
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cache(tmp_path_factory):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("DEMOGRASP_CACHE", str(tmp_path_factory.mktemp("cache")))
-        yield
-
-
 @pytest.fixture
 def world():
     client = create_world()
