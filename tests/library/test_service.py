@@ -1,0 +1,216 @@
+"""The library over zenoh: a served library, remote readers, events, incremental fetch, bad queries.
+
+The server is the real command (``demograsp library serve``) in a subprocess; the reader is
+this process; they talk over TCP on loopback with multicast scouting off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from demograsp.errors import FormatError, NotFoundError
+from demograsp.protocol.messages import ErrorReport
+from demograsp.transport import make_zenoh_config
+from library.codecs import canonical_json
+from library.messages import decode_blob, encode_bundle
+from library.record_codec import encode_record, record_blob_hashes
+from library.remote import RemoteLibrary
+from library.service import LibraryService
+from library.store import Library
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def zenoh_config(listen=(), connect=()):
+    """Peer config on loopback with multicast scouting off (as zenoh-python's own tests do)."""
+    return make_zenoh_config(connect=list(connect), listen=list(listen), multicast=False)
+
+NS = "libtest"
+
+
+@pytest.fixture
+def served(tmp_path, free_port, make_record):
+    """``demograsp library serve`` on tcp/127.0.0.1:<port> over a library holding 'mug' (version 1)."""
+    root = tmp_path / "served"
+    with Library(root) as lib:
+        lib.add(make_record("mug", 1))
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root), "--namespace", NS,
+         "--listen", f"tcp/127.0.0.1:{free_port}", "--no-multicast"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    line = proc.stdout.readline()
+    assert "serving version 1" in line, proc.stderr.read() if proc.poll() is not None else line
+    yield root, free_port
+    proc.terminate()
+    try:
+        assert proc.wait(timeout=20) == 0
+    finally:
+        proc.kill()
+
+
+@pytest.fixture
+def reader_session(served):
+    _, port = served
+    with zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{port}"])) as session:
+        yield session
+
+
+def _remote(session, tmp_path, name="cache"):
+    remote = RemoteLibrary(session, tmp_path / name, NS, timeout_s=10)
+    deadline = time.time() + 10
+    while True:  # the TCP link may need a moment after the session opens
+        try:
+            remote.sync()
+            return remote
+        except NotFoundError:
+            if time.time() > deadline:
+                raise
+            time.sleep(0.2)
+
+
+def test_remote_reader_follows_events_and_fetches_only_new_blobs(served, reader_session, tmp_path,
+                                                                make_record, make_grasp):
+    root, _ = served
+    remote = _remote(reader_session, tmp_path)
+    assert remote.number == 1 and remote.view().names() == ["mug"]
+    first = set(remote.cache.hashes())
+    remote.follow()
+    try:
+        # A writer beside the service (here: this process on the library folder) teaches
+        # the known object a second grasp; the service sees the commit and publishes an event.
+        with Library(root) as lib:
+            v2 = lib.add(dataclasses.replace(make_record("mug", 1), grasps=(make_grasp(42, "top"),)))
+            new_doc = lib.checkout(2).document("mug")
+            rid2 = lib.checkout(2).record_id("mug")
+        assert remote.wait_for(2, timeout_s=15), remote.last_error
+        assert remote.view().hash == v2.hash
+        fetched = set(remote.cache.hashes()) - first
+        # Exactly: the new manifest, the merged record document, the new hand's arrays and mesh.
+        new_hand = {new_doc["grasps"][1]["hand"]["arrays"]["sha256"], new_doc["grasps"][1]["hand"]["mesh"]["sha256"]}
+        assert fetched == {v2.hash, rid2} | new_hand
+        assert set(record_blob_hashes(new_doc)) - new_hand <= first  # geometry not fetched again
+        assert [g.kind for g in remote.record("mug").grasps] == ["side", "top"]
+
+        # A second reader (its own cache) and writes through the service's add queryable.
+        other = _remote(reader_session, tmp_path, "cache2")
+        v3 = other.add(make_record("drill", 2), message="taught over zenoh")
+        assert v3.number == 3 and v3.op == "add" and v3.change["message"] == "taught over zenoh"
+        assert remote.wait_for(3, timeout_s=15)
+        assert remote.view().names() == ["drill", "mug"]
+        assert other.sync().number == 3 and len(other.log()) == 4
+        # Old versions stay readable remotely too.
+        assert RemoteLibrary(reader_session, tmp_path / "cache3", NS).sync(number=1).number == 1
+    finally:
+        remote.close()
+
+
+def test_reader_never_sees_a_partial_version(served, reader_session, tmp_path, make_record):
+    root, _ = served
+    remote = _remote(reader_session, tmp_path)
+    remote.follow()
+    seen, stop = [], threading.Event()
+
+    def watch():
+        while not stop.is_set():
+            view = remote.view()
+            seen.append((view.number, len(view), all(r.grasps for r in view.records())))
+
+    t = threading.Thread(target=watch)
+    t.start()
+    try:
+        with Library(root) as lib:
+            for i in range(5):
+                lib.add(make_record(f"obj{i}", 10 + i, n_points=2000))
+        assert remote.wait_for(6, timeout_s=20)
+    finally:
+        stop.set()
+        t.join()
+        remote.close()
+    # Version k holds exactly k records: any mix would be a partially switched version.
+    assert {(number, count) for number, count, _ in seen} <= {(k, k) for k in range(1, 7)}
+    assert len({number for number, _, _ in seen}) >= 2 and remote.view().number == 6
+    assert all(ok for _, _, ok in seen)
+
+
+def test_malformed_queries_get_error_replies_and_service_keeps_running(served, reader_session, tmp_path,
+                                                                      make_record):
+    errors = []
+    sub = reader_session.declare_subscriber(f"demograsp/{NS}/errors/library",
+                                            lambda s: errors.append(ErrorReport.from_bytes(s.payload.to_bytes())))
+    remote = _remote(reader_session, tmp_path)
+    base = f"demograsp/{NS}/library"
+    bad = {f"{base}/blobs/not-a-hash": "expected 64 lowercase hex",
+           f"{base}/blobs/{'0' * 64}": "is missing",
+           f"{base}/records/..": "object name",
+           f"{base}/records/mug?version=x": "version=",
+           f"{base}/manifests/77": "does not exist"}
+    for selector, match in bad.items():
+        replies = list(reader_session.get(selector, timeout=10))
+        assert len(replies) == 1 and replies[0].err is not None, selector
+        assert match in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    replies = list(reader_session.get(f"{base}/add", payload=b"\x00garbage", timeout=10))
+    assert "bad magic" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    enc = encode_record(make_record("x", 3))
+    tampered = dict(enc.blobs)
+    tampered.pop(next(iter(tampered)))  # a bundle missing a blob
+    replies = list(reader_session.get(f"{base}/add", payload=encode_bundle(enc.document_bytes, tampered), timeout=10))
+    assert "lacks blob" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    evil = dict(enc.document, name="../../etc")  # a peer that skips validation
+    replies = list(reader_session.get(f"{base}/add", payload=encode_bundle(canonical_json(evil), enc.blobs),
+                                      timeout=10))
+    assert "object name '../../etc'" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    with pytest.raises(FormatError, match="record bundle: missing or malformed"):
+        broken = dict(enc.document)
+        broken.pop("grasps")
+        raise _refusal(reader_session, f"{base}/add", encode_bundle(canonical_json(broken), enc.blobs))
+    # Still serving, nothing was written.
+    assert remote.head().number == 1
+    data, fields = decode_blob(list(reader_session.get(f"{base}/records/mug?version=1", timeout=10))[0].ok.payload.to_bytes())
+    assert fields["name"] == "mug" and fields["version"] == 1
+    deadline = time.time() + 5
+    while len(errors) < len(bad) + 4 and time.time() < deadline:
+        time.sleep(0.05)
+    assert len(errors) >= len(bad) + 4 and all(e.process == "library" for e in errors)
+    sub.undeclare()
+
+
+def _refusal(session, selector, payload) -> FormatError:
+    """The service's error reply to a query, as the FormatError it reports."""
+    replies = list(session.get(selector, payload=payload, timeout=10))
+    assert len(replies) == 1 and replies[0].err is not None
+    return FormatError(ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why)
+
+
+def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
+    with Library(tmp_path / "lib", threadsafe=True) as lib:
+        lib.add(make_record("mug", 1))
+        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+            service = LibraryService(lib, server, NS)
+            stop = threading.Event()
+            runner = threading.Thread(target=service.run, args=(stop,))
+            runner.start()
+            try:
+                remote = _remote(client, tmp_path)
+                remote.follow()
+                lib.remove("mug")
+                assert remote.wait_for(2, timeout_s=10) and remote.view().names() == []
+                with pytest.raises(NotFoundError, match="no object named 'mug'"):
+                    remote.record("mug")
+                remote.close()
+            finally:
+                stop.set()
+                runner.join()
+                service.close()
+    with pytest.raises(FormatError):
+        decode_blob(b"DGM1" + b"\xff\xff\xff\xff")
