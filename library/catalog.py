@@ -42,12 +42,18 @@ CREATE TABLE IF NOT EXISTS records (
     blobs_json TEXT NOT NULL
 );
 CREATE TABLE IF NOT EXISTS entries (
-    version INTEGER NOT NULL,
     name TEXT NOT NULL,
     record_id TEXT NOT NULL,
-    PRIMARY KEY (version, name)
+    from_version INTEGER NOT NULL,
+    to_version INTEGER,
+    PRIMARY KEY (name, from_version)
 ) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS entries_live ON entries (to_version, name);
+CREATE INDEX IF NOT EXISTS entries_from ON entries (from_version);
 """
+# An entry holds name -> record_id for versions from_version <= v < to_version (NULL: still
+# held by the head), so a change writes rows only for the names it touches, not the whole list.
+_IN_VERSION = "e.from_version <= :v AND (e.to_version IS NULL OR e.to_version > :v)"
 
 
 @dataclass(frozen=True)
@@ -156,12 +162,12 @@ class Catalog:
     def entries(self, number: int) -> list[EntryRow]:
         rows = self.db.execute(
             "SELECT e.name, e.record_id, r.created_unix, r.n_grasps, r.n_points, r.n_faces, r.total_bytes "
-            "FROM entries e JOIN records r ON r.record_id = e.record_id WHERE e.version=? ORDER BY e.name",
-            (number,))
+            f"FROM entries e JOIN records r ON r.record_id = e.record_id WHERE {_IN_VERSION} ORDER BY e.name",
+            {"v": number})
         return [EntryRow(*r) for r in rows]
 
     def entry_map(self, number: int) -> dict[str, str]:
-        return dict(self.db.execute("SELECT name, record_id FROM entries WHERE version=?", (number,)))
+        return dict(self.db.execute(f"SELECT e.name, e.record_id FROM entries e WHERE {_IN_VERSION}", {"v": number}))
 
     def record_blobs(self, record_id: str) -> list[str]:
         row = self.db.execute("SELECT blobs_json FROM records WHERE record_id=?", (record_id,)).fetchone()
@@ -176,8 +182,13 @@ class Catalog:
                          row.total_bytes, json.dumps(blob_hashes)))
 
     def insert_version(self, info: VersionInfo, records: dict[str, str]) -> None:
+        """Insert version ``info`` holding ``records`` (name -> id); call inside ``write()``."""
+        parent = self.entry_map(info.number - 1) if info.number > 0 else {}
         self.db.execute(f"INSERT INTO versions ({_VERSION_COLS}) VALUES (?,?,?,?,?,?,?)",
                         (info.number, info.hash, info.parent_hash, info.created_unix, info.op,
                          json.dumps(info.change, sort_keys=True), info.n_records))
-        self.db.executemany("INSERT INTO entries VALUES (?,?,?)",
-                            [(info.number, n, r) for n, r in sorted(records.items())])
+        ended = [n for n, r in parent.items() if records.get(n) != r]
+        self.db.executemany("UPDATE entries SET to_version=? WHERE name=? AND to_version IS NULL",
+                            [(info.number, n) for n in ended])
+        self.db.executemany("INSERT INTO entries VALUES (?,?,?,NULL)",
+                            [(n, r, info.number) for n, r in sorted(records.items()) if parent.get(n) != r])

@@ -145,7 +145,7 @@ class LibraryService:
     def run(self, stop: threading.Event) -> None:
         """Publish new versions until ``stop`` is set."""
         while not stop.wait(self.poll_s):
-            if self.library.catalog.head_number() > self._published:
+            if self.library.head_number() > self._published:
                 self.publish_new_versions()
 
     def close(self) -> None:

@@ -106,6 +106,11 @@ class Library:
         return self.catalog.head()
 
     @_locked
+    def head_number(self) -> int:
+        """The head's number (one cheap query: services poll it)."""
+        return self.catalog.head_number()
+
+    @_locked
     def version(self, number: int | None = None) -> VersionInfo:
         return self.catalog.head() if number is None else self.catalog.version(int(number))
 
