@@ -208,6 +208,10 @@ def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
                 with pytest.raises(NotFoundError, match="no object named 'mug'"):
                     remote.record("mug")
                 remote.close()
+                # A restarted reader reopens the version its cache holds, before any query.
+                again = RemoteLibrary(client, tmp_path / "cache", NS)
+                assert again.number == 2 and again.view().hash == lib.head().hash
+                assert not again.sync().switched
             finally:
                 stop.set()
                 runner.join()
