@@ -77,6 +77,7 @@ def main() -> int:
     fill_s = time.perf_counter() - t_fill
     disk = lib.disk_bytes() - disk0
     manifest_bytes = sum(lib.blobs.size(v.hash) for v in lib.log())
+    allocated = sum(f.stat().st_blocks * 512 for f in root.rglob("*") if f.is_file())  # as `du` counts
     lib.close()
 
     def open_and_list():
@@ -142,14 +143,16 @@ def main() -> int:
     print(f"\ndisk used: {disk / 1e6:.1f} MB for {args.records} records = {per_record_disk / 1024:.1f} KiB per record "
           f"(record content {logical / args.records / 1024:.1f} KiB; version manifests "
           f"{manifest_bytes / args.records / 1024:.1f} KiB: one add = one version, each manifest lists every record; "
-          f"rest: catalog, file-system blocks)")
+          f"rest: catalog)\nallocated on this file system (du): {allocated / args.records / 1024:.1f} KiB per record "
+          "(each blob rounds up to whole file-system blocks)")
     out = {
         "benchmark": "library", "records": args.records, "points_per_record": args.points, "runs": args.runs,
         "machine": m, "targets_s": TARGETS_S,
         "median_s": {k: v[0] for k, v in results.items()},
         "all_runs_s": {k: v[1] for k, v in results.items()},
         "fill_add_median_s": statistics.median(fill_add_s), "fill_total_s": fill_s,
-        "disk_bytes": disk, "disk_bytes_per_record": per_record_disk, "manifest_bytes": manifest_bytes, "record_bytes_per_record": logical / args.records,
+        "disk_bytes": disk, "disk_bytes_per_record": per_record_disk, "manifest_bytes": manifest_bytes,
+        "allocated_bytes_per_record": allocated / args.records, "record_bytes_per_record": logical / args.records,
         "library_dir": str(root),
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
