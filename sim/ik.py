@@ -38,7 +38,11 @@ ANGLE_TOLERANCE_RAD = 0.01
 _ROTATION_WEIGHT = 0.15  # metres per unit of rotation-matrix difference (about 1 rad ~ 0.2 m)
 _POSTURE_WEIGHT = 0.02
 _BASE_PULL_WEIGHT = 0.05  # weak pull towards where the base is now: drive as little as needed
-_BASE_CLEARANCE_M = 0.01  # kept between the base cylinder and any obstacle's footprint
+# Kept between the base cylinder and any obstacle's footprint. More than Bullet's contact
+# breaking threshold (0.02 m): closer than that, the base and the table get a (zero-force)
+# contact point, and that contact row in the robot's solver starves the finger motors of
+# torque, so a grasp closes on the object with next to no force.
+_BASE_CLEARANCE_M = 0.025
 _BASE_PENALTY_WEIGHT = 10.0
 _HOPELESS_AFTER = 4
 _HOPELESS_M = 0.05

@@ -4,7 +4,8 @@ No perception is involved, so these are for tests and benchmarks only (they meas
 simulated robot and physics, never the DemoGrasp pipeline). The candidates pinch the
 object across its horizontal cross-section at a chosen height: from above across the
 narrow axis, from the side across the narrow axis, then across the wide axis when the
-gripper can open that far.
+gripper can open that far. Last come top-down grasps tilted away from the robot about
+the closing axis: they pinch the same line but let the arm reach the back of the table.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ _SLAB_M = 0.015  # half-width of the slab across the middle where the pinch widt
 
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
+TILTS_DEG = (20.0, 35.0)  # tilts from vertical of the top-down fallbacks
+_MIN_TILT_LEVER = 0.3  # tilt only when the closing axis is this far from pointing at the robot
 
 
 @dataclass(frozen=True)
@@ -144,6 +147,32 @@ def _side(points, z_lo, z_hi, closing_name, axes, com, robot_xy) -> GraspCandida
     return GraspCandidate(T, opening, f"side_{closing_name}")
 
 
+def _tilted(candidate: GraspCandidate, robot_xy: np.ndarray, tilt_deg: float) -> GraspCandidate | None:
+    """A top-down candidate turned about its closing axis through its pinch line, leaning away from the robot.
+
+    The pinch (its fingertip contact line) stays where it is, so the fingers close on the
+    same slice; the palm comes from further above the robot's side, which the arm reaches
+    better when the object lies at the back of the table.
+    """
+    T = candidate.T_world_palm
+    depth = fingertip_depth(candidate.opening_m - OPENING_MARGIN_M) - PAD_CONTACT_FROM_TIP_M
+    pinch = T[:3, 3] + T[:3, 2] * depth
+    away = pinch[:2] - robot_xy
+    away = np.append(away / np.linalg.norm(away), 0.0)
+    axis = T[:3, 1]
+    lean = np.cross(axis, np.array([0.0, 0.0, 1.0]))  # horizontal, across the closing axis
+    if np.linalg.norm(lean) < _MIN_TILT_LEVER or abs(lean @ away) < _MIN_TILT_LEVER:
+        return None
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    out = np.eye(4)
+    for a in (np.radians(tilt_deg), -np.radians(tilt_deg)):  # the sense whose approach leans away
+        out[:3, :3] = (np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K) @ T[:3, :3]
+        if out[:2, 2] @ away[:2] > 0:
+            break
+    out[:3, 3] = pinch - out[:3, 2] * depth
+    return GraspCandidate(out, candidate.opening_m, f"{candidate.label}_tilted{tilt_deg:.0f}")
+
+
 def oracle_grasps(scene, target_name: str, robot_xy=(0.0, 0.0)) -> list[GraspCandidate]:
     """Grasp candidates for one object of a scene, from its true pose and collision mesh.
 
@@ -154,7 +183,8 @@ def oracle_grasps(scene, target_name: str, robot_xy=(0.0, 0.0)) -> list[GraspCan
 
     Returns:
         Candidates in order of preference: top-down narrow, side narrow, top-down wide, side wide
-        (those the gripper can open for).
+        (those the gripper can open for), each the nearer of its two symmetric twins first;
+        then the top-down ones tilted away from the robot (see :data:`TILTS_DEG`).
     """
     from sim.objects import object_mesh
 
@@ -189,4 +219,11 @@ def oracle_grasps(scene, target_name: str, robot_xy=(0.0, 0.0)) -> list[GraspCan
         pair = sorted((candidate, twin), key=lambda c: posture_distance(c.T_world_palm, robot_xy))
         firsts.append(pair[0])
         twins.append(pair[1])
-    return firsts + twins
+    tilted = []
+    for tilt in TILTS_DEG:
+        for candidate in firsts + twins:
+            if candidate.label.startswith("top_"):
+                turned = _tilted(candidate, robot_xy, tilt)
+                if turned is not None:
+                    tilted.append(turned)
+    return firsts + twins + tilted
