@@ -149,7 +149,7 @@ def _rollback(args) -> int:
 
 
 def _verify(args) -> int:
-    from library.progress import progress_bar
+    from demograsp.progress import progress_bar
 
     with _open(args) as lib:
         total = sum(1 for _ in lib.blobs.hashes()) + len(lib.catalog.all_record_ids()) + lib.head().number + 1

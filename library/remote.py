@@ -23,7 +23,7 @@ from library.codecs import parse_json
 from library.keys import LibraryKeys
 from library.manifest import Manifest, VersionInfo
 from library.messages import EVENT_TYPE, decode_blob, decode_log, decode_version, encode_bundle
-from library.progress import NullProgress
+from demograsp.progress import NullProgress
 from library.record import Record
 from library.record_codec import encode_record, record_blob_hashes
 from library.view import VersionView

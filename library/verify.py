@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from demograsp.errors import DemoGraspError
 from library.codecs import parse_json
 from library.manifest import Manifest
-from library.progress import NullProgress
+from demograsp.progress import NullProgress
 from library.record_codec import record_blob_hashes
 
 __all__ = ["Problem", "VerifyReport", "verify_library"]
