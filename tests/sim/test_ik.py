@@ -89,3 +89,27 @@ def test_collision_check_leaves_the_robot_where_it_was(world):
     before = robot.joint_positions()
     robot_collisions(robot, {"odom_x": 1.0, "arm_flex_joint": -1.0}, [table])
     assert robot.joint_positions() == pytest.approx(before)
+
+
+def test_base_keeps_clear_of_the_table_beyond_contact_distance(world):
+    """Reaching far over the table, the base stops > 2 cm short of it: closer, PyBullet makes
+    a zero-force base-table contact that starves the finger motors (missed grasps)."""
+    import pybullet as p
+
+    from sim.ik import solve_whole_body_ik
+    from sim.scene import TABLE_TOP_Z
+
+    client, robot, table = world
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # palm z (approach) straight down
+    T[:3, 3] = [0.94, 0.1, TABLE_TOP_Z + 0.1]  # as far as top-down reaches: the base presses forward
+    result = solve_whole_body_ik(robot, T, [table])
+    assert result.success, result.detail
+    saved = robot.joint_positions()
+    robot.reset_joints({k: v for k, v in result.q.items()})
+    try:
+        base = robot.link_index["base_link"]
+        gaps = [c[8] for c in p.getClosestPoints(robot.body_id, table, 0.1, linkIndexA=base, physicsClientId=client)]
+        assert gaps and min(gaps) > 0.02
+    finally:
+        robot.reset_joints({k: saved[k] for k in result.q})
