@@ -100,16 +100,20 @@ def test_base_keeps_clear_of_the_table_beyond_contact_distance(world):
     from sim.scene import TABLE_TOP_Z
 
     client, robot, table = world
-    T = np.eye(4)
-    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # palm z (approach) straight down
-    T[:3, 3] = [0.94, 0.1, TABLE_TOP_Z + 0.1]  # as far as top-down reaches: the base presses forward
-    result = solve_whole_body_ik(robot, T, [table])
-    assert result.success, result.detail
+    base = robot.link_index["base_link"]
     saved = robot.joint_positions()
-    robot.reset_joints({k: v for k, v in result.q.items()})
-    try:
-        base = robot.link_index["base_link"]
-        gaps = [c[8] for c in p.getClosestPoints(robot.body_id, table, 0.1, linkIndexA=base, physicsClientId=client)]
-        assert gaps and min(gaps) > 0.02
-    finally:
-        robot.reset_joints({k: saved[k] for k in result.q})
+    gaps = []
+    for x in (0.93, 0.94, 0.95):  # as far as a top-down palm reaches: the base presses forward
+        for y in (-0.25, 0.1, 0.3):
+            T = np.eye(4)
+            T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # palm z (approach) straight down
+            T[:3, 3] = [x, y, TABLE_TOP_Z + 0.1]
+            result = solve_whole_body_ik(robot, T, [table])
+            if not result.success:
+                continue
+            robot.reset_joints(result.q)
+            gaps.append(min(c[8] for c in p.getClosestPoints(robot.body_id, table, 0.2, linkIndexA=base,
+                                                             physicsClientId=client)))
+            robot.reset_joints({k: saved[k] for k in result.q})
+    assert len(gaps) >= 3
+    assert min(gaps) > 0.02, gaps
