@@ -238,3 +238,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     from demograsp.transport import add_transport_args
 
     add_transport_args(p)
+    from library.pull_cli import add_pull_command
+
+    add_pull_command(cmds)

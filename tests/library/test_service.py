@@ -7,6 +7,7 @@ this process; they talk over TCP on loopback with multicast scouting off.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import subprocess
 import sys
@@ -218,3 +219,25 @@ def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
                 service.close()
     with pytest.raises(FormatError):
         decode_blob(b"DGM1" + b"\xff\xff\xff\xff")
+
+
+def test_pull_command_mirrors_then_fetches_nothing_new(served, tmp_path):
+    """`demograsp library pull` (another process) fetches the blobs once; a second pull reuses the cache."""
+    _, port = served
+    cache = tmp_path / "pulled"
+    argv = [sys.executable, "-m", "demograsp.cli", "library", "pull", "--cache", str(cache), "--namespace", NS,
+            "--connect", f"tcp/127.0.0.1:{port}", "--no-multicast", "--json"]
+    first = subprocess.run(argv, capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert first.returncode == 0, first.stderr
+    report = json.loads(first.stdout.splitlines()[-1])
+    assert report["version"] == 1 and report["switched"] and report["fetched_blobs"] > 0
+    second = subprocess.run(argv, capture_output=True, text=True, timeout=60, cwd=REPO)
+    again = json.loads(second.stdout.splitlines()[-1])
+    assert again["version"] == 1 and again["fetched_blobs"] == 0
+
+
+def test_pull_without_a_service_says_so(tmp_path, free_port):
+    out = subprocess.run([sys.executable, "-m", "demograsp.cli", "library", "pull", "--cache", str(tmp_path / "c"),
+                          "--connect", f"tcp/127.0.0.1:{free_port}", "--no-multicast", "--timeout", "1"],
+                         capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert out.returncode == 2 and "demograsp library serve" in out.stderr and "Traceback" not in out.stderr
