@@ -1,0 +1,54 @@
+"""Grasp trials after the paper's protocol: seeds, areas cycled, multi-object scenes, summary."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from demograsp.errors import InputError, NotFoundError
+from sim.evaluation import TrialResult, format_table, run_trials, summarize
+
+
+def _result(target, success, attempts, reason="success"):
+    return TrialResult(target, [target], 0, 0, success, reason if success else reason, attempts)
+
+
+def test_summary_counts_rates_attempts_and_reasons():
+    rows = summarize([_result("mug", True, 1), _result("mug", False, 3, "missed"), _result("duck", True, 2)])
+    mug, duck, mean = rows
+    assert (mug["successes"], mug["trials"], mug["success_rate_pct"], mug["mean_planning_attempts"]) == (1, 2, 50.0, 2.0)
+    assert mug["failures"] == {"missed": 1} and duck["success_rate_pct"] == 100.0
+    assert mean["object"] == "mean" and mean["success_rate_pct"] == 75.0 and mean["failures"] == {"missed": 1}
+    assert "missed 1" in format_table(rows)
+
+
+def test_trials_cycle_areas_and_seeds_and_name_the_target_in_multi_object_scenes():
+    single = run_trials(["block"], 3, seed0=5)
+    assert [(r.seed, r.area) for r in single] == [(5, 0), (6, 1), (7, 2)]
+    assert all(r.planning_attempts >= 1 for r in single)
+    multi = run_trials(["block", "duck"], 1, others=1)
+    assert [r.objects for r in multi] == [["block", "duck"], ["duck", "block"]]
+    assert [r.target for r in multi] == ["block", "duck"] and all(r.area is None for r in multi)
+
+
+def test_bad_trial_requests():
+    with pytest.raises(InputError, match="trials per object"):
+        run_trials(["block"], 0)
+    with pytest.raises(InputError, match="at most 6 objects"):
+        run_trials(["block", "duck"], 1, others=2)
+    with pytest.raises(NotFoundError, match="teapot"):
+        run_trials(["teapot"], 1)
+
+
+def test_evaluate_command_prints_json_with_seeds_and_machine(tmp_path):
+    report = tmp_path / "eval.json"
+    out = subprocess.run([sys.executable, "-m", "demograsp.cli", "sim", "evaluate", "--objects", "block",
+                          "--trials", "2", "--json", "--report", str(report)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["summary"][0]["seeds"] == [0, 1] and data["machine"]["cpus"] >= 1
+    assert json.loads(report.read_text())["trials_per_object"] == 2
