@@ -20,7 +20,6 @@ from sim.hsr_urdf import urdf_path
 from sim.kinematics import (
     CAMERA_LINK,
     DISTAL_OFFSET_RAD,
-    FINGER_JOINTS,
     JOINTS_BY_NAME,
     MAX_OPENING_M,
     TORSO_PER_ARM_LIFT,
