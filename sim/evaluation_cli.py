@@ -56,8 +56,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"grasp trials: source {args.source}, {args.trials} per object, seeds {args.seed}..{args.seed + args.trials - 1}, "
-              f"areas cycled 0,1,2" + (f", {args.others} other objects per scene" if args.others else ""))
+        where = (f"{args.others} other objects per scene, spread over the front half" if args.others
+                 else "table areas cycled 0,1,2")
+        print(f"grasp trials: source {args.source}, {args.trials} per object, "
+              f"seeds {args.seed}..{args.seed + args.trials - 1}, {where}")
         print(format_table(rows))
         if args.report:
             print(f"wrote {args.report}", file=sys.stderr)
