@@ -110,11 +110,8 @@ def _trials_step(objects, trials: int, quiet: bool) -> tuple[list[dict], list[di
 
 
 def _html(report: dict) -> str:
-    rows = "".join(
-        f"<tr><td>{html.escape(r['object'])}</td><td>{r['successes']}/{r['trials']}</td>"
-        f"<td>{r['success_rate_pct']:.1f}</td><td>{r['mean_planning_attempts']:.2f}</td>"
-        f"<td>{html.escape(', '.join(f'{k} {v}' for k, v in r['failures'].items()) or '-')}</td></tr>"
-        for r in report["oracle_summary"])
+    from sim.report import summary_table_html
+
     demo = report["demonstration"]
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>DemoGrasp demo</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}img{{max-width:100%}}
@@ -129,7 +126,7 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}<
 {html.escape(str(demo.get('grasp', '')))} grasp, written to <code>{html.escape(str(demo.get('out_dir', '')))}</code>.</p>
 <img src="demo_contact_sheet.png">
 <h2>3. Oracle grasps (true object pose; the ceiling, not perception)</h2>
-<table><tr><th>object</th><th>success</th><th>rate %</th><th>planning attempts</th><th>failures</th></tr>{rows}</table>
+{summary_table_html(report['oracle_summary'])}
 <p>Machine: {html.escape(json.dumps(report['machine']))}. Total {report['elapsed_s']:.0f} s.</p>
 </body></html>"""
 

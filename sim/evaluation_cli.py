@@ -51,8 +51,11 @@ def _run(args: argparse.Namespace) -> int:
               "seed0": args.seed, "others_per_scene": args.others, "object_dirs": [str(d) for d in dirs],
               "summary": rows, "trials": [r.to_dict() for r in results], "machine": machine_info()}
     if args.report:
+        from sim.report import evaluation_html
+
         args.report.parent.mkdir(parents=True, exist_ok=True)
         args.report.write_text(json.dumps(report, indent=2))
+        args.report.with_suffix(".html").write_text(evaluation_html(report))
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -62,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
               f"seeds {args.seed}..{args.seed + args.trials - 1}, {where}")
         print(format_table(rows))
         if args.report:
-            print(f"wrote {args.report}", file=sys.stderr)
+            print(f"wrote {args.report} and {args.report.with_suffix('.html')}", file=sys.stderr)
     return 0
 
 
@@ -80,6 +83,6 @@ def add_evaluate_command(sub: argparse._SubParsersAction) -> None:
                    help="multi-object scenes: this many other objects on the table besides the target")
     p.add_argument("--source", default="oracle",
                    help="where grasp candidates come from (this build: oracle)")
-    p.add_argument("--report", type=Path, default=None, metavar="JSON", help="also write the full report here")
+    p.add_argument("--report", type=Path, default=None, metavar="JSON", help="also write the full report here (JSON) and beside it as HTML")
     add_json_flag(p)
     p.set_defaults(func=_run)

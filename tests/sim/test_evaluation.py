@@ -52,3 +52,4 @@ def test_evaluate_command_prints_json_with_seeds_and_machine(tmp_path):
     data = json.loads(out.stdout)
     assert data["summary"][0]["seeds"] == [0, 1] and data["machine"]["cpus"] >= 1
     assert json.loads(report.read_text())["trials_per_object"] == 2
+    assert "<table>" in report.with_suffix(".html").read_text()
