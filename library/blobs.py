@@ -71,6 +71,9 @@ class BlobStore:
         final = self.path(digest)
         if final.is_file() and final.stat().st_size == len(data):
             os.utime(final)  # refresh mtime: a garbage collector spares recently used blobs
+            # The writer that renamed it may have been killed before it fsynced the folders:
+            # make its name durable before a version that needs it can commit.
+            self._sync_name(final)
             return digest
         final.parent.mkdir(exist_ok=True)
         tmp = self.tmp_dir / f"{os.getpid()}-{secrets.token_hex(8)}.tmp"
@@ -80,9 +83,14 @@ class BlobStore:
                 f.flush()
                 os.fsync(f.fileno())
         os.replace(tmp, final)
+        self._sync_name(final)
+        return digest
+
+    def _sync_name(self, final: Path) -> None:
+        """fsync the shard folder (the blob's entry) and ``blobs/`` (the shard's entry, new or not)."""
         if self.durable:
             _fsync_dir(final.parent)
-        return digest
+            _fsync_dir(self.blobs_dir)
 
     def get(self, sha256: str, verify: bool = True) -> bytes:
         """The blob's bytes; raises NotFoundError if absent, FormatError if damaged (when verifying)."""
