@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from demograsp.errors import FormatError, InputError, NotFoundError
-from library.blobs import BlobStore
+from library.blobs import BlobStore, _fsync_dir, _pid_alive
 from library.catalog import Catalog, EntryRow
 from library.codecs import canonical_json, parse_json
 from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, check_format_version,
@@ -26,6 +26,28 @@ from library.record_codec import encode_record, record_blob_hashes
 from library.view import VersionView
 
 __all__ = ["Library"]
+
+
+_INFO_TMP_PREFIX = ".library."  # + <pid>.tmp: library.json being created
+
+
+def _is_library_part(name: str) -> bool:
+    """Whether a file name may be in a library folder that has no library.json yet.
+
+    A creator killed (or still running, racing this one) between writing its temp
+    library.json and linking it leaves ``.library.<pid>.tmp``: the folder is still ours.
+    """
+    if name in (CATALOG_PATH, CATALOG_PATH + "-wal", CATALOG_PATH + "-shm", "blobs", "tmp"):
+        return True
+    pid = name[len(_INFO_TMP_PREFIX):-len(".tmp")]
+    return name.startswith(_INFO_TMP_PREFIX) and name.endswith(".tmp") and pid.isdigit()
+
+
+def _remove_dead_info_temps(root: Path) -> None:
+    for tmp in root.glob(f"{_INFO_TMP_PREFIX}*.tmp"):
+        pid = tmp.name[len(_INFO_TMP_PREFIX):-len(".tmp")]
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            tmp.unlink(missing_ok=True)
 
 
 def _locked(method):
@@ -66,18 +88,23 @@ class Library:
             if not create:
                 raise NotFoundError(f"no library at {self.root}: add a record first "
                                     f"(`demograsp library add RECORD_DIR --library {self.root}`)")
-            if self.root.is_dir() and any(p.name not in (CATALOG_PATH, "blobs", "tmp") for p in self.root.iterdir()):
+            if self.root.is_dir() and any(not _is_library_part(p.name) for p in self.root.iterdir()):
                 raise InputError(f"{self.root} is a non-empty folder that is not a library; choose another --library")
             self.root.mkdir(parents=True, exist_ok=True)
-            tmp = self.root / f".library.{os.getpid()}.tmp"
-            tmp.write_bytes(canonical_json({"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
-                                            "created_unix": time.time()}))
+            tmp = self.root / f"{_INFO_TMP_PREFIX}{os.getpid()}.tmp"
+            with open(tmp, "wb") as f:
+                f.write(canonical_json({"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
+                                        "created_unix": time.time()}))
+                f.flush()
+                os.fsync(f.fileno())  # library.json is never seen empty after a power loss
             try:
                 os.link(tmp, info)  # atomic create-if-absent: a racing creator keeps the first file
             except FileExistsError:
                 pass
             finally:
                 tmp.unlink()
+            _fsync_dir(self.root)
+        _remove_dead_info_temps(self.root)  # left by a creator killed between writing and linking
         doc = parse_json(info.read_bytes(), str(info))
         if doc.get("format") != FORMAT_NAME:
             raise FormatError(f"{info}: not a demograsp library (format {doc.get('format')!r})")

@@ -6,6 +6,8 @@ import dataclasses
 import io
 import json
 import sqlite3
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -149,3 +151,18 @@ def test_ply_reads_binary_and_ascii(make_record):
     with pytest.raises(FormatError, match="not a PLY"):
         decode_ply(b"solid stl", "stl")
     assert png_size(make_record("mug", 1).thumbnail_png, "t") == (32, 32)
+
+
+def test_creator_killed_before_linking_library_json_leaves_an_openable_folder(tmp_path, make_record):
+    # A creator SIGKILLed between writing its temp library.json and linking it (or one still
+    # racing this opener) leaves .library.<pid>.tmp behind; the folder is still a library to be.
+    root = tmp_path / "lib"
+    root.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    leftover = root / f".library.{int(dead.stdout)}.tmp"
+    leftover.write_bytes(b'{"format": "demograsp-lib')  # cut short by the kill
+    with Library(root) as lib:
+        assert lib.add(make_record("mug", 1)).number == 1
+    assert not leftover.exists()  # the dead creator's temp file is cleaned up
+    with Library(root, create=False) as lib:
+        assert lib.verify().ok
