@@ -108,6 +108,14 @@ class Catalog:
                 return True
         return False
 
+    def has_meta(self) -> bool:
+        """Whether the catalog has its ``meta`` table (False for a file no creator initialised)."""
+        try:
+            row = self.db.execute("SELECT 1 FROM sqlite_master WHERE type='table' AND name='meta'").fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise FormatError(f"{self.path}: not a readable library catalog ({exc})") from None
+        return row is not None
+
     def check_format(self) -> None:
         try:
             row = self.db.execute("SELECT value FROM meta WHERE key='format_version'").fetchone()

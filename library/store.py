@@ -74,7 +74,9 @@ class Library:
         self._open_info(create)
         self.blobs = BlobStore(self.root, durable=durable)
         self.catalog = Catalog(self.root / CATALOG_PATH, durable=durable, check_same_thread=not threadsafe)
-        if create:
+        if create or not self.catalog.has_meta():
+            # library.json exists, so a catalog without tables is one whose creator was
+            # killed before initialising it: finish the job rather than refuse to open.
             self.catalog.initialise()
         self.catalog.check_format()
         if self.catalog.head() is None:

@@ -166,3 +166,15 @@ def test_creator_killed_before_linking_library_json_leaves_an_openable_folder(tm
     assert not leftover.exists()  # the dead creator's temp file is cleaned up
     with Library(root, create=False) as lib:
         assert lib.verify().ok
+
+
+def test_creator_killed_before_the_catalog_existed_opens_for_reading(tmp_path):
+    # Killed after linking library.json but before initialising the catalog: a read-only open
+    # (`library list`) must recover like a writing one instead of calling the folder foreign.
+    root = tmp_path / "lib"
+    Library(root).close()
+    for suffix in ("", "-wal", "-shm"):
+        (root / f"catalog.sqlite{suffix}").unlink(missing_ok=True)
+    with Library(root, create=False) as lib:
+        assert lib.head().number == 0 and lib.list() == []
+        assert lib.verify().ok
