@@ -45,6 +45,8 @@ def parse_json(data: bytes, what: str, max_bytes: int = LIMITS.max_json_bytes) -
         doc = json.loads(bytes(data).decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise FormatError(f"{what}: not valid UTF-8 JSON ({exc})") from None
+    except RecursionError:  # a few MiB of '[' from a hostile peer or folder, not a record
+        raise FormatError(f"{what}: JSON nested too deeply to be a library document") from None
     if not isinstance(doc, dict):
         raise FormatError(f"{what}: expected a JSON object, got {type(doc).__name__}")
     return doc

@@ -15,6 +15,7 @@ import pytest
 from demograsp.errors import FormatError, InputError, NotFoundError
 from library.codecs import decode_npz, decode_ply, encode_npz, encode_ply, png_size
 from library.format import LIMITS
+from library.manifest import Manifest
 from library.record import Geometry, Grasp
 from library.record_codec import encode_record, read_record_dir, write_record_dir
 from library.store import Library
@@ -178,3 +179,14 @@ def test_creator_killed_before_the_catalog_existed_opens_for_reading(tmp_path):
     with Library(root, create=False) as lib:
         assert lib.head().number == 0 and lib.list() == []
         assert lib.verify().ok
+
+
+def test_deeply_nested_json_is_a_format_error_not_a_crash(tmp_path):
+    nested = b'{"schema": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    (folder / "record.json").write_bytes(nested)
+    with pytest.raises(FormatError, match="nested too deeply"):
+        read_record_dir(folder)
+    with pytest.raises(FormatError, match="nested too deeply"):
+        Manifest.from_bytes(nested)  # what a remote reader parses from a peer
