@@ -77,6 +77,8 @@ def decode_npz(data: bytes, what: str, max_bytes: int = LIMITS.max_record_bytes)
     total = sum(i.file_size for i in infos)
     if total > max_bytes:
         raise FormatError(f"{what}: arrays of {total} bytes exceed the limit of {max_bytes} bytes")
+    for info in infos:
+        _check_npy_header(zf, info, what)
     out = {}
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
@@ -88,6 +90,33 @@ def decode_npz(data: bytes, what: str, max_bytes: int = LIMITS.max_record_bytes)
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
         raise FormatError(f"{what}: unreadable npz ({exc})") from None
     return out
+
+
+def _check_npy_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, what: str) -> None:
+    """Refuse a member whose header declares a non-stored dtype or more bytes than the member holds.
+
+    ``np.load`` allocates the declared shape before reading, so a few bytes declaring a
+    terabyte array would otherwise raise MemoryError instead of being refused.
+    """
+    try:
+        with zf.open(info) as f:
+            version = np.lib.format.read_magic(f)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+            else:
+                raise ValueError(f"npy format version {version} is not read")
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise FormatError(f"{what}: member {info.filename!r} is not a valid .npy array ({exc})") from None
+    if dtype.name not in _NPZ_DTYPES:
+        raise FormatError(f"{what}: array {info.filename!r} has dtype {dtype}, not a stored numeric type")
+    declared = dtype.itemsize
+    for n in shape:
+        declared *= int(n)
+    if declared > info.file_size:
+        raise FormatError(f"{what}: array {info.filename!r} declares shape {tuple(shape)} "
+                          f"({declared} bytes) but its file holds only {info.file_size} bytes")
 
 
 def encode_ply(vertices: np.ndarray, faces: np.ndarray) -> bytes:

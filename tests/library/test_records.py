@@ -8,6 +8,7 @@ import json
 import sqlite3
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -190,3 +191,16 @@ def test_deeply_nested_json_is_a_format_error_not_a_crash(tmp_path):
         read_record_dir(folder)
     with pytest.raises(FormatError, match="nested too deeply"):
         Manifest.from_bytes(nested)  # what a remote reader parses from a peer
+
+
+def test_npz_declaring_a_huge_array_is_refused_before_allocating():
+    # A few bytes whose .npy header declares 8 TB: np.load would try to allocate it first.
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)})
+    member = io.BytesIO()
+    with zipfile.ZipFile(member, "w") as zf:
+        zf.writestr("points_m.npy", header.getvalue() + bytes(64))
+    with pytest.raises(FormatError, match="declares shape"):
+        decode_npz(member.getvalue(), "hostile cloud")
+    good = encode_npz({"a": np.zeros((0, 3), np.float32), "b": np.arange(5, dtype=np.int64)})
+    assert decode_npz(good, "good")["b"].tolist() == [0, 1, 2, 3, 4]
