@@ -157,12 +157,15 @@ class RemoteLibrary:
             current = self._view
             if current is not None and current.hash == fields["sha256"]:
                 return SyncReport(current.number, current.hash, False)
-            report = SyncReport(int(fields.get("number", -1)), fields["sha256"], True)
+            # The number comes from the hash-checked manifest, not from the reply's free fields.
+            manifest = Manifest.from_bytes(data, f"manifest from {sel}")
+            if number is not None and manifest.number != int(number):
+                raise FormatError(f"library service answered {sel} with the manifest of version {manifest.number}")
+            report = SyncReport(manifest.number, fields["sha256"], True)
             if not self.cache.has(report.hash):
                 self.cache.put(data, report.hash)
                 report.fetched.append(report.hash)
                 report.fetched_bytes += len(data)
-            manifest = Manifest.from_bytes(data, f"manifest of version {report.number}")
             self._fetch(list(manifest.records.values()), report, progress)
             blob_hashes = []
             for rid in manifest.records.values():
@@ -208,6 +211,8 @@ class RemoteLibrary:
             try:
                 self.sync()
             except DemoGraspError as exc:  # service away or a bad reply: keep the current version
+                self.last_error = exc
+            except Exception as exc:  # anything else a peer provokes must not end following either
                 self.last_error = exc
 
     def wait_for(self, number: int, timeout_s: float = 10.0) -> bool:

@@ -7,6 +7,7 @@ this process; they talk over TCP on loopback with multicast scouting off.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import subprocess
@@ -22,6 +23,7 @@ from demograsp.errors import FormatError, NotFoundError
 from demograsp.protocol.messages import ErrorReport
 from demograsp.transport import make_zenoh_config
 from library.codecs import canonical_json
+from library.keys import LibraryKeys
 from library.messages import decode_blob, encode_bundle
 from library.record_codec import encode_record, record_blob_hashes
 from library.remote import RemoteLibrary
@@ -241,3 +243,51 @@ def test_pull_without_a_service_says_so(tmp_path, free_port):
                           "--connect", f"tcp/127.0.0.1:{free_port}", "--no-multicast", "--timeout", "1"],
                          capture_output=True, text=True, timeout=60, cwd=REPO)
     assert out.returncode == 2 and "demograsp library serve" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_follower_survives_a_malformed_manifest_reply_and_keeps_following(tmp_path, free_port, make_record):
+    """A peer answering manifests/head with a reply whose free fields are garbage (number "x").
+
+    The reader takes the version number from the hash-checked manifest, keeps its follow
+    thread alive, and switches to a real service's version once one answers.
+    """
+    from library.manifest import Manifest
+    from library.messages import encode_blob
+
+    keys = LibraryKeys(NS)
+    fake = Manifest(0, None, 0.0, {"op": "create", "names": []}).to_bytes()
+    fake_hash = hashlib.sha256(fake).hexdigest()
+
+    def hostile(query):
+        with query:
+            query.reply(str(query.key_expr), encode_blob(fake_hash, fake, number="x"))
+
+    with Library(tmp_path / "lib", threadsafe=True) as lib, \
+            zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+        queryable = server.declare_queryable(keys.manifests, hostile)
+        remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=2)
+        deadline = time.time() + 10
+        remote.follow()
+        while remote.number == -1 and remote._worker.is_alive():
+            assert time.time() < deadline, f"the hostile reply never reached the follower ({remote.last_error!r})"
+            remote.follow()  # wakes the follow thread: one sync against the hostile peer
+            time.sleep(0.2)
+        assert remote._worker.is_alive(), "the follow thread died on a malformed reply"
+        # The manifest itself is whole and hash-consistent: the number is taken from it, not the field.
+        assert remote.number == 0 and remote.view().hash == fake_hash
+        with pytest.raises(FormatError, match="manifest of version 0"):
+            remote.sync(5)  # asked for version 5, answered with another version's manifest
+        queryable.undeclare()
+        service = LibraryService(lib, server, NS)
+        stop = threading.Event()
+        runner = threading.Thread(target=service.run, args=(stop,))
+        runner.start()
+        try:
+            lib.add(make_record("mug", 1))
+            assert remote.wait_for(1, timeout_s=10) and remote.view().names() == ["mug"]
+        finally:
+            remote.close()
+            stop.set()
+            runner.join()
+            service.close()
