@@ -154,13 +154,13 @@ class RemoteLibrary:
         with self._sync_lock:
             sel = self.keys.manifest("head" if number is None else int(number))
             data, fields = decode_blob(self._get(sel))
-            current = self._view
-            if current is not None and current.hash == fields["sha256"]:
-                return SyncReport(current.number, current.hash, False)
             # The number comes from the hash-checked manifest, not from the reply's free fields.
             manifest = Manifest.from_bytes(data, f"manifest from {sel}")
             if number is not None and manifest.number != int(number):
                 raise FormatError(f"library service answered {sel} with the manifest of version {manifest.number}")
+            current = self._view
+            if current is not None and current.hash == fields["sha256"]:
+                return SyncReport(current.number, current.hash, False)
             report = SyncReport(manifest.number, fields["sha256"], True)
             if not self.cache.has(report.hash):
                 self.cache.put(data, report.hash)
