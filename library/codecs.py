@@ -152,7 +152,10 @@ def _ply_header(data: bytes, what: str):
         if parts[0] == "format":
             fmt = parts[1]
         elif parts[0] == "element":
-            elements.append((parts[1], int(parts[2]), []))
+            count = int(parts[2])
+            if count < 0:  # numpy would read "-1" as "all that is left", and ascii slicing silently shrinks
+                raise ValueError(f"element {parts[1]!r} has a negative count {count}")
+            elements.append((parts[1], count, []))
         elif parts[0] == "property" and elements:
             elements[-1][2].append(parts[1:])
     if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):

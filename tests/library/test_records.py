@@ -204,3 +204,11 @@ def test_npz_declaring_a_huge_array_is_refused_before_allocating():
         decode_npz(member.getvalue(), "hostile cloud")
     good = encode_npz({"a": np.zeros((0, 3), np.float32), "b": np.arange(5, dtype=np.int64)})
     assert decode_npz(good, "good")["b"].tolist() == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("fmt, body", [("ascii", b"0 0 0 1 1 1 2 2 2\n"), ("binary_little_endian", bytes(24))])
+def test_ply_with_a_negative_element_count_is_refused(fmt, body):
+    data = (f"ply\nformat {fmt} 1.0\nelement vertex -1\nproperty float x\nproperty float y\nproperty float z\n"
+            "end_header\n").encode() + body
+    with pytest.raises(FormatError, match="negative count"):
+        decode_ply(data, "hostile mesh")
