@@ -65,6 +65,8 @@ def decode(data: bytes, expect_type: str | None = None,
         header = json.loads(bytes(data[8:8 + hlen]).decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise FormatError(f"message header is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise FormatError("message header is nested too deeply") from None
     if not isinstance(header, dict):
         raise FormatError("message header must be a JSON object")
     schema = header.get("schema")

@@ -75,6 +75,7 @@ def _with_header(header: dict, body: bytes = b"") -> bytes:
                        "arrays": [{"name": "rgb", "dtype": "uint8", "shape": [100], "offset": 0, "nbytes": 100}]},
                       b"x" * 10), "out of bounds"),
         (_with_header({"schema": 1, "type": "grasp_result", "fields": {}}), "expected a 'scene_frame'"),
+        (b"DGM1" + struct.pack("<I", 200000) + b"[" * 100000 + b"]" * 100000, "nested too deeply"),
     ],
 )
 def test_malformed_bytes_are_refused(data, match):
