@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from library.manifest import SHARD_COUNT, ManifestRoot
 from library.record_codec import encode_record
 from library.store import Library
 from library.synthetic import synthetic_record
@@ -76,7 +77,10 @@ def main() -> int:
         fill_add_s.append(time.perf_counter() - t)
     fill_s = time.perf_counter() - t_fill
     disk = lib.disk_bytes() - disk0
-    manifest_bytes = sum(lib.blobs.size(v.hash) for v in lib.log())
+    # Every version's root plus every distinct shard blob (shared by the versions that did not touch it).
+    roots = [ManifestRoot.from_bytes(lib.blobs.get(v.hash)) for v in lib.log()]
+    shard_blobs = {h for r in roots for h in r.shard_hashes()}
+    manifest_bytes = sum(lib.blobs.size(r.hash) for r in roots) + sum(lib.blobs.size(h) for h in shard_blobs)
     allocated = sum(f.stat().st_blocks * 512 for f in root.rglob("*") if f.is_file())  # as `du` counts
     lib.close()
 
@@ -142,8 +146,8 @@ def main() -> int:
         print(f"{name:<60}{value * 1000:>9.1f} ms{tgt:>10}  {ok}")
     print(f"\ndisk used: {disk / 1e6:.1f} MB for {args.records} records = {per_record_disk / 1024:.1f} KiB per record "
           f"(record content {logical / args.records / 1024:.1f} KiB; version manifests "
-          f"{manifest_bytes / args.records / 1024:.1f} KiB: one add = one version, each manifest lists every record; "
-          f"rest: catalog)\nallocated on this file system (du): {allocated / args.records / 1024:.1f} KiB per record "
+          f"{manifest_bytes / args.records / 1024:.1f} KiB: one add = one version = a root listing {SHARD_COUNT} shard "
+          f"hashes + the one shard it touched; rest: catalog)\nallocated on this file system (du): {allocated / args.records / 1024:.1f} KiB per record "
           "(each blob rounds up to whole file-system blocks)")
     out = {
         "benchmark": "library", "records": args.records, "points_per_record": args.points, "runs": args.runs,
@@ -152,6 +156,7 @@ def main() -> int:
         "all_runs_s": {k: v[1] for k, v in results.items()},
         "fill_add_median_s": statistics.median(fill_add_s), "fill_total_s": fill_s,
         "disk_bytes": disk, "disk_bytes_per_record": per_record_disk, "manifest_bytes": manifest_bytes,
+        "manifest_bytes_per_record": manifest_bytes / args.records, "manifest_shards": SHARD_COUNT,
         "allocated_bytes_per_record": allocated / args.records, "record_bytes_per_record": logical / args.records,
         "library_dir": str(root),
     }

@@ -16,6 +16,7 @@ __all__ = [
     "FORMAT_VERSION",
     "RECORD_SCHEMA",
     "MANIFEST_SCHEMA",
+    "SHARD_SCHEMA",
     "LIBRARY_INFO_PATH",
     "CATALOG_PATH",
     "BLOBS_DIR",
@@ -31,7 +32,8 @@ __all__ = [
 FORMAT_NAME = "demograsp-library"
 FORMAT_VERSION = 1  # bump on any incompatible change of the layout, the catalog or a schema
 RECORD_SCHEMA = "demograsp.library.record/1"
-MANIFEST_SCHEMA = "demograsp.library.manifest/1"
+MANIFEST_SCHEMA = "demograsp.library.manifest/1"  # a version's root document
+SHARD_SCHEMA = "demograsp.library.manifest-shard/1"  # one shard of a version's records
 
 # Path templates, relative to the library root.
 LIBRARY_INFO_PATH = "library.json"

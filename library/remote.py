@@ -1,10 +1,10 @@
 """A library reader on another process or machine: fetch by hash, cache, switch atomically.
 
 ``RemoteLibrary`` keeps its own content-addressed cache. ``sync()`` asks the service for
-the head, fetches only the blobs the cache lacks (manifest, record documents, data),
-checks each against its hash, and only then swaps the current :class:`VersionView`, so a
-reader never sees a partial version. ``follow()`` syncs on every ``library/events``
-message. Many readers can follow one writer.
+the head, fetches only the blobs the cache lacks (manifest root, changed manifest shards,
+record documents, data), checks each against its hash, and only then swaps the current
+:class:`VersionView`, so a reader never sees a partial version. ``follow()`` syncs on
+every ``library/events`` message. Many readers can follow one writer.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from demograsp.protocol.messages import ErrorReport
 from library.blobs import BlobStore
 from library.codecs import parse_json
 from library.keys import LibraryKeys
-from library.manifest import Manifest, VersionInfo
+from library.manifest import Manifest, ManifestRoot, VersionInfo
 from library.messages import EVENT_TYPE, decode_blob, decode_log, decode_version, encode_bundle
 from demograsp.progress import NullProgress
 from library.record import Record
@@ -79,7 +79,7 @@ class RemoteLibrary:
         path = self.cache.root / _CURRENT
         try:
             doc = json.loads(path.read_text())
-            manifest = Manifest.from_bytes(self.cache.get(doc["hash"]))
+            manifest = Manifest.from_bytes(self.cache.get(doc["hash"]), "cached manifest", self.cache.get)
             if self._complete(manifest):
                 self._view = VersionView(manifest, self.cache)
         except (OSError, ValueError, KeyError, TypeError, DemoGraspError):
@@ -155,17 +155,20 @@ class RemoteLibrary:
             sel = self.keys.manifest("head" if number is None else int(number))
             data, fields = decode_blob(self._get(sel))
             # The number comes from the hash-checked manifest, not from the reply's free fields.
-            manifest = Manifest.from_bytes(data, f"manifest from {sel}")
-            if number is not None and manifest.number != int(number):
-                raise FormatError(f"library service answered {sel} with the manifest of version {manifest.number}")
+            root = ManifestRoot.from_bytes(data, f"manifest from {sel}")
+            if number is not None and root.number != int(number):
+                raise FormatError(f"library service answered {sel} with the manifest of version {root.number}")
             current = self._view
             if current is not None and current.hash == fields["sha256"]:
                 return SyncReport(current.number, current.hash, False)
-            report = SyncReport(manifest.number, fields["sha256"], True)
+            report = SyncReport(root.number, fields["sha256"], True)
             if not self.cache.has(report.hash):
                 self.cache.put(data, report.hash)
                 report.fetched.append(report.hash)
                 report.fetched_bytes += len(data)
+            # Shards the cache holds (from earlier versions) are the same blobs: only changed ones come.
+            self._fetch(root.shard_hashes(), report, progress)
+            manifest = Manifest.from_root(root, self.cache.get, f"manifest from {sel}")
             self._fetch(list(manifest.records.values()), report, progress)
             blob_hashes = []
             for rid in manifest.records.values():

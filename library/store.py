@@ -19,7 +19,7 @@ from library.catalog import Catalog, EntryRow
 from library.codecs import canonical_json, parse_json
 from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, check_format_version,
                             validate_name)
-from library.manifest import Manifest, VersionInfo
+from library.manifest import Manifest, ManifestRoot, VersionInfo, parse_shard, shard_bytes, shard_of
 from library.merge import merge_documents, summary_row
 from library.record import Record
 from library.record_codec import encode_record, record_blob_hashes
@@ -156,7 +156,8 @@ class Library:
     def checkout(self, version: int | None = None) -> VersionView:
         """A read-only view of exactly what ``version`` held (head by default)."""
         info = self.version(version)
-        manifest = Manifest.from_bytes(self.blobs.get(info.hash), f"manifest of version {info.number}")
+        manifest = Manifest.from_bytes(self.blobs.get(info.hash), f"manifest of version {info.number}",
+                                       self.blobs.get)
         return VersionView(manifest, self.blobs)
 
     def get(self, name: str, version: int | None = None) -> Record:
@@ -273,11 +274,32 @@ class Library:
                 records[name] = rid
             if message:
                 detail["message"] = message
-            manifest = Manifest(head.number + 1, head.hash, time.time(), detail, records)
+            shards = self._write_shards(head, records, set(updates) | set(removed))
+            manifest = Manifest(head.number + 1, head.hash, time.time(), detail, records, shards)
             self.blobs.put(manifest.to_bytes())
             info = manifest.info()
             self.catalog.insert_version(info, records)
         return info
+
+    def _write_shards(self, head: VersionInfo, records: dict[str, str], touched: set[str]) -> tuple:
+        """The new version's shard list: the head's, with only the shards of ``touched`` names rewritten.
+
+        Each touched shard is read from the head's shard blob and patched, so a change costs
+        O(records / SHARD_COUNT), not O(records); untouched shards stay the same blobs.
+        """
+        shards = list(ManifestRoot.from_bytes(self.blobs.get(head.hash), f"manifest of version {head.number}").shards)
+        by_shard: dict[int, list[str]] = {}
+        for name in touched:
+            by_shard.setdefault(shard_of(name), []).append(name)
+        for i, names in by_shard.items():
+            entries = {} if shards[i] is None else parse_shard(self.blobs.get(shards[i]), i, f"shard {i} of the head")
+            for name in names:
+                if name in records:
+                    entries[name] = records[name]
+                else:
+                    entries.pop(name, None)
+            shards[i] = self.blobs.put(shard_bytes(entries)) if entries else None
+        return tuple(shards)
 
     # Maintenance ---------------------------------------------------------------------
 
@@ -295,7 +317,15 @@ class Library:
         Returns (blobs deleted, bytes freed).
         """
         with self.catalog.write():
-            keep = {v.hash for v in self.catalog.versions()}
+            keep = set()
+            for v in self.catalog.versions():
+                keep.add(v.hash)
+                try:
+                    keep.update(ManifestRoot.from_bytes(self.blobs.get(v.hash)).shard_hashes())
+                except (FormatError, NotFoundError) as exc:
+                    # Without this root gc cannot tell which shard blobs it needs: delete nothing.
+                    raise FormatError(f"gc refused: the manifest of version {v.number} is unreadable ({exc}); "
+                                      "run `demograsp library verify`") from None
             for rid in self.catalog.all_record_ids():
                 keep.add(rid)
                 keep.update(self.catalog.record_blobs(rid))

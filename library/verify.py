@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from demograsp.errors import DemoGraspError
 from library.codecs import parse_json
-from library.manifest import Manifest
+from library.manifest import Manifest, ManifestRoot
 from demograsp.progress import NullProgress
 from library.record_codec import record_blob_hashes
 
@@ -95,6 +95,7 @@ def verify_library(lib, progress=None) -> VerifyReport:
 
     progress.set_description("versions")
     parent = None
+    shards: dict = {}  # (index, hash) -> records: versions share most shard blobs, parse each once
     for info in lib.catalog.versions():
         report.versions_checked += 1
         where = f"{info.number}"
@@ -102,7 +103,13 @@ def verify_library(lib, progress=None) -> VerifyReport:
             state = blob_state(info.hash)
             if state:
                 raise ValueError(f"manifest blob {info.hash} is {state}")
-            manifest = Manifest.from_bytes(lib.blobs.path(info.hash).read_bytes(), f"manifest {info.hash}")
+            root = ManifestRoot.from_bytes(lib.blobs.path(info.hash).read_bytes(), f"manifest {info.hash}")
+            for i, h in enumerate(root.shards):
+                state = None if h is None else blob_state(h)
+                if state:
+                    raise ValueError(f"manifest shard {i} blob {h} is {state}")
+            manifest = Manifest.from_root(root, lambda h: lib.blobs.path(h).read_bytes(), f"manifest {info.hash}",
+                                          shards)
             if manifest.number != info.number:
                 raise ValueError(f"manifest says number {manifest.number}")
             if manifest.parent_hash != parent:

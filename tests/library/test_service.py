@@ -24,6 +24,7 @@ from demograsp.protocol.messages import ErrorReport
 from demograsp.transport import make_zenoh_config
 from library.codecs import canonical_json
 from library.keys import LibraryKeys
+from library.manifest import ManifestRoot, shard_of
 from library.messages import decode_blob, encode_bundle
 from library.record_codec import encode_record, record_blob_hashes
 from library.remote import RemoteLibrary
@@ -95,12 +96,14 @@ def test_remote_reader_follows_events_and_fetches_only_new_blobs(served, reader_
             v2 = lib.add(dataclasses.replace(make_record("mug", 1), grasps=(make_grasp(42, "top"),)))
             new_doc = lib.checkout(2).document("mug")
             rid2 = lib.checkout(2).record_id("mug")
+            mug_shard = ManifestRoot.from_bytes(lib.blobs.get(v2.hash)).shards[shard_of("mug")]
         assert remote.wait_for(2, timeout_s=15), remote.last_error
         assert remote.view().hash == v2.hash
         fetched = set(remote.cache.hashes()) - first
-        # Exactly: the new manifest, the merged record document, the new hand's arrays and mesh.
+        # Exactly: the new manifest root, mug's manifest shard, the merged record document,
+        # the new hand's arrays and mesh.
         new_hand = {new_doc["grasps"][1]["hand"]["arrays"]["sha256"], new_doc["grasps"][1]["hand"]["mesh"]["sha256"]}
-        assert fetched == {v2.hash, rid2} | new_hand
+        assert fetched == {v2.hash, mug_shard, rid2} | new_hand
         assert set(record_blob_hashes(new_doc)) - new_hand <= first  # geometry not fetched again
         assert [g.kind for g in remote.record("mug").grasps] == ["side", "top"]
 
@@ -243,6 +246,30 @@ def test_pull_without_a_service_says_so(tmp_path, free_port):
                           "--connect", f"tcp/127.0.0.1:{free_port}", "--no-multicast", "--timeout", "1"],
                          capture_output=True, text=True, timeout=60, cwd=REPO)
     assert out.returncode == 2 and "demograsp library serve" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_sync_of_one_new_version_fetches_its_shard_root_and_record_only(served, reader_session, tmp_path,
+                                                                         make_record):
+    root, _ = served
+    with Library(root) as lib:
+        for i in range(40):  # enough objects that most shards are filled
+            lib.add(make_record(f"obj_{i:02d}", 100 + i))
+    remote = _remote(reader_session, tmp_path)
+    assert remote.number == 41
+    cached = set(remote.cache.hashes())
+    with Library(root) as lib:
+        v = lib.add(make_record("newcomer", 7))
+        shards = ManifestRoot.from_bytes(lib.blobs.get(v.hash)).shards
+        old_shards = ManifestRoot.from_bytes(lib.blobs.get(lib.version(41).hash)).shards
+        doc = lib.checkout().document("newcomer")
+        rid = lib.checkout().record_id("newcomer")
+    changed = {h for h, old in zip(shards, old_shards) if h != old}
+    assert changed == {shards[shard_of("newcomer")]}
+    report = remote.sync()
+    assert report.switched and report.number == v.number and remote.view().hash == v.hash
+    expected = ({v.hash} | changed | {rid} | set(record_blob_hashes(doc))) - cached
+    assert set(report.fetched) == expected and len(report.fetched) == len(expected)
+    assert len(remote.view()) == 42 and remote.record("newcomer").name == "newcomer"
 
 
 def test_follower_survives_a_malformed_manifest_reply_and_keeps_following(tmp_path, free_port, make_record):
