@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,11 +88,24 @@ class Catalog:
         try:
             self.db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None,
                                       check_same_thread=check_same_thread)
-            self.db.execute("PRAGMA journal_mode=WAL")
+            self._set_wal()
             self.db.execute(f"PRAGMA synchronous={'FULL' if durable else 'OFF'}")
             self.db.execute("PRAGMA busy_timeout=60000")
         except sqlite3.DatabaseError as exc:
             raise FormatError(f"{self.path}: not a readable library catalog ({exc})") from None
+
+    def _set_wal(self) -> None:
+        """Switch to WAL. Two processes creating one library race for this switch, and
+        SQLite may answer "database is locked" at once instead of waiting: retry."""
+        deadline = time.monotonic() + 60.0
+        while True:
+            try:
+                self.db.execute("PRAGMA journal_mode=WAL")
+                return
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc) and "busy" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                time.sleep(0.02)
 
     def close(self) -> None:
         self.db.close()
