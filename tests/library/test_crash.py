@@ -69,6 +69,7 @@ def test_sigkill_at_random_points_never_leaves_a_partial_version(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # about 8 minutes on 2 cores: every trial re-verifies the growing library
 def test_sigkill_many_trials(tmp_path):
     assert _kill_trials(tmp_path / "lib", trials=300, seed=2) >= 60
 
