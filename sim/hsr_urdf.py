@@ -9,7 +9,6 @@ numbers live in one place and a changed model never reuses a stale file.
 from __future__ import annotations
 
 import hashlib
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -169,11 +168,17 @@ def urdf_path(cache_dir: Path | None = None) -> Path:
     """Write the URDF (once per content) and return its path.
 
     Args:
-        cache_dir: where to write; defaults to ``<tmp>/demograsp``.
+        cache_dir: where to write; defaults to ``<user cache>/robots`` (see
+            :func:`sim.builtins.cache_dir`). Not ``<tmp>/demograsp``: a folder of that name
+            in the current directory would shadow the ``demograsp`` package.
     """
     text = urdf_text()
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.gettempdir()) / "demograsp"
+    if cache_dir is None:
+        from sim.builtins import cache_dir as user_cache
+
+        cache_dir = user_cache() / "robots"
+    folder = Path(cache_dir)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"hsrb4s_{digest}.urdf"
     if not path.exists():
