@@ -137,8 +137,12 @@ def _run(args: argparse.Namespace) -> int:
     from sim.evaluation_cli import machine_info
     from sim.objects import builtin_objects
 
+    from sim.demonstrator import FRAMES_ALLOWED
+
     if not 1 <= args.trials <= 100:
         raise InputError(f"--trials {args.trials}: must be 1 to 100")
+    if not FRAMES_ALLOWED[0] <= args.frames <= FRAMES_ALLOWED[1]:
+        raise InputError(f"--frames {args.frames}: must be {FRAMES_ALLOWED[0]} to {FRAMES_ALLOWED[1]}")
     t0 = time.perf_counter()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

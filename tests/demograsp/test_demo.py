@@ -25,7 +25,9 @@ def test_demo_writes_report_images_and_demonstration(tmp_path):
     assert "<table>" in (out / "report.html").read_text()
 
 
-def test_demo_refuses_bad_trial_count(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "demograsp.cli", "demo", "--out", str(tmp_path), "--trials", "0"],
-                         capture_output=True, text=True, timeout=60)
-    assert run.returncode == 2 and "--trials" in run.stderr
+def test_demo_refuses_bad_counts_before_doing_anything(tmp_path):
+    for flag in ("--trials", "--frames"):
+        run = subprocess.run([sys.executable, "-m", "demograsp.cli", "demo", "--out", str(tmp_path / "d"), flag, "0"],
+                             capture_output=True, text=True, timeout=60)
+        assert run.returncode == 2 and flag in run.stderr and "Traceback" not in run.stderr
+        assert not (tmp_path / "d").exists()
