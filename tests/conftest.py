@@ -9,21 +9,22 @@ import pytest
 from demograsp.paths import shared_dir, ycb_dir as _ycb_dir
 
 
+def _required(path, what: str):
+    if path is None:
+        pytest.skip(f"needs {what} beside the checkout (or $DEMOGRASP_SHARED); absent on this machine")
+    return path
+
+
 @pytest.fixture
 def ycb_dir():
     """The shared YCB object folder; skips the test when ../shared is absent."""
-    path = _ycb_dir()
-    if path is None:
-        pytest.skip("needs ../shared/objects/ycb beside the checkout (or $DEMOGRASP_SHARED); absent on this machine")
-    return path
+    return _required(_ycb_dir(), "../shared/objects/ycb")
 
 
 @pytest.fixture
 def shared():
-    path = shared_dir()
-    if path is None:
-        pytest.skip("needs ../shared beside the checkout (or $DEMOGRASP_SHARED); absent on this machine")
-    return path
+    """The shared folder (KINEMATICS.md, objects); skips the test when absent."""
+    return _required(shared_dir(), "../shared")
 
 
 @pytest.fixture

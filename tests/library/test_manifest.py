@@ -7,7 +7,7 @@ import pytest
 from demograsp.errors import FormatError
 from library.codecs import canonical_json
 from library.manifest import SHARD_COUNT, Manifest, ManifestRoot, parse_shard, shard_bytes, shard_of
-from library.record_codec import encode_record, record_blob_hashes
+from library.record_codec import encode_record
 from library.store import Library
 
 
