@@ -28,8 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 def render_benchmark(objects: list[str], frames: int) -> dict:
     import numpy as np
 
-    from sim.camera import HSR_HEAD_INTRINSICS, DepthNoise, render
-    from sim.world import SimWorld, WorldConfig
+    from demograsp.camera import HSR_HEAD_INTRINSICS
+    from sim.world.render import DepthNoise, render
+    from sim.world.world import SimWorld, WorldConfig
 
     world = SimWorld.create(WorldConfig(objects=objects, seed=0))
     results = {}
@@ -52,7 +53,7 @@ def render_benchmark(objects: list[str], frames: int) -> dict:
 
 def _object_names(names: list[str]) -> tuple[list[str], list[Path]]:
     from demograsp.paths import ycb_dir
-    from sim.objects import builtin_objects, folder_objects
+    from sim.world.objects import builtin_objects, folder_objects
 
     ycb = ycb_dir()
     dirs = [ycb] if ycb else []
@@ -76,8 +77,8 @@ def main() -> int:
 
     from demograsp.errors import DemoGraspError
     from demograsp.progress import progress_bar
-    from sim.evaluation import format_table, run_trials, summarize
-    from sim.evaluation_cli import machine_info
+    from sim.evaluation.harness import format_table, run_trials, summarize
+    from sim.commands.evaluate import machine_info
 
     if args.trials < 1 or args.frames < 1:
         print("error: --trials and --frames must be at least 1", file=sys.stderr)

@@ -2,6 +2,12 @@
 grasp execution judged by physics, and a human demonstrator that records
 demonstration folders.
 
+Sub-packages: ``robot`` (the HSR body, IK collision checks, grasp execution), ``world``
+(objects, scenes, camera rendering), ``demonstrator`` (the simulated human), ``evaluation``
+(trial harness, grasp sources, reports) and ``commands`` (the CLI). The pure models the
+other processes share (camera, HSR kinematics and IK, the hand, the demonstration folder)
+live in ``demograsp``.
+
 Frames: the world is PyBullet's (z up); the robot's ``base_footprint`` starts at the
 origin facing +x; cameras use optical frames (z forward, x right, y down). Docs:
 docs/objects-and-scenes.md, docs/demonstration-folder.md, docs/protocol.md.
@@ -14,41 +20,34 @@ from __future__ import annotations
 import importlib
 
 _WHERE = {
-    # robot
-    "HSR": "sim.hsr",
-    "solve_whole_body_ik": "sim.ik",
-    "IKResult": "sim.ik",
-    # grasps
-    "GraspCandidate": "sim.grasping",
-    "GraspResult": "sim.grasping",
-    "execute_grasp": "sim.grasping",
-    "oracle_grasps": "sim.oracle",
-    # objects and scenes
-    "ObjectSpec": "sim.objects",
-    "builtin_objects": "sim.objects",
-    "folder_objects": "sim.objects",
-    "resolve_object": "sim.objects",
-    "object_mesh": "sim.objects",
-    "Scene": "sim.scene",
-    "create_world": "sim.scene",
-    "build_scene": "sim.scene",
-    # camera
-    "CameraIntrinsics": "sim.camera",
-    "HSR_HEAD_INTRINSICS": "sim.camera",
-    "DepthNoise": "sim.camera",
-    "render": "sim.camera",
-    "look_at": "sim.camera",
-    # demonstrations
-    "Hand": "sim.hand",
-    "DemoConfig": "sim.demonstrator",
-    "record_demo": "sim.demonstrator",
-    "read_demo_folder": "sim.demo_folder",
-    # world, service, evaluation
-    "SimWorld": "sim.world",
-    "WorldConfig": "sim.world",
+    # robot body
+    "HSR": "sim.robot.hsr",
+    "solve_whole_body_ik": "sim.robot.collisions",
+    "GraspCandidate": "sim.robot.grasping",
+    "GraspExecution": "sim.robot.grasping",
+    "execute_grasp": "sim.robot.grasping",
+    # world: objects, scenes, camera rendering
+    "ObjectSpec": "sim.world.objects",
+    "builtin_objects": "sim.world.objects",
+    "folder_objects": "sim.world.objects",
+    "resolve_object": "sim.world.objects",
+    "object_mesh": "sim.world.objects",
+    "Scene": "sim.world.scene",
+    "create_world": "sim.world.scene",
+    "build_scene": "sim.world.scene",
+    "DepthNoise": "sim.world.render",
+    "render": "sim.world.render",
+    "SimWorld": "sim.world.world",
+    "WorldConfig": "sim.world.world",
+    # human demonstrator
+    "HandBody": "sim.demonstrator.hand_body",
+    "DemoConfig": "sim.demonstrator.recorder",
+    "record_demo": "sim.demonstrator.recorder",
+    # evaluation and service
+    "oracle_grasps": "sim.evaluation.oracle",
+    "run_trial": "sim.evaluation.harness",
+    "run_trials": "sim.evaluation.harness",
     "serve": "sim.service",
-    "run_trial": "sim.evaluation",
-    "run_trials": "sim.evaluation",
 }
 
 __all__ = sorted(_WHERE)

@@ -15,10 +15,10 @@ __all__ = ["register", "SIM_COMMANDS"]
 
 # name -> (module, function adding the subcommand)
 SIM_COMMANDS: dict[str, tuple[str, str]] = {
-    "scene": ("sim.scene_cli", "add_scene_command"),
-    "serve": ("sim.service_cli", "add_serve_command"),
-    "record-demo": ("sim.demo_cli", "add_record_demo_command"),
-    "evaluate": ("sim.evaluation_cli", "add_evaluate_command"),
+    "scene": ("sim.commands.scene", "add_scene_command"),
+    "serve": ("sim.commands.serve", "add_serve_command"),
+    "record-demo": ("sim.commands.record_demo", "add_record_demo_command"),
+    "evaluate": ("sim.commands.evaluate", "add_evaluate_command"),
 }
 
 

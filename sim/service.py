@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class ServeConfig:
-    """Service settings (the world itself is a :class:`sim.world.WorldConfig`).
+    """Service settings (the world itself is a :class:`sim.world.world.WorldConfig`).
 
     Attributes:
         rate_hz: frames published per second at most (rendering takes ~0.16 s a frame).

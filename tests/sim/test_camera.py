@@ -7,15 +7,8 @@ import pybullet as p
 import pytest
 
 from demograsp.errors import FormatError
-from sim.camera import (
-    HSR_HEAD_INTRINSICS,
-    CameraIntrinsics,
-    DepthNoise,
-    backproject,
-    look_at,
-    project,
-    render,
-)
+from demograsp.camera import CameraIntrinsics, HSR_HEAD_INTRINSICS, backproject, look_at, project
+from sim.world.render import DepthNoise, render
 
 
 def _sphere(client, center, radius=0.01, rgba=(1, 0, 0, 1)):

@@ -11,11 +11,12 @@ import pytest
 pybullet = pytest.importorskip("pybullet")
 
 from demograsp.errors import InputError, NotFoundError, UnreachableError  # noqa: E402
-from sim.demo_folder import GT_MASK_PATH, MASK_HAND, MASK_OBJECT, read_demo_folder  # noqa: E402
-from sim.demonstrator import DemoConfig, record_demo  # noqa: E402
-from sim.hand import FINGER_NAMES, KEYPOINT_NAMES, Hand  # noqa: E402
-from sim.hand_grasp import grasp_kind, pose_grasp  # noqa: E402
-from sim.objects import load_object, object_mesh, resolve_object  # noqa: E402
+from demograsp.demo_folder import GT_MASK_PATH, MASK_HAND, MASK_OBJECT, read_demo_folder  # noqa: E402
+from sim.demonstrator.recorder import DemoConfig, record_demo  # noqa: E402
+from demograsp.hand import FINGER_NAMES, KEYPOINT_NAMES
+from sim.demonstrator.hand_body import HandBody  # noqa: E402
+from sim.demonstrator.hand_grasp import grasp_kind, pose_grasp  # noqa: E402
+from sim.world.objects import load_object, object_mesh, resolve_object  # noqa: E402
 
 SMALL = dict(frames=6, image_scale=0.5, depth_noise=False)
 
@@ -34,7 +35,7 @@ def test_grasp_touches_with_thumb_and_fingers_without_penetration(name, kind):
     try:
         spec = resolve_object(name)
         body = load_object(client, spec, np.eye(4))
-        hand = Hand.load(client)
+        hand = HandBody.load(client)
         grasp = pose_grasp(hand, body, np.asarray(object_mesh(spec).vertices), kind)
         assert "thumb" in grasp.fingers_in_contact and len(grasp.fingers_in_contact) >= 3
         # Check independently of the grasp search: every link, signed distances.
@@ -201,7 +202,7 @@ def test_interrupted_recording_leaves_no_folder(tmp_path):
 
 
 def test_record_demo_command(tmp_path, capsys):
-    from sim.demo_cli import add_record_demo_command
+    from sim.commands.record_demo import add_record_demo_command
 
     parser = argparse.ArgumentParser()
     add_record_demo_command(parser.add_subparsers())

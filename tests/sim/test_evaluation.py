@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from demograsp.errors import InputError, NotFoundError
-from sim.evaluation import TrialResult, format_table, run_trials, summarize
+from sim.evaluation.harness import TrialResult, format_table, run_trials, summarize
 
 
 def _result(target, success, attempts, reason="success"):

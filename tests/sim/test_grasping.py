@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.objects import builtin_objects
+from sim.world.objects import builtin_objects
 
 SEEDS = range(10)
 
 
 @pytest.mark.parametrize("name", sorted(builtin_objects()))
 def test_oracle_grasp_of_each_builtin_succeeds(name):
-    from sim.evaluation import run_trial
+    from sim.evaluation.harness import run_trial
 
     outcomes = [run_trial([builtin_objects()[name]], name, seed, seed % 3) for seed in SEEDS]
     successes = [r for r in outcomes if r.success]
@@ -29,8 +29,8 @@ def test_oracle_grasp_of_each_builtin_succeeds(name):
 def scene_and_robot():
     import pybullet as p
 
-    from sim.hsr import HSR
-    from sim.scene import build_scene, create_world
+    from sim.robot.hsr import HSR
+    from sim.world.scene import build_scene, create_world
 
     client = create_world()
     scene = build_scene(client, [builtin_objects()["block"]], seed=0, area=1)
@@ -39,7 +39,7 @@ def scene_and_robot():
 
 
 def test_unreachable_candidate_is_reported_not_raised(scene_and_robot):
-    from sim.grasping import GraspCandidate, execute_grasp
+    from sim.robot.grasping import GraspCandidate, execute_grasp
 
     scene, robot = scene_and_robot
     T = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -51,8 +51,8 @@ def test_unreachable_candidate_is_reported_not_raised(scene_and_robot):
 
 
 def test_grasp_that_closes_on_air_is_missed(scene_and_robot):
-    from sim.grasping import GraspCandidate, execute_grasp
-    from sim.oracle import oracle_grasps
+    from sim.robot.grasping import GraspCandidate, execute_grasp
+    from sim.evaluation.oracle import oracle_grasps
 
     scene, robot = scene_and_robot
     good = oracle_grasps(scene, "block")[0]
@@ -64,7 +64,7 @@ def test_grasp_that_closes_on_air_is_missed(scene_and_robot):
 
 def test_impossible_opening_and_unknown_object_are_input_errors(scene_and_robot):
     from demograsp.errors import InputError, NotFoundError
-    from sim.grasping import GraspCandidate, execute_grasp
+    from sim.robot.grasping import GraspCandidate, execute_grasp
 
     scene, robot = scene_and_robot
     with pytest.raises(InputError, match="opening 0.2000 m is outside"):
@@ -75,8 +75,8 @@ def test_impossible_opening_and_unknown_object_are_input_errors(scene_and_robot)
 
 def test_gripper_holds_a_one_kilogram_object(tmp_path):
     """The finger pads' friction and grip hold 1 kg (the issue's figure) through lift and 3 s hold."""
-    from sim.evaluation import run_trial
-    from sim.objects import folder_objects
+    from sim.evaluation.harness import run_trial
+    from sim.world.objects import folder_objects
 
     folder = tmp_path / "objects" / "HeavyBox"
     folder.mkdir(parents=True)

@@ -7,14 +7,15 @@ import pytest
 
 pybullet = pytest.importorskip("pybullet")
 
-from sim.hand import ADULT_HAND, FINGER_NAMES, KEYPOINT_NAMES, SKIN_RGBA, Hand, hand_urdf  # noqa: E402
+from demograsp.hand import ADULT_HAND, FINGER_NAMES, KEYPOINT_NAMES, SKIN_RGBA, hand_urdf
+from sim.demonstrator.hand_body import HandBody  # noqa: E402
 
 
 @pytest.fixture
 def hand():
     client = pybullet.connect(pybullet.DIRECT)
     try:
-        yield Hand.load(client)
+        yield HandBody.load(client)
     finally:
         pybullet.disconnect(client)
 

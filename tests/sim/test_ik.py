@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.kinematics import JOINTS_BY_NAME, WHOLE_BODY_JOINTS
+from demograsp.hsr.kinematics import JOINTS_BY_NAME, WHOLE_BODY_JOINTS
 
 
 @pytest.fixture(scope="module")
 def world():
     import pybullet as p
 
-    from sim.hsr import HSR
-    from sim.scene import add_table, create_world
+    from sim.robot.hsr import HSR
+    from sim.world.scene import add_table, create_world
 
     client = create_world()
     table = add_table(client)
@@ -24,8 +24,9 @@ def world():
 
 def _reachable_poses(robot, table, count: int, rng) -> list[np.ndarray]:
     """Palm poses over the table made by a random collision-free configuration (so one exists)."""
-    from sim.ik import palm_pose, robot_collisions
-    from sim.scene import TABLE_TOP_Z, TABLE_X, TABLE_Y
+    from demograsp.hsr.ik import palm_pose
+    from sim.robot.collisions import robot_collisions
+    from sim.world.scene import TABLE_TOP_Z, TABLE_X, TABLE_Y
 
     poses = []
     while len(poses) < count:
@@ -41,7 +42,8 @@ def _reachable_poses(robot, table, count: int, rng) -> list[np.ndarray]:
 
 
 def test_reaches_random_poses_over_the_table(world):
-    from sim.ik import palm_pose, robot_collisions, solve_whole_body_ik
+    from demograsp.hsr.ik import palm_pose
+    from sim.robot.collisions import robot_collisions, solve_whole_body_ik
 
     _, robot, table = world
     rng = np.random.default_rng(7)
@@ -59,7 +61,7 @@ def test_reaches_random_poses_over_the_table(world):
 
 
 def test_too_high_is_unreachable_with_a_reason(world):
-    from sim.ik import solve_whole_body_ik
+    from sim.robot.collisions import solve_whole_body_ik
 
     _, robot, table = world
     T = np.eye(4)
@@ -71,7 +73,7 @@ def test_too_high_is_unreachable_with_a_reason(world):
 
 
 def test_pose_inside_the_table_is_in_collision(world):
-    from sim.ik import solve_whole_body_ik
+    from sim.robot.collisions import solve_whole_body_ik
 
     _, robot, table = world
     T = np.diag([1.0, -1.0, -1.0, 1.0])  # palm facing down
@@ -83,7 +85,7 @@ def test_pose_inside_the_table_is_in_collision(world):
 
 
 def test_collision_check_leaves_the_robot_where_it_was(world):
-    from sim.ik import robot_collisions
+    from sim.robot.collisions import robot_collisions
 
     _, robot, table = world
     before = robot.joint_positions()
@@ -96,8 +98,8 @@ def test_base_keeps_clear_of_the_table_beyond_contact_distance(world):
     a zero-force base-table contact that starves the finger motors (missed grasps)."""
     import pybullet as p
 
-    from sim.ik import solve_whole_body_ik
-    from sim.scene import TABLE_TOP_Z
+    from sim.robot.collisions import solve_whole_body_ik
+    from sim.world.scene import TABLE_TOP_Z
 
     client, robot, table = world
     base = robot.link_index["base_link"]

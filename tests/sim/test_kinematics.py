@@ -8,14 +8,14 @@ import re
 import numpy as np
 import pytest
 
-from sim.kinematics import JOINTS, JOINTS_BY_NAME, MAX_OPENING_M, forward_kinematics, joint_transform
+from demograsp.hsr.kinematics import JOINTS, JOINTS_BY_NAME, MAX_OPENING_M, forward_kinematics, joint_transform
 
 
 @pytest.fixture
 def world():
     import pybullet as p
 
-    from sim.hsr import HSR
+    from sim.robot.hsr import HSR
 
     client = p.connect(p.DIRECT)
     p.setGravity(0, 0, -9.81, physicsClientId=client)

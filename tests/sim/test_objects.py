@@ -10,7 +10,7 @@ import pytest
 import trimesh
 
 from demograsp.errors import FormatError, NotFoundError
-from sim.objects import (
+from sim.world.objects import (
     builtin_objects,
     folder_objects,
     load_object,

@@ -10,8 +10,8 @@ import pybullet as p
 import pytest
 
 from demograsp.errors import InputError, NotFoundError
-from sim.objects import builtin_objects, folder_objects, object_mesh, set_object_pose
-from sim.scene import (
+from sim.world.objects import builtin_objects, folder_objects, object_mesh, set_object_pose
+from sim.world.scene import (
     AREA_MARGIN_M,
     SCENES,
     TABLE_TOP_Z,
@@ -23,7 +23,7 @@ from sim.scene import (
     table_area,
     trial_area,
 )
-from sim.scene_cli import add_scene_command
+from sim.commands.scene import add_scene_command
 
 
 @pytest.fixture

@@ -68,9 +68,9 @@ def test_frames_errors_and_grasp_over_zenoh(sim_service):
     assert "not in the scene" in ErrorReport.from_bytes(reply.err.payload.to_bytes()).why
 
     # A real grasp: oracle candidates from the same seeded scene, sent in the base frame.
-    from sim.objects import resolve_object
-    from sim.oracle import oracle_grasps
-    from sim.scene import build_scene, create_world
+    from sim.world.objects import resolve_object
+    from sim.evaluation.oracle import oracle_grasps
+    from sim.world.scene import build_scene, create_world
 
     import pybullet as p
 

@@ -1,0 +1,323 @@
+"""Whole-body inverse kinematics of the HSR for a ``hand_palm_link`` target (pure model).
+
+Like the HSR's own whole-body planner, the base (``odom_x``, ``odom_y``, ``odom_t``) and
+the five arm joints are solved together: eight joints for a six-dimensional pose, so the
+two spare degrees of freedom are spent on a preferred posture. The solver is bounded
+nonlinear least squares (:func:`scipy.optimize.least_squares`, trust region reflective,
+so joint limits hold exactly) over the forward kinematics of :mod:`demograsp.hsr.kinematics`
+with its analytic Jacobian, restarted from several arm postures.
+
+Obstacles enter twice: as x-y footprint boxes the base must keep out of (a smooth penalty
+inside the solve), and through a ``collisions(q)`` callback that says what the whole robot
+would touch at a solution. The simulator answers it with PyBullet (``sim.robot.collisions``);
+the grasper with its own scene model. No simulator is imported here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from demograsp.geometry import pose_error, skew
+from demograsp.hsr.kinematics import (
+    BASE_RADIUS_M,
+    JOINTS_BY_NAME,
+    PALM_LINK,
+    WHOLE_BODY_JOINTS,
+    chain_to,
+    forward_kinematics,
+    joint_motion,
+    joint_origin,
+)
+
+__all__ = [
+    "IKConfig",
+    "IKResult",
+    "Footprint",
+    "whole_body_ik",
+    "palm_pose_jacobian",
+    "palm_pose",
+    "posture_distance",
+    "ARM_SEEDS",
+]
+
+# x-y box (xmin, xmax, ymin, ymax) the base circle must stay out of, in the world frame.
+Footprint = tuple[float, float, float, float]
+
+# Arm postures the solver starts from (arm_flex, arm_roll, wrist_flex, wrist_roll): reaching
+# down, forwards and from above, as the HSR does for table-top grasps.
+ARM_SEEDS = (
+    (-1.57, 0.0, -1.57, 0.0),
+    (-2.0, 0.0, -1.1, 0.0),
+    (-1.2, 0.0, -0.37, 0.0),
+    (-2.2, 0.0, 0.63, 0.0),
+    (-0.6, 0.0, -0.97, 0.0),
+    (-1.57, 0.0, -1.57, 1.57),
+    (-1.0, 1.57, -1.0, 0.0),
+    (-1.57, -1.57, -0.5, 1.57),
+)
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Tuning of the whole-body IK (a section of each process's typed config).
+
+    Attributes:
+        position_tolerance_m, angle_tolerance_rad: accepted remaining error of a solution.
+        rotation_weight: metres per unit of rotation-matrix difference (about 1 rad ~ 0.2 m).
+        posture_weight: pull of the arm towards its start posture (spends the spare DoF).
+        base_pull_weight: weak pull towards where the base is now: drive as little as needed.
+        base_clearance_m: kept between the base cylinder and any obstacle footprint. More
+            than Bullet's contact breaking threshold (0.02 m): closer than that the base and
+            the table get a zero-force contact whose solver row starves the finger motors.
+        base_penalty_weight: weight of the footprint penetration penalty.
+        hopeless_after, hopeless_m: stop restarting after this many tries when every
+            solution so far missed by more than this.
+        max_restarts: starting postures tried (each seed with and without facing the target).
+        max_evaluations: residual evaluations per least-squares solve.
+    """
+
+    position_tolerance_m: float = 0.002
+    angle_tolerance_rad: float = 0.01
+    rotation_weight: float = 0.15
+    posture_weight: float = 0.02
+    base_pull_weight: float = 0.05
+    base_clearance_m: float = 0.025
+    base_penalty_weight: float = 10.0
+    hopeless_after: int = 4
+    hopeless_m: float = 0.05
+    max_restarts: int = 2 * len(ARM_SEEDS)
+    max_evaluations: int = 100
+
+
+@dataclass
+class IKResult:
+    """Outcome of one whole-body IK request.
+
+    Attributes:
+        success: a collision-free solution within tolerance was found.
+        reason: "ok", "unreachable" (no solution within tolerance and limits) or "in_collision"
+            (solutions exist but every one collides).
+        q: the solution (base + arm joints); the best one found even when not successful.
+        position_error_m, angle_error_rad: remaining error of ``q``.
+        detail: human-readable explanation (what collided, how far off).
+        restarts: how many starting postures were tried.
+    """
+
+    success: bool
+    reason: str
+    q: dict[str, float] = field(default_factory=dict)
+    position_error_m: float = float("inf")
+    angle_error_rad: float = float("inf")
+    detail: str = ""
+    restarts: int = 0
+
+
+_PALM_CHAIN = chain_to(PALM_LINK)
+_N = len(WHOLE_BODY_JOINTS)
+_LOWER = np.array([JOINTS_BY_NAME[n].lower for n in WHOLE_BODY_JOINTS])
+_UPPER = np.array([JOINTS_BY_NAME[n].upper for n in WHOLE_BODY_JOINTS])
+
+
+def palm_pose_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Palm pose and its derivatives for a whole-body joint vector (order ``WHOLE_BODY_JOINTS``).
+
+    Returns:
+        T_world_palm (4x4), dp (3 x 8: d position / d q) and dR (3 x 3 x 8: d rotation / d q).
+    """
+    q = dict(zip(WHOLE_BODY_JOINTS, x))
+    T = np.eye(4)
+    axes, origins, kinds = [], [], []
+    for joint in _PALM_CHAIN:
+        T = T @ joint_origin(joint)  # the joint frame, before its own motion
+        if joint.kind != "fixed":
+            axes.append(T[:3, :3] @ np.asarray(joint.axis, dtype=float))
+            origins.append(T[:3, 3].copy())
+            kinds.append(joint.kind)
+            T = T @ joint_motion(joint, q[joint.name])
+    p, R = T[:3, 3], T[:3, :3]
+    dp = np.zeros((3, _N))
+    dR = np.zeros((3, 3, _N))
+    for i, (a, o, kind) in enumerate(zip(axes, origins, kinds)):
+        if kind == "prismatic":
+            dp[:, i] = a
+        else:
+            dp[:, i] = np.cross(a, p - o)
+            dR[:, :, i] = skew(a) @ R
+    return T, dp, dR
+
+
+def _base_penetration(x: float, y: float, boxes: Sequence[Footprint], clearance_m: float) -> np.ndarray:
+    """Per box: how far the base circle (plus clearance) reaches into it (0 when clear)."""
+    out = np.zeros(len(boxes))
+    r = BASE_RADIUS_M + clearance_m
+    for k, (x0, x1, y0, y1) in enumerate(boxes):
+        dx = max(x0 - x, 0.0, x - x1)
+        dy = max(y0 - y, 0.0, y - y1)
+        if dx > 0 or dy > 0:
+            out[k] = max(0.0, r - np.hypot(dx, dy))
+        else:  # centre inside: distance to leave through the nearest side
+            out[k] = r + min(x - x0, x1 - x, y - y0, y1 - y)
+    return out
+
+
+def _solve(x0, T_target, x_pref, boxes, posture_weight, base_xy, config: IKConfig):
+    """Bounded least squares from ``x0``; ``posture_weight`` 0 drops the posture and base pulls (polish)."""
+    from scipy.optimize import least_squares
+
+    p_t, R_t = T_target[:3, 3], T_target[:3, :3]
+    arm = slice(3, _N)
+    c = config
+    pull = posture_weight / c.posture_weight * c.base_pull_weight
+
+    def penetration(x):
+        return c.base_penalty_weight * _base_penetration(x[0], x[1], boxes, c.base_clearance_m)
+
+    def residual(x):
+        T, _, _ = palm_pose_jacobian(x)
+        parts = [T[:3, 3] - p_t, c.rotation_weight * (T[:3, :3] - R_t).ravel()]
+        parts.append(posture_weight * (x[arm] - x_pref[arm]))
+        parts.append(pull * (x[:2] - base_xy))
+        parts.append(penetration(x))
+        return np.concatenate(parts)
+
+    def jacobian(x):
+        _, dp, dR = palm_pose_jacobian(x)
+        rows = [dp, c.rotation_weight * dR.reshape(9, _N)]
+        posture = np.zeros((_N - 3, _N))
+        posture[:, arm] = posture_weight * np.eye(_N - 3)
+        rows.append(posture)
+        pulls = np.zeros((2, _N))
+        pulls[:, :2] = pull * np.eye(2)
+        rows.append(pulls)
+        pen = np.zeros((len(boxes), _N))
+        h = 1e-6
+        for axis in (0, 1):  # the penalty is piecewise smooth: finite differences are enough
+            xp = x.copy()
+            xp[axis] += h
+            pen[:, axis] = (penetration(xp) - penetration(x)) / h
+        rows.append(pen)
+        return np.vstack(rows)
+
+    x0 = np.clip(x0, _LOWER + 1e-9, _UPPER - 1e-9)
+    sol = least_squares(residual, x0, jac=jacobian, bounds=(_LOWER, _UPPER), method="trf", xtol=1e-10,
+                        ftol=1e-10, max_nfev=c.max_evaluations)
+    return sol.x
+
+
+def _seed(arm_seed, T_target, yaw: float | None = None) -> np.ndarray:
+    """A start vector: the arm in a seed posture, the base placed so the palm lands on the target.
+
+    The heading is ``yaw`` when given, else the one that best aligns the seed's palm with the target.
+    """
+    flex, roll, wflex, wroll = arm_seed
+    lift = 0.3
+    x = np.array([0.0, 0.0, 0.0, lift, flex, roll, wflex, wroll])
+    T_base_palm, _, _ = palm_pose_jacobian(x)
+    M = T_base_palm[:3, :3] @ T_target[:3, :3].T
+    if yaw is None:
+        yaw = float(np.arctan2(M[0, 1] - M[1, 0], M[0, 0] + M[1, 1]))  # best heading about world z
+    c, s = np.cos(yaw), np.sin(yaw)
+    palm_xy = np.array([[c, -s], [s, c]]) @ T_base_palm[:2, 3]
+    x[0:2] = T_target[:2, 3] - palm_xy
+    x[2] = yaw
+    x[3] = np.clip(lift + T_target[2, 3] - T_base_palm[2, 3], _LOWER[3], _UPPER[3])
+    # The wrist roll that best matches the target orientation from this heading.
+    rolls = np.linspace(_LOWER[7], _UPPER[7], 24)
+    errors = []
+    for roll in rolls:
+        x[7] = roll
+        errors.append(pose_error(palm_pose_jacobian(x)[0], T_target)[1])
+    x[7] = rolls[int(np.argmin(errors))]
+    return x
+
+
+def posture_distance(T_world_palm: np.ndarray, base_xy=(0.0, 0.0)) -> float:
+    """How far (rad) a palm orientation is from the nearest seed posture with the base facing it.
+
+    Lets a caller pick, of two symmetric grasps, the one the arm reaches without winding
+    the wrist to its limits.
+    """
+    T = np.asarray(T_world_palm, dtype=float)
+    towards = T[:2, 3] - np.asarray(base_xy, dtype=float)
+    facing = float(np.arctan2(towards[1], towards[0]))
+    best = np.inf
+    for seed in ARM_SEEDS:
+        x = np.array([0.0, 0.0, facing, 0.3, *seed])
+        x[7] = 0.0
+        best = min(best, pose_error(palm_pose_jacobian(x)[0], T)[1])
+    return float(best)
+
+
+def whole_body_ik(
+    T_world_palm_target: np.ndarray,
+    *,
+    base_xy=(0.0, 0.0),
+    footprints: Sequence[Footprint] = (),
+    collisions: Callable[[dict[str, float]], list[str]] | None = None,
+    config: IKConfig = IKConfig(),
+) -> IKResult:
+    """Base and arm joints that put ``hand_palm_link`` at a target pose, clear of obstacles.
+
+    Args:
+        T_world_palm_target: 4x4 target pose of hand_palm_link in the world.
+        base_xy: where the base is now (the solver drives it as little as it can).
+        footprints: x-y boxes of obstacles the base must stay out of.
+        collisions: ``q -> ["what touches what", ...]`` for a candidate solution (empty when
+            clear); None accepts every solution within tolerance.
+        config: tolerances and weights.
+
+    Returns:
+        An :class:`IKResult`; failures carry reason "unreachable" or "in_collision" and a detail line.
+    """
+    T_target = np.asarray(T_world_palm_target, dtype=float)
+    boxes = list(footprints)
+    base_xy = np.asarray(base_xy, dtype=float)
+    towards = T_target[:2, 3] - base_xy
+    facing = float(np.arctan2(towards[1], towards[0]))  # heading straight at the target
+    seeds = [_seed(s, T_target) for s in ARM_SEEDS] + [_seed(s, T_target, facing) for s in ARM_SEEDS]
+
+    def start_cost(x):
+        _, dang = pose_error(palm_pose_jacobian(x)[0], T_target)
+        travel = float(np.linalg.norm(x[:2] - base_xy))
+        return dang + travel + 2.0 * float(_base_penetration(x[0], x[1], boxes, config.base_clearance_m).sum())
+
+    seeds.sort(key=start_cost)
+    best: IKResult | None = None
+    collided: IKResult | None = None
+    tried = 0
+    for x0 in seeds[:config.max_restarts]:
+        tried += 1
+        x = _solve(x0, T_target, x0, boxes, config.posture_weight, base_xy, config)
+        x = _solve(x, T_target, x, boxes, 0.0, base_xy, config)  # polish: drop the posture pull, keep the limits
+        dpos, dang = pose_error(palm_pose_jacobian(x)[0], T_target)
+        q = dict(zip(WHOLE_BODY_JOINTS, (float(v) for v in x)))
+        within = dpos <= config.position_tolerance_m and dang <= config.angle_tolerance_rad
+        if not within:
+            if best is None or dpos + 0.2 * dang < best.position_error_m + 0.2 * best.angle_error_rad:
+                best = IKResult(False, "unreachable", q, dpos, dang)
+            if collided is None and tried >= config.hopeless_after and best.position_error_m > config.hopeless_m:
+                break  # far out of reach from every posture so far: more restarts will not help
+            continue
+        hits = collisions(q) if collisions is not None else []
+        if not hits:
+            return IKResult(True, "ok", q, dpos, dang, "", tried)
+        if collided is None:
+            collided = IKResult(False, "in_collision", q, dpos, dang, "collides: " + "; ".join(hits), tried)
+    if collided is not None:
+        collided.restarts = tried
+        return collided
+    best = best or IKResult(False, "unreachable")
+    best.restarts = tried
+    best.detail = (
+        f"no joint configuration within limits reaches the palm pose at {np.round(T_target[:3, 3], 3).tolist()} "
+        f"(closest: {best.position_error_m * 1000:.1f} mm, {np.degrees(best.angle_error_rad):.1f} deg off)"
+    )
+    return best
+
+
+def palm_pose(q: Mapping[str, float]) -> np.ndarray:
+    """T_world_palm for whole-body joint positions (the model's forward kinematics)."""
+    return forward_kinematics(PALM_LINK, dict(q))
