@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_group", "add_json_flag"]
+__all__ = ["add_group", "add_json_flag", "add_config_flag"]
 
 
 def add_group(sub: argparse._SubParsersAction, name: str, help: str, description: str | None = None):
@@ -16,3 +16,11 @@ def add_group(sub: argparse._SubParsersAction, name: str, help: str, description
 
 def add_json_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON instead of a table")
+
+
+def add_config_flag(parser: argparse.ArgumentParser) -> None:
+    """``--config FILE``: a JSON/TOML file of typed-config overrides (see ``demograsp config dump``)."""
+    from pathlib import Path
+
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE",
+                        help="JSON or TOML config overrides (default: $DEMOGRASP_CONFIG; see `demograsp config dump`)")

@@ -20,6 +20,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from demograsp.config import Section
 from demograsp.geometry import pose_error, skew
 from demograsp.hsr.kinematics import (
     BASE_RADIUS_M,
@@ -60,8 +61,7 @@ ARM_SEEDS = (
 )
 
 
-@dataclass(frozen=True)
-class IKConfig:
+class IKConfig(Section):
     """Tuning of the whole-body IK (a section of each process's typed config).
 
     Attributes:

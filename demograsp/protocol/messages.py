@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from demograsp.camera import CameraIntrinsics
 from demograsp.errors import FormatError
 from demograsp.protocol.codec import decode, encode
 
@@ -28,6 +29,8 @@ def _pose(value, name: str) -> np.ndarray:
         raise FormatError(f"{name}: not a homogeneous transform (last row must be 0 0 0 1)")
     if not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4):
         raise FormatError(f"{name}: rotation part is not orthonormal")
+    if np.linalg.det(T[:3, :3]) < 0:
+        raise FormatError(f"{name}: rotation part is a mirror image (determinant -1), not a rigid motion")
     return T
 
 
@@ -44,20 +47,18 @@ def _get(fields: dict, key: str, kind, msg: str):
 
 @dataclass
 class SceneFrame:
-    """One RGB-D frame from a camera, with the camera pose in the robot base frame.
+    """One RGB-D frame from a camera, with the camera model and its pose in the robot base frame.
 
     ``depth`` is float32 metres (``depth_unit="m"``) or uint16 millimetres (``"mm"``);
-    0 means no reading. Use :meth:`depth_m` to get metres either way.
+    0 means no reading. Use :meth:`depth_m` to get metres either way. On the wire the
+    intrinsics travel as fx, fy, cx, cy, width, height (SPEC "Scene frame").
     """
 
     frame_id: int
     camera_id: str
     rgb: np.ndarray  # (H, W, 3) uint8
     depth: np.ndarray  # (H, W) float32 m or uint16 mm
-    fx: float
-    fy: float
-    cx: float
-    cy: float
+    intrinsics: CameraIntrinsics
     T_base_camera: np.ndarray  # 4x4, optical frame
     depth_unit: str = "m"
     timestamp: float = field(default_factory=time.time)
@@ -78,8 +79,9 @@ class SceneFrame:
         return int(self.rgb.shape[0])
 
     def to_bytes(self) -> bytes:
+        k = self.intrinsics
         fields = {"frame_id": int(self.frame_id), "camera_id": self.camera_id, "timestamp": float(self.timestamp),
-                  "fx": float(self.fx), "fy": float(self.fy), "cx": float(self.cx), "cy": float(self.cy),
+                  "fx": float(k.fx), "fy": float(k.fy), "cx": float(k.cx), "cy": float(k.cy),
                   "width": self.width, "height": self.height, "depth_unit": self.depth_unit,
                   "T_base_camera": np.asarray(self.T_base_camera, dtype=float).reshape(-1).tolist()}
         return encode(self.TYPE, fields, {"rgb": self.rgb, "depth": self.depth})
@@ -89,7 +91,7 @@ class SceneFrame:
         _, f, arrays = decode(data, cls.TYPE)
         m = "scene frame"
         width, height = _get(f, "width", int, m), _get(f, "height", int, m)
-        if not (0 < width * height <= MAX_IMAGE_PIXELS):
+        if not (0 < width and 0 < height and width * height <= MAX_IMAGE_PIXELS):
             raise FormatError(f"{m}: image size {width}x{height} out of range")
         rgb, depth = arrays.get("rgb"), arrays.get("depth")
         if rgb is None or rgb.dtype != np.uint8 or rgb.shape != (height, width, 3):
@@ -100,10 +102,11 @@ class SceneFrame:
             raise FormatError(f"{m}: depth_unit must be 'm' (float32) or 'mm' (uint16), got {unit!r}")
         if depth is None or depth.dtype != want or depth.shape != (height, width):
             raise FormatError(f"{m}: 'depth' must be {np.dtype(want).name} of shape ({height}, {width})")
-        intr = [_get(f, k, float, m) for k in ("fx", "fy", "cx", "cy")]
-        if intr[0] <= 0 or intr[1] <= 0:
-            raise FormatError(f"{m}: focal lengths must be positive")
-        return cls(_get(f, "frame_id", int, m), _get(f, "camera_id", str, m), rgb, depth, *intr,
+        fx, fy, cx, cy = (_get(f, k, float, m) for k in ("fx", "fy", "cx", "cy"))
+        if not all(np.isfinite([fx, fy, cx, cy])) or fx <= 0 or fy <= 0:
+            raise FormatError(f"{m}: intrinsics must be finite with positive focal lengths, got fx={fx} fy={fy}")
+        intrinsics = CameraIntrinsics(width, height, fx, fy, cx, cy)
+        return cls(_get(f, "frame_id", int, m), _get(f, "camera_id", str, m), rgb, depth, intrinsics,
                    T_base_camera=_pose(_get(f, "T_base_camera", list, m), "T_base_camera"),
                    depth_unit=unit, timestamp=_get(f, "timestamp", float, m))
 
@@ -203,26 +206,32 @@ class GraspCommand:
 
 @dataclass
 class GraspOutcome:
-    """The sim process's report of an executed grasp: decided by physics only."""
+    """The sim process's report of an executed grasp: decided by physics only.
+
+    ``detail`` (optional on the wire) says in words what happened, e.g. what collided.
+    """
 
     command_id: int
     success: bool
     reason: str
     planning_attempts: int
     timings_s: dict[str, float]
+    detail: str = ""
 
     TYPE = "grasp_outcome"
 
     def to_bytes(self) -> bytes:
         return encode(self.TYPE, {"command_id": self.command_id, "success": self.success, "reason": self.reason,
-                                  "planning_attempts": self.planning_attempts, "timings_s": self.timings_s})
+                                  "planning_attempts": self.planning_attempts, "timings_s": self.timings_s,
+                                  "detail": self.detail})
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "GraspOutcome":
         _, f, _ = decode(data, cls.TYPE)
         m = "grasp outcome"
+        detail = _get(f, "detail", str, m) if "detail" in f else ""
         return cls(_get(f, "command_id", int, m), _get(f, "success", bool, m), _get(f, "reason", str, m),
-                   _get(f, "planning_attempts", int, m), _get(f, "timings_s", dict, m))
+                   _get(f, "planning_attempts", int, m), _get(f, "timings_s", dict, m), detail)
 
 
 @dataclass

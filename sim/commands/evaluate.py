@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from demograsp.cligroup import add_json_flag
+from demograsp.cligroup import add_config_flag, add_json_flag
 
 __all__ = ["add_evaluate_command", "machine_info"]
 
@@ -32,7 +32,10 @@ def _object_dirs(args) -> list[Path]:
 def _run(args: argparse.Namespace) -> int:
     from demograsp.errors import InputError
     from demograsp.progress import progress_bar
-    from sim.evaluation.harness import GRASP_SOURCES, format_table, run_trials, summarize
+    from sim.config import SimConfig
+    from demograsp.config import load_config
+    from sim.evaluation.harness import format_table, run_trials, summarize
+    from sim.evaluation.sources import GRASP_SOURCES
 
     names = [n.strip() for n in args.objects.split(",") if n.strip()]
     if not names:
@@ -42,10 +45,11 @@ def _run(args: argparse.Namespace) -> int:
     if args.source not in GRASP_SOURCES:
         raise InputError(f"--source {args.source!r}: choose one of {sorted(GRASP_SOURCES)}")
     dirs = _object_dirs(args)
+    sim_config = load_config(SimConfig, "sim", args.config)
     bar = progress_bar(len(names) * args.trials, "trials", unit="trial", enabled=not args.json)
     with bar:
         results = run_trials(names, args.trials, args.seed, dirs, others=args.others, source=args.source,
-                             progress=bar)
+                             progress=bar, sim_config=sim_config)
     rows = summarize(results)
     report = {"benchmark": "grasp trials", "source": args.source, "trials_per_object": args.trials,
               "seed0": args.seed, "others_per_scene": args.others, "object_dirs": [str(d) for d in dirs],
@@ -71,7 +75,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_evaluate_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="run seeded grasp trials (paper protocol) and print success rates",
-                       description="Per object: N trials, trial i with seed SEED+i in table area i%%3; success is "
+                       description="Per object: N trials, trial i with seed SEED+i, table areas cycled; success is "
                                    "decided by the physics (lifted and held 3 s). The 'oracle' source grasps from the "
                                    "true object pose: it measures the robot and physics (the ceiling), not perception.")
     p.add_argument("--objects", default="mug,duck,block,lego", help="comma-separated names (default: %(default)s)")
@@ -84,5 +88,6 @@ def add_evaluate_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--source", default="oracle",
                    help="where grasp candidates come from (this build: oracle)")
     p.add_argument("--report", type=Path, default=None, metavar="JSON", help="also write the full report here (JSON) and beside it as HTML")
+    add_config_flag(p)
     add_json_flag(p)
     p.set_defaults(func=_run)

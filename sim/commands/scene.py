@@ -7,7 +7,7 @@ import json
 import math
 from pathlib import Path
 
-from demograsp.cligroup import add_json_flag
+from demograsp.cligroup import add_config_flag, add_json_flag
 
 __all__ = ["add_scene_command", "CAMERA_EYE_WORLD"]
 
@@ -23,7 +23,7 @@ def add_scene_command(sub: argparse._SubParsersAction) -> None:
         description="Build the evaluation table scene with the given objects and print each object's settled "
         "pose in the world frame (x forward from the robot, z up; the table top is at z = 0.45 m).",
     )
-    parser.add_argument("--objects", required=True, help="comma-separated object names, 1 to 6 (e.g. mug,duck)")
+    parser.add_argument("--objects", required=True, help="comma-separated object names (e.g. mug,duck)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default: %(default)s)")
     parser.add_argument("--area", type=int, default=None, metavar="K",
                         help="keep objects in table area 0, 1 or 2 (thirds of the front half along y); "
@@ -34,6 +34,7 @@ def add_scene_command(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--settle-s", type=float, default=1.0, help="simulated settling time (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=None, metavar="PNG",
                         help="also render the scene from a camera above the robot and save it as PNG")
+    add_config_flag(parser)
     add_json_flag(parser)
     parser.set_defaults(func=_run)
 
@@ -47,38 +48,38 @@ def _object_dirs(args: argparse.Namespace) -> list[Path]:
     return [ycb] if ycb is not None else []
 
 
-def _render_png(client: int, path: Path) -> None:
+def _render_png(world, path: Path) -> None:
     from PIL import Image
 
     from demograsp.camera import HSR_HEAD_INTRINSICS, look_at
     from sim.world.render import render
-    from sim.world.scene import TABLE_CENTER_XY, TABLE_TOP_Z
 
-    T_world_camera = look_at(CAMERA_EYE_WORLD, (*TABLE_CENTER_XY, TABLE_TOP_Z))
-    frame = render(client, T_world_camera, HSR_HEAD_INTRINSICS)
+    table = world.sim.table
+    T_world_camera = look_at(CAMERA_EYE_WORLD, (*table.center_xy, table.top_z_m))
+    frame = render(world.client, T_world_camera, HSR_HEAD_INTRINSICS)
     path.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(frame.rgb).save(path)
 
 
 def _run(args: argparse.Namespace) -> int:
-    import pybullet as p
-
+    from demograsp.config import load_config
     from demograsp.errors import InputError
-    from sim.world.objects import resolve_object
-    from sim.world.scene import build_scene, create_world
+    from sim.config import SimConfig
+    from sim.world.world import SimWorld, WorldConfig
 
     names = [n.strip() for n in args.objects.split(",") if n.strip()]
     if not names:
-        raise InputError(f"--objects {args.objects!r}: give 1 to 6 comma-separated object names")
+        raise InputError(f"--objects {args.objects!r}: give 1 or more comma-separated object names")
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise InputError(f"--out {args.out}: the image is written as PNG, give a path ending in .png")
-    dirs = _object_dirs(args)
-    specs = [resolve_object(name, dirs) for name in names]
-    client = create_world()
-    try:
-        scene = build_scene(client, specs, seed=args.seed, area=args.area, settle_s=args.settle_s)
+    if not args.settle_s >= 0:
+        raise InputError(f"--settle-s {args.settle_s}: must be >= 0 simulated seconds")
+    sim = load_config(SimConfig, "sim", args.config, {"scene": {"settle_s": args.settle_s}})
+    config = WorldConfig(objects=names, object_dirs=_object_dirs(args), seed=args.seed, area=args.area)
+    with SimWorld(config, sim) as world:
+        world.reset(seed=args.seed, area=args.area)
         rows = []
-        for placed in scene.objects:
+        for placed in world.scene.objects:
             T = placed.T_world_object
             rows.append({
                 "name": placed.name,
@@ -88,9 +89,7 @@ def _run(args: argparse.Namespace) -> int:
                 "T_world_object": [[round(float(v), 6) for v in row] for row in T],
             })
         if args.out is not None:
-            _render_png(client, args.out)
-    finally:
-        p.disconnect(client)
+            _render_png(world, args.out)
     if args.json:
         print(json.dumps({"seed": args.seed, "area": args.area, "objects": rows}, indent=2))
     else:

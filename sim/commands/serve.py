@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from demograsp.cligroup import add_config_flag
 from demograsp.transport import add_transport_args
 
 __all__ = ["add_serve_command", "add_world_args", "world_config_from_args"]
@@ -25,16 +26,16 @@ def add_world_args(parser: argparse.ArgumentParser) -> None:
                         help="render at this fraction of 640x480 (default: %(default)s)")
 
 
-def world_config_from_args(args: argparse.Namespace):
+def world_config_from_args(args: argparse.Namespace, sim):
+    """The :class:`~sim.world.world.WorldConfig` of the flags (``sim``: the typed SimConfig)."""
     from demograsp.errors import InputError
     from demograsp.keys import validate_namespace
     from sim.world.world import WorldConfig
 
     names = [n.strip() for n in args.objects.split(",") if n.strip()]
-    if not 1 <= len(names) <= 6:
-        raise InputError(f"--objects {args.objects!r}: give 1 to 6 comma-separated object names")
-    if not 0.05 <= args.image_scale <= 2.0:
-        raise InputError(f"--image-scale {args.image_scale}: must be between 0.05 and 2.0")
+    if not 1 <= len(names) <= sim.scene.max_objects:
+        raise InputError(f"--objects {args.objects!r}: give 1 to {sim.scene.max_objects} comma-separated object names")
+    sim.camera.check_image_scale(args.image_scale)
     for d in args.object_dir:
         if not d.is_dir():
             raise InputError(f"--object-dir {d}: no such folder")
@@ -46,20 +47,26 @@ def world_config_from_args(args: argparse.Namespace):
 def _run(args: argparse.Namespace) -> int:
     import logging
 
+    from demograsp.config import load_config
     from demograsp.errors import InputError
     from demograsp.transport import zenoh_config_from_args
+    from sim.config import SimConfig
     from sim.service import ServeConfig, serve
     from sim.world.world import SimWorld
 
-    if args.rate <= 0 or args.rate > 30:
-        raise InputError(f"--rate {args.rate}: must be in (0, 30] frames per second")
+    top = SimConfig().service.max_rate_hz
+    if args.rate is not None and not 0 < args.rate <= top:
+        raise InputError(f"--rate {args.rate}: must be in (0, {top:g}] frames per second")
+    service = {"rate_hz": args.rate} if args.rate is not None else {}
+    if args.keep_scene:
+        service["reset_after_grasp"] = False
+    sim = load_config(SimConfig, "sim", args.config, {"service": service})
     if args.frames < 0 or args.duration < 0:
         raise InputError("--frames and --duration must be >= 0")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     zconf = zenoh_config_from_args(args)
-    world = SimWorld.create(world_config_from_args(args))
-    config = ServeConfig(rate_hz=args.rate, max_frames=args.frames, duration_s=args.duration,
-                         reset_after_grasp=not args.keep_scene, namespace=args.namespace)
+    world = SimWorld.create(world_config_from_args(args, sim), sim)
+    config = ServeConfig(sim.service, max_frames=args.frames, duration_s=args.duration, namespace=args.namespace)
     try:
         stats = serve(world, config, zconf, on_ready=lambda: print("sim: ready", flush=True))
     finally:
@@ -75,10 +82,12 @@ def add_serve_command(sub: argparse._SubParsersAction) -> None:
                        description="Run the PyBullet HSR world as a service: frames on "
                                    "demograsp/<ns>/camera/<id>/rgbd, grasp commands on demograsp/<ns>/sim/execute.")
     add_world_args(p)
-    p.add_argument("--rate", type=float, default=2.0, help="frames per second (default: %(default)s)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="frames per second (default: the config's service.rate_hz, 2.0)")
     p.add_argument("--frames", type=int, default=0, help="stop after N frames (0: never)")
     p.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: never)")
     p.add_argument("--keep-scene", action="store_true", help="do not rebuild the scene after each grasp")
     p.add_argument("--json", action="store_true", help="print the final counters as JSON")
+    add_config_flag(p)
     add_transport_args(p)
     p.set_defaults(func=_run)

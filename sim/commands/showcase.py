@@ -138,12 +138,13 @@ def _run(args: argparse.Namespace) -> int:
     from sim.commands.evaluate import machine_info
     from sim.world.objects import builtin_objects
 
-    from sim.demonstrator.recorder import FRAMES_ALLOWED
+    from sim.config import SimConfig
 
     if not 1 <= args.trials <= 100:
         raise InputError(f"--trials {args.trials}: must be 1 to 100")
-    if not FRAMES_ALLOWED[0] <= args.frames <= FRAMES_ALLOWED[1]:
-        raise InputError(f"--frames {args.frames}: must be {FRAMES_ALLOWED[0]} to {FRAMES_ALLOWED[1]}")
+    lo, hi = SimConfig().demonstrator.frames_allowed
+    if not lo <= args.frames <= hi:
+        raise InputError(f"--frames {args.frames}: must be {lo} to {hi}")
     t0 = time.perf_counter()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

@@ -22,17 +22,13 @@ import numpy as np
 from demograsp.errors import InputError
 from demograsp.geometry import rotation_about, translation
 from demograsp.progress import NullProgress, Progress
+from sim.config import SimConfig
 
 __all__ = [
     "DemoConfig",
     "DemoSummary",
     "record_demo",
-    "FRAMES_TYPICAL",
-    "FRAMES_ALLOWED",
 ]
-
-FRAMES_TYPICAL = (100, 400)  # the paper's demonstrations
-FRAMES_ALLOWED = (2, 2000)
 
 
 @dataclass
@@ -71,7 +67,7 @@ class DemoConfig:
     wobble_deg: float = 8.0
     notes: str = ""
 
-    def validate(self) -> list[str]:
+    def validate(self, sim: SimConfig = SimConfig()) -> list[str]:
         """Check the values; returns warnings (unusual but accepted values).
 
         Raises:
@@ -79,21 +75,23 @@ class DemoConfig:
         """
         from sim.demonstrator.hand_grasp import grasp_kind
 
-        lo, hi = FRAMES_ALLOWED
+        limits = sim.demonstrator
+        lo, hi = limits.frames_allowed
+        typical = limits.frames_typical
         if not isinstance(self.frames, int) or not lo <= self.frames <= hi:
             raise InputError(f"--frames {self.frames}: must be an integer from {lo} to {hi} "
-                             f"(the paper's demonstrations have {FRAMES_TYPICAL[0]}-{FRAMES_TYPICAL[1]})")
+                             f"(the paper's demonstrations have {typical[0]}-{typical[1]})")
         if not 0.0 < self.fraction <= 1.0:
             raise InputError(f"--fraction {self.fraction}: must be in (0, 1], the share of the turn to keep")
-        if not 0.05 <= self.image_scale <= 2.0:
-            raise InputError(f"--image-scale {self.image_scale}: must be between 0.05 and 2.0")
-        if not 0.25 <= self.camera_distance_m <= 2.0:
-            raise InputError(f"camera distance {self.camera_distance_m} m: must be 0.25-2.0 m")
+        sim.camera.check_image_scale(self.image_scale)
+        d_lo, d_hi = limits.camera_distance_range_m
+        if not d_lo <= self.camera_distance_m <= d_hi:
+            raise InputError(f"camera distance {self.camera_distance_m} m: must be {d_lo}-{d_hi} m")
         grasp_kind(self.grasp)
         warnings = []
-        if not FRAMES_TYPICAL[0] <= self.frames <= FRAMES_TYPICAL[1]:
-            warnings.append(f"--frames {self.frames} is outside the paper's {FRAMES_TYPICAL[0]}-"
-                            f"{FRAMES_TYPICAL[1]} frames per demonstration")
+        if not typical[0] <= self.frames <= typical[1]:
+            warnings.append(f"--frames {self.frames} is outside the paper's {typical[0]}-"
+                            f"{typical[1]} frames per demonstration")
         return warnings
 
     def frames_kept(self) -> int:
@@ -168,7 +166,7 @@ def _add_clutter(client: int, config: DemoConfig, rng: np.random.Generator) -> l
 
 
 def record_demo(config: DemoConfig, out_dir: Path, overwrite: bool = False,
-                progress: Progress | None = None) -> DemoSummary:
+                progress: Progress | None = None, sim: SimConfig = SimConfig()) -> DemoSummary:
     """Pose a grasp, turn hand and object once before the camera, write the demonstration folder.
 
     Raises:
@@ -181,14 +179,14 @@ def record_demo(config: DemoConfig, out_dir: Path, overwrite: bool = False,
 
     import demograsp
     from demograsp.camera import HSR_HEAD_INTRINSICS
-    from sim.world.render import DepthNoise, render
+    from sim.world.render import render
     from demograsp.demo_folder import MASK_HAND, MASK_OBJECT, DemoFolderWriter
     from demograsp.hand import KEYPOINT_NAMES
     from sim.demonstrator.hand_body import HandBody
     from sim.demonstrator.hand_grasp import pose_grasp
     from sim.world.objects import load_object, object_mesh, resolve_object, set_object_pose
 
-    warnings = config.validate()
+    warnings = config.validate(sim)
     spec = resolve_object(config.object_name, config.object_dirs)
     mesh = object_mesh(spec)
     intrinsics = HSR_HEAD_INTRINSICS if config.image_scale == 1.0 else HSR_HEAD_INTRINSICS.scaled(config.image_scale)
@@ -196,7 +194,7 @@ def record_demo(config: DemoConfig, out_dir: Path, overwrite: bool = False,
     writer = DemoFolderWriter(out_dir, intrinsics, overwrite=overwrite, write_masks=config.write_masks)
     progress = progress if progress is not None else NullProgress()
     rng = np.random.default_rng(config.seed)
-    noise = DepthNoise(enabled=config.depth_noise)
+    noise = sim.camera.noise.model_copy(update={"enabled": sim.camera.noise.enabled and config.depth_noise})
     client = p.connect(p.DIRECT)
     started = time.perf_counter()
     try:

@@ -1,12 +1,11 @@
-"""Grasp trials after the paper's protocol (SPEC "Evaluation protocol").
+"""Grasp trials after the paper's protocol (SPEC "Evaluation protocol"): one harness.
 
-A trial builds a seeded scene, loads the HSR at the origin, asks a *grasp source* for
-candidates and lets the physics decide. Per object: N trials, trial i with seed
-``seed0 + i`` in table area ``i % 3``; report success rate and mean planning attempts.
-
-The only grasp source in this build is the oracle (true pose + mesh): it measures the
-robot, the planner and the physics, i.e. the ceiling a perception pipeline is measured
-against, never the DemoGrasp pipeline itself.
+A trial is one :meth:`sim.world.world.SimWorld.reset` (the one implementation of the
+protocol's set-up: seeded scene, robot at the origin looking at the table) and one grasp
+source (:mod:`sim.evaluation.sources`): the source ranks candidates, the world executes
+them as a ``grasp_command`` and the physics decides. Per object: N trials, trial i with
+seed ``seed0 + i`` in the trial area of i (areas cycled); report success rate and mean
+planning attempts.
 """
 
 from __future__ import annotations
@@ -14,19 +13,9 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
-from typing import Callable, Sequence
+from typing import Sequence
 
-__all__ = ["TrialResult", "GRASP_SOURCES", "run_trial", "run_trials", "summarize", "format_table"]
-
-
-def _oracle(scene, target):
-    from sim.evaluation.oracle import oracle_grasps
-
-    return oracle_grasps(scene, target)
-
-
-# name -> callable(scene, target_name) -> list[GraspCandidate]
-GRASP_SOURCES: dict[str, Callable] = {"oracle": _oracle}
+__all__ = ["TrialResult", "run_trial", "run_trials", "summarize", "format_table"]
 
 
 @dataclass
@@ -48,56 +37,55 @@ class TrialResult:
         return asdict(self)
 
 
-def run_trial(specs, target: str, seed: int, area: int | None, source: str = "oracle") -> TrialResult:
-    """Build the scene, grasp ``target`` with candidates from ``source``, judge by physics."""
-    import pybullet as p
+def run_trial(world, source, target: str, seed: int, area: int | None, objects: Sequence[str]) -> TrialResult:
+    """Reset ``world`` for one trial, ask ``source`` for candidates, execute them, judge by physics."""
+    from demograsp.protocol import GraspCommand
 
-    from demograsp.errors import NotFoundError
-    from sim.robot.grasping import execute_grasp
-    from sim.robot.hsr import HSR
-    from sim.world.scene import build_scene, create_world
-
-    if source not in GRASP_SOURCES:
-        raise NotFoundError(f"grasp source {source!r}: choose one of {sorted(GRASP_SOURCES)}")
     t0 = time.perf_counter()
-    client = create_world()
-    try:
-        scene = build_scene(client, specs, seed=seed, area=area if len(specs) == 1 else None)
-        robot = HSR.load(client)
-        candidates = GRASP_SOURCES[source](scene, target)
-        result = execute_grasp(scene, robot, target, candidates)
-        lifted_m = float(scene.pose(target)[2, 3] - scene.object_named(target).T_world_object[2, 3])
-    finally:
-        p.disconnect(client)
-    timings = dict(result.timings_s)
+    world.reset(seed=seed, area=area, objects=objects)
+    frame = world.capture() if source.needs_frame else None
+    t1 = time.perf_counter()
+    proposals = source.propose(frame, target)
+    t_perception = time.perf_counter() - t1
+    command = GraspCommand(target, [c.T_base_palm for c in proposals], [c.opening_m for c in proposals])
+    outcome = world.execute(command)
+    placed = world.scene.object_named(target)
+    lifted_m = float(world.scene.pose(target)[2, 3] - placed.T_world_object[2, 3])
+    timings = dict(outcome.timings_s)
+    timings["perception"] = t_perception
     timings["trial"] = time.perf_counter() - t0
-    return TrialResult(target, [s.name for s in specs], seed, area, bool(result.success), result.reason,
-                       int(result.planning_attempts), timings, result.detail, lifted_m)
+    return TrialResult(target, list(objects), seed, area, bool(outcome.success), outcome.reason,
+                       int(outcome.planning_attempts), timings, outcome.detail, lifted_m)
 
 
 def run_trials(names: Sequence[str], trials: int, seed0: int = 0, object_dirs=(), others: int = 0,
-               source: str = "oracle", progress=None) -> list[TrialResult]:
+               source: str = "oracle", progress=None, sim_config=None) -> list[TrialResult]:
     """``trials`` trials per object; with ``others`` > 0, each scene also holds that many
     other objects from ``names`` (multi-object scenes; the trial's target is named)."""
     from demograsp.errors import InputError
-    from sim.world.objects import resolve_object
+    from sim.config import SimConfig
+    from sim.evaluation.sources import make_source
+    from sim.world.scene import trial_area
+    from sim.world.world import SimWorld, WorldConfig
 
+    sim_config = sim_config or SimConfig()
+    most = sim_config.scene.max_objects
     if trials < 1:
         raise InputError(f"trials per object must be >= 1, got {trials}")
-    if others < 0 or others + 1 > min(6, len(names)) and others:
-        raise InputError(f"--others {others}: a scene holds at most 6 objects and needs that many distinct names "
-                         f"({len(names)} given)")
-    specs = {n: resolve_object(n, object_dirs) for n in names}
+    if others < 0 or others and others + 1 > min(most, len(names)):
+        raise InputError(f"--others {others}: a scene holds at most {most} objects and needs that many distinct "
+                         f"names ({len(names)} given)")
     results = []
-    for name in names:
-        for i in range(trials):
-            seed = seed0 + i
+    with SimWorld(WorldConfig(objects=list(names), object_dirs=list(object_dirs), seed=seed0), sim_config) as world:
+        grasps = make_source(source, world, sim_config)
+        for name in names:
             pool = [n for n in names if n != name]
-            extra = [pool[(i + k) % len(pool)] for k in range(others)] if others else []
-            scene_specs = [specs[name]] + [specs[n] for n in extra]
-            results.append(run_trial(scene_specs, name, seed, i % 3 if not extra else None, source))
-            if progress is not None:
-                progress.update(1)
+            for i in range(trials):
+                extra = [pool[(i + k) % len(pool)] for k in range(others)]
+                area = trial_area(i, sim_config.table) if not extra else None
+                results.append(run_trial(world, grasps, name, seed0 + i, area, [name] + extra))
+                if progress is not None:
+                    progress.update(1)
     return results
 
 

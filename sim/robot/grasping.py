@@ -16,29 +16,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from demograsp.hsr.gripper import opening_to_motor
-from demograsp.hsr.ik import IKResult
 from sim.robot.collisions import robot_collisions, solve_whole_body_ik
+from demograsp.hsr.ik import IKConfig, IKResult
 from demograsp.hsr.kinematics import JOINTS_BY_NAME
+from sim.config import GraspingConfig
 
-__all__ = ["GraspCandidate", "GraspPlan", "GraspExecution", "plan_grasp", "execute_grasp", "PRE_GRASP_DISTANCE_M"]
+__all__ = ["GraspCandidate", "GraspPlan", "GraspExecution", "plan_grasp", "execute_grasp"]
 
-PRE_GRASP_DISTANCE_M = 0.1
-LIFT_M = 0.12
-MIN_LIFT_M = 0.06
-HOLD_S = 3.0
-CLEAR_MARGIN_M = 0.02  # the object's lowest point must be this far above the table top
-MAX_SLIP_M = 0.03  # the object may not slide further than this in the hand while held
-APPROACH_SPEED_M_S = 0.1
-LIFT_SPEED_M_S = 0.1
-CLOSE_S = 1.2
-SETTLE_S = 0.25
-CLEARANCE_M = 0.003  # kept from the table and other objects by the planned motion
-_PATH_STEP_M = 0.01
 
 
 @dataclass
@@ -48,6 +37,7 @@ class GraspCandidate:
     T_world_palm: np.ndarray
     opening_m: float
     label: str = ""
+    width_m: float | None = None  # the object's width at the pinch, when the source knows it
 
 
 @dataclass
@@ -65,7 +55,7 @@ class GraspExecution:
     """Outcome of :func:`execute_grasp`.
 
     Attributes:
-        success: the object was lifted and held for HOLD_S seconds.
+        success: the object was lifted and held for ``GraspingConfig.hold_s`` seconds.
         reason: "success", "unreachable", "in_collision", "missed" or "slipped".
         planning_attempts: candidates sent to the planner (one IK planning call each).
         timings_s: wall-clock seconds for "planning" and "execution", and simulated "sim_time".
@@ -100,7 +90,8 @@ def _shifted(q: dict[str, float], offset_world: np.ndarray) -> dict[str, float] 
     return out
 
 
-def plan_grasp(scene, robot, target_name: str, candidate: GraspCandidate) -> GraspPlan | IKResult:
+def plan_grasp(scene, robot, target_name: str, candidate: GraspCandidate, config: GraspingConfig = GraspingConfig(),
+               ik: IKConfig = IKConfig()) -> GraspPlan | IKResult:
     """One planning attempt: IK for the grasp, then the pre-grasp and the approach path checks.
 
     Returns:
@@ -114,37 +105,43 @@ def plan_grasp(scene, robot, target_name: str, candidate: GraspCandidate) -> Gra
     others = scene.obstacle_ids(exclude=target_name)
     fingers = {"hand_motor_joint": opening_to_motor(candidate.opening_m)}
     T = np.asarray(candidate.T_world_palm, dtype=float)
-    ik = solve_whole_body_ik(robot, T, others, extra_joints=fingers, clearance_m=CLEARANCE_M)
+    c = config
+    ik = solve_whole_body_ik(robot, T, others, extra_joints=fingers, clearance_m=c.clearance_m, config=ik)
     if not ik.success:
         return ik
     approach = T[:3, 2]
-    q_pre = _shifted(ik.q, -PRE_GRASP_DISTANCE_M * approach)
+    q_pre = _shifted(ik.q, -c.pre_grasp_distance_m * approach)
     if q_pre is None:
         return IKResult(False, "unreachable", ik.q, detail="the pre-grasp pose needs the arm lift beyond its limits")
-    hits = robot_collisions(robot, {**q_pre, **fingers}, others + [target], CLEARANCE_M)
+    hits = robot_collisions(robot, {**q_pre, **fingers}, others + [target], c.clearance_m)
     if hits:
         return IKResult(False, "in_collision", q_pre, detail="pre-grasp pose collides: " + "; ".join(hits))
-    steps = int(np.ceil(PRE_GRASP_DISTANCE_M / _PATH_STEP_M))
+    steps = int(np.ceil(c.pre_grasp_distance_m / c.path_step_m))
     for k in range(1, steps):
-        q_k = _shifted(ik.q, -PRE_GRASP_DISTANCE_M * (1 - k / steps) * approach)
-        hits = robot_collisions(robot, {**q_k, **fingers}, others, CLEARANCE_M)
+        q_k = _shifted(ik.q, -c.pre_grasp_distance_m * (1 - k / steps) * approach)
+        hits = robot_collisions(robot, {**q_k, **fingers}, others, c.clearance_m)
         if hits:
             return IKResult(False, "in_collision", q_k, detail="approach path collides: " + "; ".join(hits))
-    lift = min(LIFT_M, JOINTS_BY_NAME["arm_lift_joint"].upper - ik.q["arm_lift_joint"])
-    if lift < MIN_LIFT_M:
+    lift = min(c.lift_m, JOINTS_BY_NAME["arm_lift_joint"].upper - ik.q["arm_lift_joint"])
+    if lift < c.min_lift_m:
         return IKResult(False, "unreachable", ik.q, detail=f"the arm lift can rise only {lift:.3f} m from the grasp")
     return GraspPlan(candidate, ik.q, q_pre, lift)
 
 
-def _step(robot, seconds: float) -> int:
-    n = max(1, int(round(seconds * 240)))
+def _steps(scene, seconds: float) -> int:
+    """Physics steps in ``seconds`` of simulated time (the world's own step, not an assumed one)."""
+    return max(1, int(round(seconds / scene.time_step_s)))
+
+
+def _step(scene, robot, seconds: float) -> int:
+    n = _steps(scene, seconds)
     robot.step(n)
     return n
 
 
-def _move_linear(robot, q_from: dict[str, float], q_to: dict[str, float], seconds: float) -> int:
+def _move_linear(scene, robot, q_from: dict[str, float], q_to: dict[str, float], seconds: float) -> int:
     """Drive the base and arm lift along a straight line of targets over ``seconds``."""
-    n = max(1, int(round(seconds * 240)))
+    n = _steps(scene, seconds)
     keys = ("odom_x", "odom_y", "arm_lift_joint")
     for i in range(1, n + 1):
         s = i / n
@@ -153,7 +150,7 @@ def _move_linear(robot, q_from: dict[str, float], q_to: dict[str, float], second
     return n
 
 
-def _held(scene, robot, target_name: str, vertices: np.ndarray) -> tuple[bool, str]:
+def _held(scene, robot, target_name: str, vertices: np.ndarray, clear_margin_m: float) -> tuple[bool, str]:
     """Whether the object is off the table and pinched by both fingers now; else why not.
 
     ``vertices`` are the object's collision-mesh vertices in its own frame (PyBullet's
@@ -161,15 +158,14 @@ def _held(scene, robot, target_name: str, vertices: np.ndarray) -> tuple[bool, s
     """
     import pybullet as p
 
-    from sim.world.scene import TABLE_TOP_Z
-
+    top_z = scene.table.top_z_m
     body = scene.object_named(target_name).body_id
     T = scene.pose(target_name)
     lowest = float((vertices @ T[:3, :3].T)[:, 2].min() + T[2, 3])
     touching = robot.finger_contacts(body)
     on_table = bool(p.getContactPoints(body, scene.table_id, physicsClientId=scene.client))
-    if on_table or lowest < TABLE_TOP_Z + CLEAR_MARGIN_M:
-        return False, f"object not off the table (lowest point {lowest - TABLE_TOP_Z:+.3f} m above the top)"
+    if on_table or lowest < top_z + clear_margin_m:
+        return False, f"object not off the table (lowest point {lowest - top_z:+.3f} m above the top)"
     if not (touching["l"] and touching["r"]):
         return False, f"object not between both fingers (left {touching['l']}, right {touching['r']})"
     return True, ""
@@ -179,7 +175,9 @@ def _T_palm_object(scene, robot, target_name: str) -> np.ndarray:
     return np.linalg.inv(robot.T_world_link("hand_palm_link")) @ scene.pose(target_name)
 
 
-def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCandidate]) -> GraspExecution:
+def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCandidate],
+                  config: GraspingConfig = GraspingConfig(), ik: IKConfig = IKConfig(),
+                  between_attempts: Callable[[], None] | None = None) -> GraspExecution:
     """Plan the candidates in order and execute the first that plans; success by physics only.
 
     Args:
@@ -187,6 +185,11 @@ def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCand
         robot: the :class:`sim.robot.hsr.HSR` in the same world.
         target_name: the object to grasp.
         candidates: grasps in order of preference.
+        config: planning and execution settings; planning stops when ``config.max_planning_s``
+            is spent (the remaining candidates are not tried).
+        ik: the whole-body IK's settings.
+        between_attempts: called after each planning attempt (the sim service publishes
+            camera frames there, so a long command does not stall the frames).
 
     Returns:
         A :class:`GraspExecution`; when nothing plans, its reason is that of the last attempt.
@@ -197,14 +200,20 @@ def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCand
     """
     from sim.world.objects import object_mesh
 
+    c = config
     placed = scene.object_named(target_name)
     vertices = np.asarray(object_mesh(placed.spec, collision=True).vertices)
     t0 = time.perf_counter()
     attempts, reasons, plan = 0, [], None
-    last = None
+    last, out_of_time = None, False
     for index, candidate in enumerate(candidates):
+        if time.perf_counter() - t0 > c.max_planning_s:
+            out_of_time = True
+            break
         attempts += 1
-        outcome = plan_grasp(scene, robot, target_name, candidate)
+        outcome = plan_grasp(scene, robot, target_name, candidate, c, ik)
+        if between_attempts is not None:
+            between_attempts()
         if isinstance(outcome, GraspPlan):
             plan = outcome
             break
@@ -214,30 +223,33 @@ def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCand
     if plan is None:
         reason = last.reason if last is not None else "unreachable"
         detail = "no candidates given" if last is None else f"no candidate could be planned; last: {last.detail}"
+        if out_of_time:
+            detail = (f"planning budget of {c.max_planning_s:.0f} s spent after {attempts} of {len(candidates)} "
+                      f"candidates; last: {last.detail if last is not None else '-'}")
         return GraspExecution(False, reason, attempts, {"planning": t_plan, "execution": 0.0, "sim_time": 0.0},
-                           None, "", detail, reasons)
+                              None, "", detail, reasons)
 
     t1 = time.perf_counter()
     fingers = {"hand_motor_joint": opening_to_motor(plan.candidate.opening_m)}
     robot.reset_joints({**plan.q_pre, **fingers})  # free-space move: teleport
-    steps = _step(robot, SETTLE_S)
-    steps += _move_linear(robot, plan.q_pre, plan.q_grasp, PRE_GRASP_DISTANCE_M / APPROACH_SPEED_M_S)
-    steps += _step(robot, SETTLE_S)
+    steps = _step(scene, robot, c.settle_s)
+    steps += _move_linear(scene, robot, plan.q_pre, plan.q_grasp, c.pre_grasp_distance_m / c.approach_speed_m_s)
+    steps += _step(scene, robot, c.settle_s)
     robot.close_gripper()
-    steps += _step(robot, CLOSE_S)
+    steps += _step(scene, robot, c.close_s)
     q_up = dict(plan.q_grasp, arm_lift_joint=plan.q_grasp["arm_lift_joint"] + plan.lift_m)
-    steps += _move_linear(robot, plan.q_grasp, q_up, plan.lift_m / LIFT_SPEED_M_S)
-    steps += _step(robot, SETTLE_S)
+    steps += _move_linear(scene, robot, plan.q_grasp, q_up, plan.lift_m / c.lift_speed_m_s)
+    steps += _step(scene, robot, c.settle_s)
 
-    ok, why = _held(scene, robot, target_name, vertices)
+    ok, why = _held(scene, robot, target_name, vertices, c.clear_margin_m)
     reason, detail = ("success", "lifted and held") if ok else ("missed", why)
     if ok:
         T_start = _T_palm_object(scene, robot, target_name)
-        steps += _step(robot, HOLD_S)
-        ok, why = _held(scene, robot, target_name, vertices)
+        steps += _step(scene, robot, c.hold_s)
+        ok, why = _held(scene, robot, target_name, vertices, c.clear_margin_m)
         slip = float(np.linalg.norm((_T_palm_object(scene, robot, target_name) - T_start)[:3, 3]))
-        if ok and slip > MAX_SLIP_M:
+        if ok and slip > c.max_slip_m:
             ok, why = False, f"object slid {slip:.3f} m in the hand while held"
-        reason, detail = ("success", f"held {HOLD_S:.0f} s (slid {slip * 1000:.1f} mm)") if ok else ("slipped", why)
-    timings = {"planning": t_plan, "execution": time.perf_counter() - t1, "sim_time": steps / 240.0}
+        reason, detail = ("success", f"held {c.hold_s:.0f} s (slid {slip * 1000:.1f} mm)") if ok else ("slipped", why)
+    timings = {"planning": t_plan, "execution": time.perf_counter() - t1, "sim_time": steps * scene.time_step_s}
     return GraspExecution(ok, reason, attempts, timings, attempts - 1, plan.candidate.label, detail, reasons)

@@ -18,6 +18,7 @@ import numpy as np
 from demograsp.errors import InputError
 from demograsp.geometry import pose_matrix
 from demograsp.hsr.gripper import finger_joint_positions, opening_to_motor
+from sim.config import RobotConfig
 from sim.robot.hsr_urdf import urdf_path
 from demograsp.hsr.kinematics import (
     CAMERA_LINK,
@@ -30,17 +31,6 @@ from demograsp.hsr.kinematics import (
 
 __all__ = ["HSR"]
 
-# Friction of the fingertip pads: with PyBullet's product rule an object of friction 0.5..1
-# sees 1..2, enough to hold about 1 kg with the gripper's force.
-PAD_LATERAL_FRICTION = 2.0
-PAD_SPINNING_FRICTION = 0.01
-# Torque per finger joint while closing (N m): about 25 N at the pads, like a firm grasp.
-GRIP_TORQUE_NM = 3.0
-# Target opening when closing: past zero so the position error keeps squeezing the object.
-CLOSED_TARGET_M = -0.03
-_POSITION_GAIN = 0.3
-SOLVER_ITERATIONS = 200
-_GEAR_FORCE = 100.0
 # Only the motor-driven joints squeeze with the grip torque; the distal joints hold their pads.
 _SQUEEZING_JOINTS = ("hand_motor_joint", "hand_l_proximal_joint", "hand_r_proximal_joint")
 
@@ -55,11 +45,12 @@ class HSR:
         link_index: link name -> PyBullet link index (``world`` is -1).
     """
 
-    def __init__(self, client: int, body_id: int):
+    def __init__(self, client: int, body_id: int, config: RobotConfig = RobotConfig()):
         import pybullet as p
 
         self.client = client
         self.body_id = body_id
+        self.config = config
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {"world": -1}
         for i in range(p.getNumJoints(body_id, physicsClientId=client)):
@@ -74,8 +65,8 @@ class HSR:
         }
         for side in ("l", "r"):
             p.changeDynamics(
-                body_id, self.link_index[f"hand_{side}_distal_link"], lateralFriction=PAD_LATERAL_FRICTION,
-                spinningFriction=PAD_SPINNING_FRICTION, frictionAnchor=True, physicsClientId=client,
+                body_id, self.link_index[f"hand_{side}_distal_link"], lateralFriction=config.pad_lateral_friction,
+                spinningFriction=config.pad_spinning_friction, frictionAnchor=True, physicsClientId=client,
             )
         self._grip_torque = None
         # One motor drives both fingers on the real hand: a gear constraint keeps the two
@@ -84,26 +75,28 @@ class HSR:
             body_id, self.joint_index["hand_l_proximal_joint"], body_id, self.joint_index["hand_r_proximal_joint"],
             p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=client,
         )
-        p.changeConstraint(self.finger_gear, gearRatio=-1, maxForce=_GEAR_FORCE, erp=0.2, physicsClientId=client)
+        p.changeConstraint(self.finger_gear, gearRatio=-1, maxForce=config.gear_force_n, erp=0.2, physicsClientId=client)
         self.command()
 
     @classmethod
-    def load(cls, client: int, base_pose: Sequence[float] = (0.0, 0.0, 0.0)) -> "HSR":
+    def load(cls, client: int, base_pose: Sequence[float] = (0.0, 0.0, 0.0),
+             config: RobotConfig = RobotConfig()) -> "HSR":
         """Load the robot with its base_footprint at ``(x, y, yaw)`` in the world, arm stowed.
+
+        The world's solver iterations are set where it is made
+        (:func:`sim.world.scene.create_world`, ``PhysicsConfig.solver_iterations``).
 
         Args:
             client: PyBullet client id.
             base_pose: base position (m) and heading (rad) in the world frame.
+            config: the body's friction, grip and control settings.
         """
         import pybullet as p
 
         body = p.loadURDF(
             str(urdf_path()), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client
         )
-        # The stiff finger chain (light links, geared, high torque) needs more solver
-        # iterations than PyBullet's default 50, or a pinched object levers the pads open.
-        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS, physicsClientId=client)
-        robot = cls(client, body)
+        robot = cls(client, body, config)
         x, y, yaw = (float(v) for v in base_pose)
         robot.reset_joints({"odom_x": x, "odom_y": y, "odom_t": yaw})
         return robot
@@ -171,7 +164,7 @@ class HSR:
             force = self._grip_torque if name in squeezing else spec.effort
             p.setJointMotorControl2(
                 self.body_id, self.joint_index[name], p.POSITION_CONTROL, targetPosition=self.targets[name],
-                force=force, maxVelocity=spec.velocity, positionGain=_POSITION_GAIN, velocityGain=1.0,
+                force=force, maxVelocity=spec.velocity, positionGain=self.config.position_gain, velocityGain=1.0,
                 physicsClientId=self.client,
             )
 
@@ -192,7 +185,7 @@ class HSR:
                 self.targets[name] = float(np.clip(-proximal + DISTAL_OFFSET_RAD, spec.lower, spec.upper))
                 p.setJointMotorControl2(
                     self.body_id, self.joint_index[name], p.POSITION_CONTROL, targetPosition=self.targets[name],
-                    force=spec.effort, maxVelocity=spec.velocity * 4, positionGain=_POSITION_GAIN, velocityGain=1.0,
+                    force=spec.effort, maxVelocity=spec.velocity * 4, positionGain=self.config.position_gain, velocityGain=1.0,
                     physicsClientId=self.client,
                 )
             p.stepSimulation(physicsClientId=self.client)
@@ -240,8 +233,8 @@ class HSR:
 
     def close_gripper(self, torque_nm: float | None = None) -> None:
         """Drive the fingers closed with a bounded torque, so they squeeze what lies between them."""
-        self._grip_torque = float(GRIP_TORQUE_NM if torque_nm is None else torque_nm)
-        self.command({"hand_motor_joint": opening_to_motor(CLOSED_TARGET_M)})
+        self._grip_torque = float(self.config.grip_torque_nm if torque_nm is None else torque_nm)
+        self.command({"hand_motor_joint": opening_to_motor(self.config.closed_target_m)})
 
     def gripper_opening(self) -> float:
         """Current distance between the fingertips along the palm y axis (m)."""

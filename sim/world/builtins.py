@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from demograsp.geometry import rpy_matrix
+from sim.world.spec import ObjectSpec, load_mesh_file
 
 __all__ = ["BuiltinObject", "BUILTIN_OBJECTS", "builtin_specs", "cache_dir"]
 
@@ -70,11 +71,10 @@ def _fmt(values) -> str:
 
 def _derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
     """URDF text for one built-in: upright, frame at bottom centre, hand-size, real inertia."""
-    from sim.world.objects import _load_mesh_file
 
     visual = data_dir / recipe.visual_mesh
     R = rpy_matrix(recipe.rpy_upright)
-    vertices = np.asarray(_load_mesh_file(visual).vertices) * recipe.scale @ R.T
+    vertices = np.asarray(load_mesh_file(visual).vertices) * recipe.scale @ R.T
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     extents = hi - lo
     # shift so the bounding box is centred in x, y and rests on z = 0
@@ -130,8 +130,6 @@ def _write_all(target: Path) -> tuple[tuple[str, Path], ...]:
 
 def builtin_specs():
     """ObjectSpecs of the built-ins, writing their derived URDFs on first use."""
-    from sim.world.objects import ObjectSpec
-
     target = cache_dir() / "builtin_objects"
     written = _write_all(target)
     if not all(path.is_file() for _, path in written):  # the cache was cleaned while we ran

@@ -12,7 +12,6 @@ from __future__ import annotations
 import colorsys
 import difflib
 import zlib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -20,6 +19,8 @@ import numpy as np
 
 from demograsp.errors import FormatError, NotFoundError
 from demograsp.geometry import pose_matrix, quaternion_xyzw
+from sim.world.builtins import builtin_specs
+from sim.world.spec import MODEL_FILENAME, ObjectSpec, load_mesh_file
 from sim.world.urdf import UrdfGeometry, read_base_link
 
 __all__ = [
@@ -35,31 +36,8 @@ __all__ = [
     "MODEL_FILENAME",
 ]
 
-MODEL_FILENAME = "model.urdf"
-
-
-@dataclass(frozen=True)
-class ObjectSpec:
-    """How to load one object.
-
-    Attributes:
-        name: registry name, e.g. "mug", "YcbMustardBottle".
-        urdf_path: the URDF file; its mesh paths are relative to it (or absolute).
-        global_scaling: passed to ``p.loadURDF(globalScaling=...)``; 1.0 for folder
-            objects, whose URDF ``<mesh scale>`` already applies.
-        source: "builtin" or "folder".
-    """
-
-    name: str
-    urdf_path: Path
-    global_scaling: float = 1.0
-    source: str = "folder"
-
-
 def builtin_objects() -> dict[str, ObjectSpec]:
     """The built-in objects (from ``pybullet_data``, scaled to hand size), by name."""
-    from sim.world.builtins import builtin_specs
-
     return builtin_specs()
 
 
@@ -102,36 +80,12 @@ def resolve_object(name: str, object_dirs: Sequence[Path] = ()) -> ObjectSpec:
     )
 
 
-_MESH_CACHE: dict[tuple[str, int, int], object] = {}
-
-
-def _load_mesh_file(path: Path):
-    """A mesh file as trimesh (cached on path, size, mtime); FormatError if unreadable or empty."""
-    import trimesh
-
-    try:
-        stat = path.stat()
-    except OSError:
-        raise FormatError(f"mesh file {path} is missing; the URDF references it") from None
-    key = (str(path), stat.st_size, stat.st_mtime_ns)
-    if key not in _MESH_CACHE:
-        try:
-            # materials are not needed for geometry and their textures are slow to read
-            mesh = trimesh.load(str(path), force="mesh", skip_materials=True)
-        except Exception as exc:  # trimesh raises many unrelated types on bad input
-            raise FormatError(f"mesh file {path} is not readable ({type(exc).__name__}: {exc})") from None
-        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.vertices) == 0 or len(mesh.faces) == 0:
-            raise FormatError(f"mesh file {path} holds no triangles; re-export it as OBJ/STL")
-        _MESH_CACHE[key] = mesh
-    return _MESH_CACHE[key].copy()
-
-
 def _geometry_mesh(geometry: UrdfGeometry):
     """One URDF geometry as a trimesh in the link frame (scale and origin applied)."""
     import trimesh
 
     if geometry.kind == "mesh":
-        mesh = _load_mesh_file(geometry.mesh_path)
+        mesh = load_mesh_file(geometry.mesh_path)
         mesh.apply_scale(np.asarray(geometry.scale, dtype=float))
     elif geometry.kind == "box":
         mesh = trimesh.creation.box(extents=geometry.size_m)
@@ -173,7 +127,7 @@ def _validate(spec: ObjectSpec) -> bool:
         raise FormatError(f"{spec.urdf_path}: base link {link.name!r} has no <collision>; the object cannot be grasped")
     for geometry in link.visuals + link.collisions:
         if geometry.kind == "mesh":
-            _load_mesh_file(geometry.mesh_path)
+            load_mesh_file(geometry.mesh_path)
     return any(g.kind == "mesh" and _has_texture(g.mesh_path) for g in link.visuals)
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from demograsp.camera import CameraIntrinsics
+from demograsp.config import Section
 
 __all__ = ["DepthNoise", "RGBDFrame", "render", "linearize_depth"]
 
@@ -21,8 +22,7 @@ __all__ = ["DepthNoise", "RGBDFrame", "render", "linearize_depth"]
 _T_OPTICAL_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
-@dataclass
-class DepthNoise:
+class DepthNoise(Section):
     """Structured-light depth noise after Nguyen, Izadi & Lovell (3DIMPVT 2012).
 
     Axial noise sigma = ``sigma0_m + k_m * (z - 0.4)^2``; depth quantised in disparity

@@ -8,6 +8,7 @@ import struct
 import numpy as np
 import pytest
 
+from demograsp.camera import CameraIntrinsics
 from demograsp.errors import FormatError
 from demograsp.protocol import (
     ErrorReport,
@@ -28,7 +29,8 @@ def _frame(depth_unit="m") -> SceneFrame:
         rng.integers(500, 2000, (6, 8)).astype(np.uint16)
     T = np.eye(4)
     T[:3, 3] = [0.1, 0.02, 1.1]
-    return SceneFrame(7, "head", rgb, depth, 520.0, 521.0, 3.5, 2.5, T, depth_unit=depth_unit)
+    return SceneFrame(7, "head", rgb, depth, CameraIntrinsics(rgb.shape[1], rgb.shape[0], 520.0, 521.0, 3.5, 2.5), T,
+                      depth_unit=depth_unit)
 
 
 @pytest.mark.parametrize("unit", ["m", "mm"])

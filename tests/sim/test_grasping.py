@@ -12,9 +12,10 @@ SEEDS = range(10)
 
 @pytest.mark.parametrize("name", sorted(builtin_objects()))
 def test_oracle_grasp_of_each_builtin_succeeds(name):
-    from sim.evaluation.harness import run_trial
+    from sim.evaluation.harness import run_trials
 
-    outcomes = [run_trial([builtin_objects()[name]], name, seed, seed % 3) for seed in SEEDS]
+    outcomes = run_trials([name], len(SEEDS), seed0=SEEDS[0])
+    assert [r.seed for r in outcomes] == list(SEEDS)
     successes = [r for r in outcomes if r.success]
     report = [(r.reason, r.detail) for r in outcomes]
     assert len(successes) >= 9, f"{name}: {len(successes)}/10 succeeded: {report}"
@@ -75,8 +76,7 @@ def test_impossible_opening_and_unknown_object_are_input_errors(scene_and_robot)
 
 def test_gripper_holds_a_one_kilogram_object(tmp_path):
     """The finger pads' friction and grip hold 1 kg (the issue's figure) through lift and 3 s hold."""
-    from sim.evaluation.harness import run_trial
-    from sim.world.objects import folder_objects
+    from sim.evaluation.harness import run_trials
 
     folder = tmp_path / "objects" / "HeavyBox"
     folder.mkdir(parents=True)
@@ -86,7 +86,6 @@ def test_gripper_holds_a_one_kilogram_object(tmp_path):
         '<visual><origin xyz="0 0 0.05"/><geometry><box size="0.06 0.06 0.10"/></geometry></visual>'
         '<collision><origin xyz="0 0 0.05"/><geometry><box size="0.06 0.06 0.10"/></geometry></collision>'
         '<contact><lateral_friction value="0.8"/></contact></link></robot>')
-    spec = folder_objects(tmp_path / "objects")["HeavyBox"]
-    results = [run_trial([spec], "HeavyBox", seed, seed % 3) for seed in range(3)]
+    results = run_trials(["HeavyBox"], 3, object_dirs=[tmp_path / "objects"])
     assert sum(r.success for r in results) >= 2, [(r.reason, r.detail) for r in results]
     assert all(r.lifted_m > 0.05 for r in results if r.success)

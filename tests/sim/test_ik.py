@@ -26,7 +26,9 @@ def _reachable_poses(robot, table, count: int, rng) -> list[np.ndarray]:
     """Palm poses over the table made by a random collision-free configuration (so one exists)."""
     from demograsp.hsr.ik import palm_pose
     from sim.robot.collisions import robot_collisions
-    from sim.world.scene import TABLE_TOP_Z, TABLE_X, TABLE_Y
+    from sim.config import TableConfig
+
+    TABLE_TOP_Z, TABLE_X, TABLE_Y = TableConfig().top_z_m, TableConfig().x_m, TableConfig().y_m
 
     poses = []
     while len(poses) < count:
@@ -99,7 +101,9 @@ def test_base_keeps_clear_of_the_table_beyond_contact_distance(world):
     import pybullet as p
 
     from sim.robot.collisions import solve_whole_body_ik
-    from sim.world.scene import TABLE_TOP_Z
+    from sim.config import TableConfig
+
+    TABLE_TOP_Z = TableConfig().top_z_m
 
     client, robot, table = world
     base = robot.link_index["base_link"]

@@ -11,12 +11,9 @@ import pytest
 
 from demograsp.errors import InputError, NotFoundError
 from sim.world.objects import builtin_objects, folder_objects, object_mesh, set_object_pose
+from sim.config import TableConfig
 from sim.world.scene import (
-    AREA_MARGIN_M,
     SCENES,
-    TABLE_TOP_Z,
-    TABLE_X,
-    TABLE_Y,
     build_scene,
     create_world,
     scene_kind,
@@ -24,6 +21,9 @@ from sim.world.scene import (
     trial_area,
 )
 from sim.commands.scene import add_scene_command
+
+TABLE = TableConfig()
+TABLE_TOP_Z, TABLE_X, TABLE_Y, AREA_MARGIN_M = TABLE.top_z_m, TABLE.x_m, TABLE.y_m, TABLE.area_margin_m
 
 
 @pytest.fixture

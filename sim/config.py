@@ -1,0 +1,242 @@
+"""The simulator's typed config: every tuning value of sim/, in sections, in one place.
+
+``demograsp config dump sim`` prints the defaults; ``--config FILE`` (or
+``$DEMOGRASP_CONFIG``) overrides any of them, e.g. a TOML file with ``[sim.grasping]
+hold_s = 5.0``. Code takes the section it needs as an argument defaulting to the
+section's defaults; the world (:class:`sim.world.world.SimWorld`) holds one whole
+:class:`SimConfig` and hands the sections down.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from demograsp.config import Section
+from demograsp.hsr.ik import IKConfig
+from sim.world.render import DepthNoise
+
+__all__ = [
+    "PhysicsConfig",
+    "TableConfig",
+    "SceneConfig",
+    "DepthNoise",
+    "CameraConfig",
+    "RobotConfig",
+    "GraspingConfig",
+    "OracleConfig",
+    "DemonstratorConfig",
+    "ServiceConfig",
+    "SimConfig",
+    "IKConfig",
+]
+
+
+class PhysicsConfig(Section):
+    """The PyBullet world.
+
+    Attributes:
+        time_step_s: the physics step; every duration in the sim is simulated seconds,
+            converted to steps with this (so changing it keeps durations).
+        gravity_m_s2: along world z.
+        solver_iterations: the stiff, geared finger chain needs more than PyBullet's 50,
+            or a pinched object levers the pads open.
+    """
+
+    time_step_s: float = Field(1.0 / 240.0, gt=0, le=0.05)
+    gravity_m_s2: float = -9.81
+    solver_iterations: int = Field(200, ge=10)
+
+
+class TableConfig(Section):
+    """The evaluation table 1 m in front of the robot (SPEC "Evaluation protocol").
+
+    Attributes:
+        top_z_m: height of the table top.
+        x_m, y_m: extent in the world frame (the robot's base starts at the origin facing +x).
+        friction: lateral friction of the top.
+        area_count: the front half is split along y into this many equal areas, cycled over trials.
+        area_margin_m: kept free along the table's edges so objects stay reachable.
+    """
+
+    top_z_m: float = 0.45
+    x_m: tuple[float, float] = (0.7, 1.3)
+    y_m: tuple[float, float] = (-0.5, 0.5)
+    friction: float = 0.8
+    area_count: int = Field(3, ge=1)
+    area_margin_m: float = Field(0.08, ge=0)
+
+    @property
+    def center_xy(self) -> tuple[float, float]:
+        return ((self.x_m[0] + self.x_m[1]) / 2, (self.y_m[0] + self.y_m[1]) / 2)
+
+
+class SceneConfig(Section):
+    """How objects are placed and settled.
+
+    Attributes:
+        max_objects: objects a scene may hold at once.
+        drop_gap_m: collision bottom above the table top when released.
+        penetration_limit_m: deeper interpenetration makes a settled scene unusable.
+        still_linear_m_s, still_angular_rad_s: an object this slow counts as settled.
+        settle_s: simulated time allowed for settling.
+        placement_attempts: redraws before a scene is given up.
+    """
+
+    max_objects: int = Field(6, ge=1)
+    drop_gap_m: float = 0.003
+    penetration_limit_m: float = 0.002
+    still_linear_m_s: float = 0.005
+    still_angular_rad_s: float = 0.05
+    settle_s: float = Field(1.0, ge=0)
+    placement_attempts: int = Field(5, ge=1)
+
+
+class CameraConfig(Section):
+    """Rendering of camera frames.
+
+    Attributes:
+        image_scale_range: allowed fractions of the HSR camera's 640x480.
+        near_m, far_m: clipping planes of the renderer.
+        light_direction: TinyRenderer's light (world frame).
+        noise: the depth-noise model.
+    """
+
+    image_scale_range: tuple[float, float] = (0.05, 2.0)
+    near_m: float = 0.05
+    far_m: float = 5.0
+    light_direction: tuple[float, float, float] = (0.4, -0.3, 1.0)
+    noise: DepthNoise = DepthNoise()
+
+    def check_image_scale(self, scale: float, flag: str = "--image-scale") -> float:
+        from demograsp.errors import InputError
+
+        lo, hi = self.image_scale_range
+        if not lo <= scale <= hi:
+            raise InputError(f"{flag} {scale}: must be between {lo} and {hi}")
+        return scale
+
+
+class RobotConfig(Section):
+    """The simulated HSR body.
+
+    Attributes:
+        pad_lateral_friction: fingertip pads; with PyBullet's product rule an object of
+            friction 0.5..1 sees 1..2, enough to hold about 1 kg.
+        pad_spinning_friction: of the pads.
+        grip_torque_nm: per finger joint while closing (about 25 N at the pads).
+        closed_target_m: opening targeted when closing: past zero, so the position error
+            keeps squeezing the object.
+        position_gain: of PyBullet's position control.
+        gear_force_n: strength of the gear that keeps both fingers symmetric.
+    """
+
+    pad_lateral_friction: float = 2.0
+    pad_spinning_friction: float = 0.01
+    grip_torque_nm: float = Field(3.0, gt=0)
+    closed_target_m: float = -0.03
+    position_gain: float = 0.3
+    gear_force_n: float = 100.0
+
+
+class GraspingConfig(Section):
+    """Planning and executing one grasp (durations in simulated seconds).
+
+    Attributes:
+        pre_grasp_distance_m: the pre-grasp pose sits this far back along the approach axis.
+        lift_m, min_lift_m: how far the object is lifted (at least min when the arm lift ends).
+        hold_s: held still this long for a success (the paper: 3 s).
+        clear_margin_m: the object's lowest point must be this far above the table top.
+        max_slip_m: the object may not slide further than this in the hand while held.
+        approach_speed_m_s, lift_speed_m_s: of the straight approach and lift.
+        close_s, settle_s: time to close the fingers, and to settle after each move.
+        clearance_m: kept from the table and other objects by the planned motion.
+        path_step_m: spacing of the collision checks along the approach.
+        max_planning_s: wall-clock budget for planning the candidates of one command;
+            candidates left when it runs out are not planned (reason "unreachable").
+    """
+
+    pre_grasp_distance_m: float = 0.1
+    lift_m: float = 0.12
+    min_lift_m: float = 0.06
+    hold_s: float = Field(3.0, ge=0)
+    clear_margin_m: float = 0.02
+    max_slip_m: float = 0.03
+    approach_speed_m_s: float = Field(0.1, gt=0)
+    lift_speed_m_s: float = Field(0.1, gt=0)
+    close_s: float = 1.2
+    settle_s: float = 0.25
+    clearance_m: float = 0.003
+    path_step_m: float = Field(0.01, gt=0)
+    max_planning_s: float = Field(20.0, gt=0)
+
+
+class OracleConfig(Section):
+    """Grasps from the true pose and mesh (tests and benchmarks only).
+
+    Attributes:
+        tip_table_clearance_m: fingertips kept off the table (includes the 2 mm the pads
+            reach past the fingertip frames).
+        palm_object_clearance_m: palm kept off the object.
+        band_m: half-height of the slice whose width is measured.
+        surface_samples: points sampled on the collision mesh.
+        slab_m: half-width of the slab across the middle where the pinch width is measured.
+        tilts_deg: tilts from vertical of the top-down fallbacks.
+        min_tilt_lever: tilt only when the closing axis is this far from pointing at the robot.
+    """
+
+    tip_table_clearance_m: float = 0.01
+    palm_object_clearance_m: float = 0.008
+    band_m: float = 0.01
+    surface_samples: int = Field(6000, ge=100)
+    slab_m: float = 0.015
+    tilts_deg: tuple[float, ...] = (20.0, 35.0)
+    min_tilt_lever: float = 0.3
+
+
+class DemonstratorConfig(Section):
+    """Simulated human demonstrations.
+
+    Attributes:
+        frames_typical: the paper's demonstrations have this many frames (outside: a warning).
+        frames_allowed: accepted range of ``--frames``.
+        camera_distance_range_m: accepted camera-to-object distances.
+    """
+
+    frames_typical: tuple[int, int] = (100, 400)
+    frames_allowed: tuple[int, int] = (2, 2000)
+    camera_distance_range_m: tuple[float, float] = (0.25, 2.0)
+
+
+class ServiceConfig(Section):
+    """``demograsp sim serve``.
+
+    Attributes:
+        rate_hz: frames published per second at most (rendering takes ~0.16 s a frame).
+        max_rate_hz: the highest rate accepted.
+        reset_after_grasp: rebuild the scene (next seed) after every executed grasp.
+    """
+
+    rate_hz: float = Field(2.0, gt=0)
+    max_rate_hz: float = 30.0
+    reset_after_grasp: bool = True
+
+    @model_validator(mode="after")
+    def _rate_in_range(self):
+        if self.rate_hz > self.max_rate_hz:
+            raise ValueError(f"rate_hz {self.rate_hz} exceeds max_rate_hz {self.max_rate_hz}")
+        return self
+
+
+class SimConfig(Section):
+    """Every section of the simulator's config."""
+
+    physics: PhysicsConfig = PhysicsConfig()
+    table: TableConfig = TableConfig()
+    scene: SceneConfig = SceneConfig()
+    camera: CameraConfig = CameraConfig()
+    robot: RobotConfig = RobotConfig()
+    ik: IKConfig = IKConfig()
+    grasping: GraspingConfig = GraspingConfig()
+    oracle: OracleConfig = OracleConfig()
+    demonstrator: DemonstratorConfig = DemonstratorConfig()
+    service: ServiceConfig = ServiceConfig()

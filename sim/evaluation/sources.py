@@ -1,0 +1,80 @@
+"""Grasp sources: where a trial's ranked grasp candidates come from, chosen by name.
+
+A source is made for one world (``factory(world, sim_config)``) and answers
+``propose(frame, target) -> [Proposal, ...]``, best first, poses of ``hand_palm_link`` in
+the robot base frame (what a ``grasp_command`` carries). The harness never looks inside
+a source, so the grasper over zenoh or a baseline plug in here without touching it.
+
+Honesty: only a source that says ``reads_ground_truth = True`` may look at the world it
+was made for (the oracle: true pose and mesh, the ceiling, never a DemoGrasp figure).
+Every other source must work from the frame alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from demograsp.errors import NotFoundError
+
+__all__ = ["Proposal", "GraspSource", "OracleSource", "GRASP_SOURCES", "make_source"]
+
+
+@dataclass
+class Proposal:
+    """One candidate grasp: ``hand_palm_link`` in the robot base frame and the opening to approach with."""
+
+    T_base_palm: np.ndarray
+    opening_m: float
+    label: str = ""
+
+
+class GraspSource(Protocol):
+    """What the trial harness asks for candidates."""
+
+    name: str
+    reads_ground_truth: bool  # True only for the oracle
+    needs_frame: bool  # whether propose() wants the head-camera frame (rendering costs ~0.15 s)
+
+    def propose(self, frame, target: str) -> list[Proposal]:
+        """Ranked candidates for ``target`` in the scene the frame shows."""
+        ...
+
+
+class OracleSource:
+    """Candidates from the TRUE object pose and collision mesh (tests and benchmarks only).
+
+    It reads the simulator's state, which no other source may: it measures the robot, the
+    planner and the physics, the ceiling a perception pipeline is measured against.
+    """
+
+    name = "oracle"
+    reads_ground_truth = True
+    needs_frame = False
+
+    def __init__(self, world, sim_config):
+        self.world = world
+        self.config = sim_config.oracle
+
+    def propose(self, frame, target: str) -> list[Proposal]:
+        from sim.evaluation.oracle import oracle_grasps
+
+        T_base_world = np.linalg.inv(self.world.T_world_base)
+        base_xy = self.world.T_world_base[:2, 3]
+        return [Proposal(T_base_world @ c.T_world_palm, c.opening_m, c.label)
+                for c in oracle_grasps(self.world.scene, target, base_xy, self.config)]
+
+
+# name -> factory(world, sim_config) -> GraspSource
+GRASP_SOURCES: dict[str, Callable] = {"oracle": OracleSource}
+
+
+def make_source(name: str, world, sim_config):
+    """The source registered under ``name`` for this world; NotFoundError lists the names."""
+    try:
+        factory = GRASP_SOURCES[name]
+    except KeyError:
+        raise NotFoundError(f"grasp source {name!r}: choose one of {', '.join(sorted(GRASP_SOURCES))}") from None
+    return factory(world, sim_config)
