@@ -44,9 +44,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_record_demo_command(sub: argparse._SubParsersAction) -> None:
     """Add ``record-demo`` to the ``demograsp sim`` command group."""
-    from sim.demonstrator.hand_grasp import GRASP_KINDS
+    from demograsp.grasp_kinds import GRASP_KIND_HELP
 
-    kinds = "; ".join(f"{k.name}: {k.description}" for k in GRASP_KINDS.values())
+    kinds = "; ".join(f"{name}: {text}" for name, text in GRASP_KIND_HELP.items())
     p = sub.add_parser(
         "record-demo", help="record a simulated human demonstration (hand turns the object before a camera)",
         description="A human hand holds the object in a grasp of the named kind and turns it once around "

@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 
 from demograsp.errors import InputError, UnreachableError
+from demograsp.grasp_kinds import GRASP_KIND_HELP
 from demograsp.hand import FINGER_NAMES, KEYPOINT_NAMES
 from sim.demonstrator.hand_body import HandBody
 
@@ -175,11 +176,10 @@ def _top_placements(obj: _ObjectFrame):
     return out
 
 
+# One entry per name of demograsp.grasp_kinds.GRASP_KINDS (a test checks they agree).
 GRASP_KINDS: dict[str, GraspKind] = {
-    "side": GraspKind("side", "palm against the object's side, thumb up, wrapping its narrow width",
-                      _side_placements, {"wrist_deviation": 0.45}),
-    "top": GraspKind("top", "hand from above, fingers and thumb down either side of its narrow width",
-                     _top_placements, {"wrist_flex": 0.45}),
+    "side": GraspKind("side", GRASP_KIND_HELP["side"], _side_placements, {"wrist_deviation": 0.45}),
+    "top": GraspKind("top", GRASP_KIND_HELP["top"], _top_placements, {"wrist_flex": 0.45}),
 }
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from demograsp.cli import build_parser, main
 
-HEAVY = ("pybullet", "open3d", "torch", "zenoh", "trimesh", "scipy")
+HEAVY = ("numpy", "pybullet", "open3d", "torch", "zenoh", "trimesh", "scipy", "pydantic", "PIL")
 
 
 def _all_commands(parser: argparse.ArgumentParser, prefix=()):
