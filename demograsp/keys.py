@@ -23,14 +23,14 @@ __all__ = [
 ]
 
 DEFAULT_NAMESPACE = "default"
-_TOKEN = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+_TOKEN = re.compile(r"[A-Za-z0-9_\-]{1,64}")  # fullmatch: `$` would accept a trailing newline
 
 
 def validate_namespace(namespace: str) -> str:
     """A namespace or camera id: 1-64 letters, digits, ``_`` or ``-`` (no key wildcards)."""
     from demograsp.errors import InputError
 
-    if not isinstance(namespace, str) or not _TOKEN.match(namespace):
+    if not isinstance(namespace, str) or not _TOKEN.fullmatch(namespace):
         raise InputError(
             f"zenoh key token {namespace!r}: use 1-64 letters, digits, '_' or '-' (no '/', '*', '$')"
         )

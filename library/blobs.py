@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import secrets
 import time
 from pathlib import Path
@@ -21,6 +22,12 @@ from library.format import BLOBS_DIR, TMP_DIR, blob_relpath, validate_hash
 __all__ = ["BlobStore"]
 
 _STALE_TMP_S = 3600.0  # a temp file of a live process older than this is abandoned as well
+_PID = re.compile(r"[1-9][0-9]{0,9}")  # ASCII digits: str.isdigit() and int() accept far more
+
+
+def parse_pid(text: str) -> int | None:
+    """The process id written in a temp file name, or None if ``text`` is not one."""
+    return int(text) if _PID.fullmatch(text) else None
 
 
 def _fsync_dir(path: Path) -> None:
@@ -123,13 +130,15 @@ class BlobStore:
         removed = 0
         now = time.time()
         for tmp in self.tmp_dir.glob("*.tmp"):
+            pid = parse_pid(tmp.name.split("-", 1)[0])
+            if pid is None:
+                continue  # not a writer's temp file
             try:
-                pid = int(tmp.name.split("-", 1)[0])
                 dead = pid != os.getpid() and not _pid_alive(pid)
                 if dead or now - tmp.stat().st_mtime > _STALE_TMP_S:
                     tmp.unlink()
                     removed += 1
-            except (ValueError, FileNotFoundError):
+            except FileNotFoundError:
                 continue
         return removed
 

@@ -42,8 +42,9 @@ BLOBS_DIR = "blobs"
 TMP_DIR = "tmp"
 _BLOB_PATH = "blobs/{shard}/{rest}"  # shard = first two hex digits of the sha256
 
-_NAME = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
-_HASH = re.compile(r"^[0-9a-f]{64}$")
+# Matched with fullmatch: `$` would also accept a trailing newline ("mug\n" as a second "mug").
+_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+_HASH = re.compile(r"[0-9a-f]{64}")
 
 
 class Limits:
@@ -82,7 +83,7 @@ def check_format_version(found, where: str) -> None:
 
 def validate_name(name) -> str:
     """An object name: 1-64 letters, digits, ``_`` or ``-`` (so it is safe as a path part and a key)."""
-    if not isinstance(name, str) or not _NAME.match(name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         shown = name if not isinstance(name, str) or len(name) <= 80 else name[:80] + "..."
         raise InputError(
             f"object name {shown!r}: use 1-64 letters, digits, '_' or '-' (no spaces, '/', '.' or other characters)"
@@ -92,7 +93,7 @@ def validate_name(name) -> str:
 
 def validate_hash(value, what: str = "hash") -> str:
     """A lowercase hex sha256 (64 characters)."""
-    if not isinstance(value, str) or not _HASH.match(value):
+    if not isinstance(value, str) or not _HASH.fullmatch(value):
         raise InputError(f"{what} {str(value)[:80]!r}: expected 64 lowercase hex digits (a sha256)")
     return value
 

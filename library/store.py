@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from demograsp.errors import FormatError, InputError, NotFoundError
-from library.blobs import BlobStore, _fsync_dir, _pid_alive
+from library.blobs import BlobStore, _fsync_dir, _pid_alive, parse_pid
 from library.catalog import Catalog, EntryRow
 from library.codecs import canonical_json, parse_json
 from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, check_format_version,
@@ -31,6 +31,14 @@ __all__ = ["Library"]
 _INFO_TMP_PREFIX = ".library."  # + <pid>.tmp: library.json being created
 
 
+def _info_tmp_pid(name: str) -> int | None:
+    """The pid in a creator's temp file name ``.library.<pid>.tmp``, or None for any other name."""
+    if not (name.startswith(_INFO_TMP_PREFIX) and name.endswith(".tmp")):
+        return None
+    pid = name[len(_INFO_TMP_PREFIX):-len(".tmp")]
+    return parse_pid(pid)
+
+
 def _is_library_part(name: str) -> bool:
     """Whether a file name may be in a library folder that has no library.json yet.
 
@@ -39,14 +47,13 @@ def _is_library_part(name: str) -> bool:
     """
     if name in (CATALOG_PATH, CATALOG_PATH + "-wal", CATALOG_PATH + "-shm", "blobs", "tmp"):
         return True
-    pid = name[len(_INFO_TMP_PREFIX):-len(".tmp")]
-    return name.startswith(_INFO_TMP_PREFIX) and name.endswith(".tmp") and pid.isdigit()
+    return _info_tmp_pid(name) is not None
 
 
 def _remove_dead_info_temps(root: Path) -> None:
     for tmp in root.glob(f"{_INFO_TMP_PREFIX}*.tmp"):
-        pid = tmp.name[len(_INFO_TMP_PREFIX):-len(".tmp")]
-        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+        pid = _info_tmp_pid(tmp.name)
+        if pid is not None and pid != os.getpid() and not _pid_alive(pid):
             tmp.unlink(missing_ok=True)
 
 

@@ -170,6 +170,17 @@ def test_creator_killed_before_linking_library_json_leaves_an_openable_folder(tm
         assert lib.verify().ok
 
 
+def test_temp_file_names_with_non_ascii_digits_are_not_taken_for_pids(tmp_path, make_record):
+    # str.isdigit() accepts "\u00b2" (superscript two), which int() then refuses: opening must not crash.
+    root = tmp_path / "lib"
+    Library(root).close()
+    odd = root / ".library.\u00b2.tmp"
+    odd.write_bytes(b"not ours")
+    with Library(root) as lib:
+        assert lib.add(make_record("mug", 1)).number == 1
+    assert odd.exists()  # not a creator's temp file: left alone
+
+
 def test_creator_killed_before_the_catalog_existed_opens_for_reading(tmp_path):
     # Killed after linking library.json but before initialising the catalog: a read-only open
     # (`library list`) must recover like a writing one instead of calling the folder foreign.

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from demograsp.errors import InputError, NotFoundError
+from library.format import validate_hash
 from library.record_codec import encode_record
 from library.store import Library
 
@@ -118,6 +119,18 @@ def test_bad_names_refused(lib):
         with pytest.raises(InputError, match="object name"):
             lib.remove(bad)
     assert lib.head().number == 0
+
+
+def test_names_and_hashes_with_a_trailing_newline_are_refused(lib, make_record):
+    # `$` also matches before a final newline: "mug\n" must not become a second "mug".
+    lib.add(make_record("mug", 1))
+    with pytest.raises(InputError, match="object name"):
+        make_record("mug\n", 1)
+    with pytest.raises(InputError, match="object name"):
+        lib.remove("mug\n")
+    with pytest.raises(InputError, match="expected 64 lowercase hex"):
+        validate_hash("a" * 64 + "\n")
+    assert [r.name for r in lib.list()] == ["mug"] and lib.head().number == 1
 
 
 def test_gc_removes_orphans_only(lib, make_record):
