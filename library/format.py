@@ -23,6 +23,7 @@ __all__ = [
     "TMP_DIR",
     "Limits",
     "LIMITS",
+    "MAX_VERSION",
     "check_format_version",
     "validate_name",
     "validate_hash",
@@ -43,6 +44,8 @@ TMP_DIR = "tmp"
 _BLOB_PATH = "blobs/{shard}/{rest}"  # shard = first two hex digits of the sha256
 
 # Matched with fullmatch: `$` would also accept a trailing newline ("mug\n" as a second "mug").
+MAX_VERSION = 2**53 - 1  # version numbers stay exact in any JSON reader (float64)
+
 _NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 _HASH = re.compile(r"[0-9a-f]{64}")
 

@@ -8,12 +8,13 @@ check their sha256. Decoders bound sizes before decoding and raise FormatError.
 from __future__ import annotations
 
 import hashlib
+import math
 
 import numpy as np
 
-from demograsp.errors import FormatError
+from demograsp.errors import FormatError, InputError
 from demograsp.protocol.codec import MAX_MESSAGE_BYTES, decode, encode
-from library.format import LIMITS, validate_hash
+from library.format import LIMITS, MAX_VERSION, validate_hash
 from library.manifest import VersionInfo
 
 __all__ = [
@@ -28,6 +29,7 @@ BLOB_TYPE = "library_blob"  # reply to blobs/<hash>, records/<name>, manifests/<
 LOG_TYPE = "library_log"
 BUNDLE_TYPE = "library_record_bundle"  # request to add: a record document + its blobs
 MAX_BUNDLE_BYTES = MAX_MESSAGE_BYTES
+_VERSION_FIELDS = {"number", "hash", "parent_hash", "created_unix", "op", "change", "n_records"}
 
 
 def _bytes(arr: np.ndarray | None, what: str) -> bytes:
@@ -40,17 +42,35 @@ def encode_version(info: VersionInfo, msg_type: str = VERSION_TYPE) -> bytes:
     return encode(msg_type, info.to_json())
 
 
+def _integer(value, what: str, low: int = 0, high: int = 2**63 - 1) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
+        raise ValueError(f"{what} must be an integer from {low} to {high}, got {str(value)[:40]!r}")
+    return value
+
+
+def _version_info(f, what: str) -> VersionInfo:
+    """A VersionInfo from a peer's fields, every field type-checked (FormatError naming ``what``)."""
+    try:
+        if not isinstance(f, dict) or not _VERSION_FIELDS <= set(f):  # extra fields: a newer peer's additions
+            raise ValueError(f"expected an object with the fields {sorted(_VERSION_FIELDS)}")
+        created, op, change = f["created_unix"], f["op"], f["change"]
+        if not isinstance(created, (int, float)) or isinstance(created, bool) or not math.isfinite(created):
+            raise ValueError("created_unix must be a finite number")
+        if not isinstance(op, str) or not isinstance(change, dict):
+            raise ValueError("op must be a string and change an object")
+        parent = f["parent_hash"]
+        return VersionInfo(_integer(f["number"], "number", high=MAX_VERSION), validate_hash(f["hash"], "version hash"),
+                           None if parent is None else validate_hash(parent, "parent hash"), float(created), op,
+                           change, _integer(f["n_records"], "n_records", high=LIMITS.max_records))
+    except (ValueError, OverflowError) as exc:
+        raise FormatError(f"{what}: malformed version ({exc})") from None
+    except InputError as exc:  # a hash check: the peer sent a bad message
+        raise FormatError(f"{what}: {exc}") from None
+
+
 def decode_version(data: bytes, msg_type: str = VERSION_TYPE) -> VersionInfo:
     _, f, _ = decode(data, msg_type, max_bytes=LIMITS.max_json_bytes)
-    try:
-        info = VersionInfo(int(f["number"]), validate_hash(f["hash"], "version hash"),
-                           f["parent_hash"] and validate_hash(f["parent_hash"], "parent hash"),
-                           float(f["created_unix"]), str(f["op"]), dict(f["change"]), int(f["n_records"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FormatError(f"{msg_type} message: missing or malformed field ({exc})") from None
-    except Exception as exc:  # an InputError from a hash check: the peer sent a bad message
-        raise FormatError(f"{msg_type} message: {exc}") from None
-    return info
+    return _version_info(f, f"{msg_type} message")
 
 
 def encode_blob(sha256: str, data: bytes, **fields) -> bytes:
@@ -74,7 +94,10 @@ def encode_log(versions: list[VersionInfo]) -> bytes:
 
 def decode_log(data: bytes) -> list[VersionInfo]:
     _, f, _ = decode(data, LOG_TYPE)
-    return [decode_version(encode_version(VersionInfo(**v)), VERSION_TYPE) for v in f.get("versions", [])]
+    versions = f.get("versions")
+    if not isinstance(versions, list):
+        raise FormatError(f"{LOG_TYPE} message: 'versions' must be a list of versions")
+    return [_version_info(v, f"{LOG_TYPE} message, entry {i}") for i, v in enumerate(versions)]
 
 
 def encode_bundle(document_bytes: bytes, blobs: dict[str, bytes], message: str = "") -> bytes:
@@ -102,12 +125,15 @@ def decode_bundle(data: bytes) -> tuple[bytes, dict[str, bytes], str]:
     blobs = {}
     for item in index:
         try:
-            digest, offset, size = validate_hash(item[0], "bundle blob"), int(item[1]), int(item[2])
-        except (TypeError, ValueError, IndexError) as exc:
+            if not isinstance(item, list) or len(item) != 3:
+                raise ValueError("an entry must be [sha256, offset, size]")
+            digest = validate_hash(item[0], "bundle blob")
+            offset, size = _integer(item[1], "offset"), _integer(item[2], "size")
+        except ValueError as exc:
             raise FormatError(f"record bundle: malformed index entry ({exc})") from None
-        except Exception as exc:
+        except InputError as exc:
             raise FormatError(f"record bundle: {exc}") from None
-        if offset < 0 or size < 0 or offset + size > len(body):
+        if offset + size > len(body):
             raise FormatError("record bundle: index entry out of bounds")
         content = body[offset:offset + size]
         if hashlib.sha256(content).hexdigest() != digest:
