@@ -83,6 +83,15 @@ def test_malformed_bytes_are_refused(data, match):
         SceneFrame.from_bytes(data)
 
 
+def test_well_formed_edge_cases_still_decode():
+    """The checks of docs/protocol.md refuse nothing legal: empty arrays, 64-bit integers, big floats."""
+    _, _, arrays = decode(_with_header({"schema": 1, "type": "t", "fields": {}, "arrays": [
+        {"name": "a", "dtype": "float64", "shape": [0, 7], "offset": 0, "nbytes": 0}]}))
+    assert arrays["a"].shape == (0, 7)
+    _, fields, arrays = decode(_with_header({"schema": 1, "type": "t", "fields": {"big": 2**63 - 1, "x": 1e300}}))
+    assert fields == {"big": 2**63 - 1, "x": 1e300} and arrays == {}
+
+
 def test_scene_frame_field_checks():
     f = _frame()
     bad_pose = f.to_bytes().replace(b'"T_base_camera":[1.0', b'"T_base_camera":[7.0')
