@@ -46,7 +46,7 @@ def test_malformed_log_is_a_format_error(versions):
 
 
 @pytest.mark.parametrize("fields", [
-    {}, {**GOOD.to_json(), "number": "3"}, {**GOOD.to_json(), "number": 10**30},
+    {}, {**GOOD.to_json(), "number": "3"}, {**GOOD.to_json(), "number": 2**53},
     {**GOOD.to_json(), "created_unix": float("inf")}, {**GOOD.to_json(), "parent_hash": 5},
 ])
 def test_malformed_version_is_a_format_error(fields):
@@ -77,7 +77,7 @@ def test_remote_log_from_a_hostile_peer_is_a_format_error(tmp_path, free_port):
 
 
 @pytest.mark.parametrize("index", [
-    [{"0": "x"}], [[H, 0]], [[H, "0", 1]], [[H, 0.0, 1]], [[H, True, 1]], [[H, 0, -1]], [[H, 0, 10**20]],
+    [{"0": "x"}], [[H, 0]], [[H, "0", 1]], [[H, 0.0, 1]], [[H, True, 1]], [[H, 0, -1]], [[H, 0, 2**40]],
     [["nothash", 0, 1]], "x",
 ])
 def test_malformed_bundle_index_is_a_format_error(index):
