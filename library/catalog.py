@@ -15,11 +15,17 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from demograsp.errors import FormatError, NotFoundError
+from demograsp.errors import DemoGraspError, FormatError, NotFoundError
 from library.format import FORMAT_NAME, FORMAT_VERSION, check_format_version
 from library.manifest import VersionInfo
 
-__all__ = ["Catalog", "EntryRow"]
+__all__ = ["Catalog", "CatalogBusyError", "EntryRow"]
+
+
+class CatalogBusyError(DemoGraspError):
+    """Another writer held the catalog's write lock for longer than this one would wait."""
+
+    error_kind = "busy"  # for error replies (demograsp.protocol.messages.kind_of): retrying may help
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -83,14 +89,16 @@ _VERSION_COLS = "number, hash, parent_hash, created_unix, op, change_json, n_rec
 class Catalog:
     """Connection to ``catalog.sqlite``; one per thread (or guarded by the caller)."""
 
-    def __init__(self, path: Path, durable: bool = True, check_same_thread: bool = True):
+    def __init__(self, path: Path, durable: bool = True, check_same_thread: bool = True,
+                 busy_timeout_s: float = 60.0):
         self.path = Path(path)
+        self.busy_timeout_s = busy_timeout_s
         try:
-            self.db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None,
+            self.db = sqlite3.connect(self.path, timeout=busy_timeout_s, isolation_level=None,
                                       check_same_thread=check_same_thread)
             self._set_wal()
             self.db.execute(f"PRAGMA synchronous={'FULL' if durable else 'OFF'}")
-            self.db.execute("PRAGMA busy_timeout=60000")
+            self.db.execute(f"PRAGMA busy_timeout={int(busy_timeout_s * 1000)}")
         except sqlite3.DatabaseError as exc:
             raise FormatError(f"{self.path}: not a readable library catalog ({exc})") from None
 
@@ -146,7 +154,13 @@ class Catalog:
     @contextmanager
     def write(self):
         """A write transaction holding the database's write lock (BEGIN IMMEDIATE)."""
-        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            self.db.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as exc:
+            if exc.sqlite_errorname not in ("SQLITE_BUSY", "SQLITE_LOCKED"):
+                raise
+            raise CatalogBusyError(f"{self.path}: the write lock was held by another writer for more than "
+                                   f"{self.busy_timeout_s:g} s; retry") from None
         try:
             yield self.db
         except BaseException:

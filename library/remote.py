@@ -28,11 +28,19 @@ from library.record import Record
 from library.record_codec import encode_record, record_blob_hashes
 from library.view import VersionView
 
-__all__ = ["RemoteLibrary", "SyncReport"]
+__all__ = ["RemoteLibrary", "SyncReport", "ServiceError"]
 
 _CURRENT = "current.json"
 _BATCH = 32  # blob queries in flight at once
-_ERRORS = {cls.__name__: cls for cls in (InputError, NotFoundError, FormatError)}  # error replies by kind
+
+
+class ServiceError(DemoGraspError):
+    """The library service could not answer: busy, or an internal error on its side (not the caller's input)."""
+
+
+# Error replies by their machine-readable kind (ErrorReport.kind), never by parsing the text.
+_ERRORS_BY_KIND = {"input": InputError, "not_found": NotFoundError, "format": FormatError, "busy": ServiceError,
+                   "internal": ServiceError}
 
 
 @dataclass
@@ -119,8 +127,9 @@ class RemoteLibrary:
                 report = ErrorReport.from_bytes(reply.err.payload.to_bytes())
             except FormatError:
                 raise FormatError(f"library service answered {selector} with an unreadable error") from None
-            kind, _, why = report.why.partition(": ")
-            raise _ERRORS.get(kind, FormatError)(f"library service refused {selector}: {why or kind}")
+            if report.kind in ("busy", "internal"):
+                raise ServiceError(f"library service failed to answer {selector} ({report.kind}): {report.why}")
+            raise _ERRORS_BY_KIND[report.kind](f"library service refused {selector}: {report.why}")
         raise NotFoundError(f"no library service answered {selector} within {self.timeout_s:g} s: is "
                             "`demograsp library serve` running with the same --namespace and transport flags?")
 

@@ -71,14 +71,12 @@ class LibraryService:
                     if any(c in key for c in "*$"):
                         raise InputError(f"query {key!r}: ask for one concrete key (no wildcards)")
                     query.reply(key, fn(query))
-                except DemoGraspError as exc:
-                    self._report(query, key, f"{type(exc).__name__}: {exc}")
-                except Exception as exc:  # a bug must not take the service down; it is reported
-                    self._report(query, key, f"internal error {type(exc).__name__}: {exc}")
+                except Exception as exc:  # the peer's mistake (or a bug): reported with its kind, never fatal
+                    self._report(query, ErrorReport.from_exception(PROCESS, key, exc))
         return callback
 
-    def _report(self, query, what: str, why: str) -> None:
-        payload = ErrorReport(PROCESS, what, why).to_bytes()
+    def _report(self, query, report: ErrorReport) -> None:
+        payload = report.to_bytes()
         self.errors_reported += 1
         query.reply_err(payload)
         self._errors.put(payload)

@@ -11,10 +11,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from demograsp.errors import FormatError
+from demograsp.errors import DemoGraspError, FormatError, InputError, NotBuiltError, NotFoundError, UnreachableError
 from demograsp.protocol.codec import decode, encode
 
-__all__ = ["SceneFrame", "FoundObject", "GraspResult", "GraspCommand", "GraspOutcome", "ErrorReport"]
+__all__ = ["SceneFrame", "FoundObject", "GraspResult", "GraspCommand", "GraspOutcome", "ErrorReport", "ERROR_KINDS",
+           "kind_of"]
 
 MAX_IMAGE_PIXELS = 4096 * 4096
 
@@ -225,24 +226,71 @@ class GraspOutcome:
                    _get(f, "planning_attempts", int, m), _get(f, "timings_s", dict, m))
 
 
+# What went wrong, for a machine: the receiver picks its exception (or a retry) from it, not from the text.
+ERROR_KINDS = ("input", "not_found", "format", "busy", "internal")
+_KIND_BY_CLASS = {  # first match along the exception's MRO wins
+    InputError: "input", UnreachableError: "input", NotFoundError: "not_found", NotBuiltError: "not_found",
+    FormatError: "format", TimeoutError: "busy", DemoGraspError: "input",
+}
+
+
+def kind_of(exc: BaseException) -> str:
+    """The error kind of an exception: one of ``ERROR_KINDS``.
+
+    An exception class may name its kind in an ``error_kind`` attribute (e.g. a store's
+    "busy" error); otherwise the demograsp error classes map as documented in
+    docs/protocol.md, ``TimeoutError`` is "busy" and anything else is a bug: "internal".
+    """
+    kind = getattr(type(exc), "error_kind", None)
+    if kind in ERROR_KINDS:
+        return kind
+    for cls in type(exc).__mro__:
+        if cls in _KIND_BY_CLASS:
+            return _KIND_BY_CLASS[cls]
+    return "internal"
+
+
 @dataclass
 class ErrorReport:
-    """A rejected input, published on ``errors/<process>``: what it was and why."""
+    """A rejected input or a failed query, published on ``errors/<process>``: what it was and why.
+
+    ``kind`` (one of ``ERROR_KINDS``) says what went wrong for a machine; ``why`` says it for a
+    person. Built directly, a report is a rejected input (kind "input"); use
+    :meth:`from_exception` to derive the kind. A report decoded without a kind (from a peer
+    older than the field) has kind "internal": not saying is not blaming the caller's input.
+    """
 
     process: str
     what: str
     why: str
     timestamp: float = field(default_factory=time.time)
+    kind: str = "input"
 
     TYPE = "error"
+    KINDS = ERROR_KINDS
+    MISSING_KIND = "internal"  # the kind of a report that names none, or one this build does not know
+
+    def __post_init__(self):
+        if self.kind not in ERROR_KINDS:
+            raise ValueError(f"error kind {self.kind!r} is not one of {', '.join(ERROR_KINDS)}")
+
+    @classmethod
+    def from_exception(cls, process: str, what: str, exc: BaseException) -> "ErrorReport":
+        """The report of ``exc``: its kind from :func:`kind_of`, its message as ``why``."""
+        kind = kind_of(exc)
+        why = f"internal error ({type(exc).__name__}): {exc}" if kind == "internal" else str(exc) or type(exc).__name__
+        return cls(process, what, why, kind=kind)
 
     def to_bytes(self) -> bytes:
         return encode(self.TYPE, {"process": self.process, "what": self.what, "why": self.why,
-                                  "timestamp": self.timestamp})
+                                  "timestamp": self.timestamp, "kind": self.kind})
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "ErrorReport":
         _, f, _ = decode(data, cls.TYPE)
         m = "error report"
+        kind = f.get("kind", cls.MISSING_KIND)
+        if not isinstance(kind, str):
+            raise FormatError(f"{m}: field 'kind' must be str, got {type(kind).__name__}")
         return cls(_get(f, "process", str, m), _get(f, "what", str, m), _get(f, "why", str, m),
-                   _get(f, "timestamp", float, m))
+                   _get(f, "timestamp", float, m), kind if kind in ERROR_KINDS else cls.MISSING_KIND)

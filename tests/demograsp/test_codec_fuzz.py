@@ -182,3 +182,14 @@ def test_random_and_mutated_messages_only_ever_raise_format_error():
     for _ in range(N_RANDOM_HEADERS):
         _decode_only_format_errors(_random_header(rng))
 
+
+def test_error_report_decoder_only_raises_format_error():
+    rng = np.random.default_rng(SEED + 1)
+    seed = ErrorReport("library", "what", "why", kind="not_found").to_bytes()
+    for _ in range(1000):
+        data = _mutate_header(rng, seed) if rng.random() < 0.5 else _mutate_bytes(rng, seed)
+        try:
+            report = ErrorReport.from_bytes(data)
+        except FormatError:
+            continue
+        assert isinstance(report.why, str) and report.kind in ErrorReport.KINDS

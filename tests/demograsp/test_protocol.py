@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import pytest
 
-from demograsp.errors import FormatError
+from demograsp.errors import FormatError, InputError, NotBuiltError, NotFoundError, UnreachableError
 from demograsp.protocol import (
     ErrorReport,
     FoundObject,
@@ -19,6 +19,7 @@ from demograsp.protocol import (
     decode,
     encode,
 )
+from demograsp.protocol.messages import kind_of
 
 
 def _frame(depth_unit="m") -> SceneFrame:
@@ -115,3 +116,35 @@ def test_size_limit_checked_before_decoding():
 def test_grasp_command_limits():
     with pytest.raises(FormatError, match="one opening each"):
         GraspCommand.from_bytes(GraspCommand("mug", [np.eye(4)], [0.05, 0.06]).to_bytes())
+
+
+@pytest.mark.parametrize("exc, kind", [
+    (InputError("bad flag"), "input"), (NotFoundError("no mug"), "not_found"), (FormatError("damaged"), "format"),
+    (UnreachableError("too far"), "input"), (NotBuiltError("later"), "not_found"), (TimeoutError("locked"), "busy"),
+    (KeyError("x"), "internal"), (ZeroDivisionError(), "internal"),
+])
+def test_error_reports_carry_a_kind_derived_from_the_exception(exc, kind):
+    assert kind_of(exc) == kind
+    report = ErrorReport.from_bytes(ErrorReport.from_exception("library", "records/mug", exc).to_bytes())
+    assert report.kind == kind and report.process == "library" and report.what == "records/mug"
+    assert ("internal error (" in report.why) == (kind == "internal")
+
+
+def test_error_kind_of_a_class_that_names_it():
+    class Busy(Exception):
+        error_kind = "busy"
+
+    assert kind_of(Busy()) == "busy" and ErrorReport.from_exception("p", "w", Busy("held")).kind == "busy"
+
+
+def test_error_report_kind_decoding_is_backward_and_forward_compatible():
+    old = encode("error", {"process": "sim", "what": "x", "why": "InputError: y", "timestamp": 1.0})
+    assert ErrorReport.from_bytes(old).kind == "internal"  # older peers named no kind
+    newer = encode("error", {"process": "sim", "what": "x", "why": "y", "timestamp": 1.0, "kind": "quota"})
+    assert ErrorReport.from_bytes(newer).kind == "internal"  # a kind added later
+    with pytest.raises(FormatError, match="'kind' must be str"):
+        ErrorReport.from_bytes(encode("error", {"process": "s", "what": "x", "why": "y", "timestamp": 1.0,
+                                                "kind": 3}))
+    assert ErrorReport("sim", "x", "y").kind == "input"  # built directly: a rejected input
+    with pytest.raises(ValueError, match="not one of"):
+        ErrorReport("sim", "x", "y", kind="oops")

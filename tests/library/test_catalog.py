@@ -5,6 +5,8 @@ from __future__ import annotations
 import multiprocessing as mp
 from pathlib import Path
 
+import pytest
+
 from library.catalog import Catalog
 
 
@@ -35,3 +37,21 @@ def test_processes_racing_to_create_a_catalog_all_open_it(tmp_path):
             p.join(timeout=60)
         failures += [r for r in (results.get(timeout=10) for _ in procs) if r != "ok"]
     assert not failures
+
+
+def test_a_writer_waiting_too_long_for_the_lock_gets_a_busy_error(tmp_path):
+    """Busy is its own error kind: a service replies "busy" (retry), not "internal error"."""
+    from demograsp.protocol.messages import kind_of
+    from library.catalog import CatalogBusyError
+
+    holder, waiter = Catalog(tmp_path / "c.sqlite"), Catalog(tmp_path / "c.sqlite", busy_timeout_s=0.05)
+    holder.initialise()
+    with holder.write():
+        with pytest.raises(CatalogBusyError, match="held by another writer") as caught:
+            with waiter.write():
+                pass
+    assert kind_of(caught.value) == "busy"
+    with waiter.write():  # free again
+        pass
+    holder.close()
+    waiter.close()

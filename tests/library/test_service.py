@@ -27,7 +27,7 @@ from library.keys import LibraryKeys
 from library.manifest import ManifestRoot, shard_of
 from library.messages import decode_blob, encode_bundle
 from library.record_codec import encode_record, record_blob_hashes
-from library.remote import RemoteLibrary
+from library.remote import RemoteLibrary, ServiceError
 from library.service import LibraryService
 from library.store import Library
 
@@ -155,46 +155,79 @@ def test_malformed_queries_get_error_replies_and_service_keeps_running(served, r
                                             lambda s: errors.append(ErrorReport.from_bytes(s.payload.to_bytes())))
     remote = _remote(reader_session, tmp_path)
     base = f"demograsp/{NS}/library"
-    bad = {f"{base}/blobs/not-a-hash": "expected 64 lowercase hex",
-           f"{base}/blobs/{'0' * 64}": "is missing",
-           f"{base}/records/..": "object name",
-           f"{base}/records/mug?version=x": "version=",
-           f"{base}/manifests/77": "does not exist"}
-    for selector, match in bad.items():
-        replies = list(reader_session.get(selector, timeout=10))
-        assert len(replies) == 1 and replies[0].err is not None, selector
-        assert match in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
-    replies = list(reader_session.get(f"{base}/add", payload=b"\x00garbage", timeout=10))
-    assert "bad magic" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    bad = {f"{base}/blobs/not-a-hash": ("input", "expected 64 lowercase hex"),
+           f"{base}/blobs/{'0' * 64}": ("not_found", "is missing"),
+           f"{base}/records/..": ("input", "object name"),
+           f"{base}/records/mug?version=x": ("input", "version="),
+           f"{base}/manifests/77": ("not_found", "does not exist")}
+    for selector, (kind, match) in bad.items():
+        report = _refusal(reader_session, selector)
+        assert report.kind == kind and match in report.why, (selector, report)
+    report = _refusal(reader_session, f"{base}/add", b"\x00garbage")
+    assert report.kind == "format" and "bad magic" in report.why
     enc = encode_record(make_record("x", 3))
     tampered = dict(enc.blobs)
     tampered.pop(next(iter(tampered)))  # a bundle missing a blob
-    replies = list(reader_session.get(f"{base}/add", payload=encode_bundle(enc.document_bytes, tampered), timeout=10))
-    assert "lacks blob" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    report = _refusal(reader_session, f"{base}/add", encode_bundle(enc.document_bytes, tampered))
+    assert report.kind == "format" and "lacks blob" in report.why
     evil = dict(enc.document, name="../../etc")  # a peer that skips validation
-    replies = list(reader_session.get(f"{base}/add", payload=encode_bundle(canonical_json(evil), enc.blobs),
-                                      timeout=10))
-    assert "object name '../../etc'" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
-    with pytest.raises(FormatError, match="record bundle: missing or malformed"):
-        broken = dict(enc.document)
-        broken.pop("grasps")
-        raise _refusal(reader_session, f"{base}/add", encode_bundle(canonical_json(broken), enc.blobs))
+    report = _refusal(reader_session, f"{base}/add", encode_bundle(canonical_json(evil), enc.blobs))
+    assert report.kind == "format" and "object name '../../etc'" in report.why
+    broken = dict(enc.document)
+    broken.pop("grasps")
+    report = _refusal(reader_session, f"{base}/add", encode_bundle(canonical_json(broken), enc.blobs))
+    assert report.kind == "format" and "record bundle: missing or malformed" in report.why
+    # The reader raises the class the kind names: a missing version is NotFoundError.
+    with pytest.raises(NotFoundError, match="library service refused .*manifests/77: library version 77 does not"):
+        remote.sync(77)
     # Still serving, nothing was written.
     assert remote.head().number == 1
     data, fields = decode_blob(list(reader_session.get(f"{base}/records/mug?version=1", timeout=10))[0].ok.payload.to_bytes())
     assert fields["name"] == "mug" and fields["version"] == 1
     deadline = time.time() + 5
-    while len(errors) < len(bad) + 4 and time.time() < deadline:
+    while len(errors) < len(bad) + 5 and time.time() < deadline:
         time.sleep(0.05)
-    assert len(errors) >= len(bad) + 4 and all(e.process == "library" for e in errors)
+    assert len(errors) >= len(bad) + 5 and all(e.process == "library" for e in errors)
     sub.undeclare()
 
 
-def _refusal(session, selector, payload) -> FormatError:
-    """The service's error reply to a query, as the FormatError it reports."""
+def _refusal(session, selector, payload=None) -> ErrorReport:
+    """The service's error reply to a query (exactly one reply, an error)."""
     replies = list(session.get(selector, payload=payload, timeout=10))
-    assert len(replies) == 1 and replies[0].err is not None
-    return FormatError(ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why)
+    assert len(replies) == 1 and replies[0].err is not None, selector
+    return ErrorReport.from_bytes(replies[0].err.payload.to_bytes())
+
+
+def test_reader_picks_the_error_class_from_the_kind_not_the_text(tmp_path, free_port):
+    """A peer whose text says one thing and whose kind another: the kind decides, the text is shown."""
+    keys = LibraryKeys(NS)
+    answers = {"head": ErrorReport("library", "head", "InputError: looks like input", kind="not_found"),
+               "log": ErrorReport("library", "log", "disk on fire", kind="internal"),
+               "manifests/head": ErrorReport("library", "m", "NotFoundError: x", kind="format")}
+
+    def fake(query):
+        with query:
+            query.reply_err(answers[str(query.key_expr).removeprefix(keys.base + "/")].to_bytes())
+
+    with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+        queryables = [server.declare_queryable(k, fake) for k in (keys.head, keys.log, keys.manifests)]
+        remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=5)
+        deadline = time.time() + 10
+        while True:  # until the routes to the fake peer exist
+            try:
+                remote.head()
+            except NotFoundError as exc:
+                if "looks like input" in str(exc):
+                    break
+                assert time.time() < deadline, exc
+                time.sleep(0.2)
+        with pytest.raises(ServiceError, match=r"failed to answer .*log.* \(internal\): disk on fire"):
+            remote.log()
+        with pytest.raises(FormatError, match="NotFoundError: x"):
+            remote.sync()
+        for q in queryables:
+            q.undeclare()
 
 
 def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
