@@ -192,8 +192,19 @@ def _common(p: argparse.ArgumentParser) -> None:
     add_json_flag(p)
 
 
+def _version_number(text: str) -> int:
+    """argparse type of version arguments: strict digits (library.format.parse_version)."""
+    from demograsp.errors import InputError
+    from library.format import parse_version
+
+    try:
+        return parse_version(text)
+    except InputError as exc:  # argparse prints it as a usage error, exit status 2
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _version_arg(p, name="--version", help="library version (default: head)"):
-    p.add_argument(name, type=int, default=None, help=help)
+    p.add_argument(name, type=_version_number, default=None, help=help)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -212,13 +223,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     _version_arg(p)
     cmd("log", _log, "list every version, newest first")
     p = cmd("diff", _diff, "what changed between two versions")
-    p.add_argument("v1", type=int)
-    p.add_argument("v2", type=int)
+    p.add_argument("v1", type=_version_number)
+    p.add_argument("v2", type=_version_number)
     p = cmd("checkout", _checkout, "read exactly what a version held (optionally write its record folders)")
-    p.add_argument("version", type=int)
+    p.add_argument("version", type=_version_number)
     p.add_argument("--out", type=Path, default=None, metavar="DIR", help="write each record to DIR/<name>/")
     p = cmd("rollback", _rollback, "make a new version holding what an older version held")
-    p.add_argument("version", type=int)
+    p.add_argument("version", type=_version_number)
     p.add_argument("-m", "--message", default="")
     p = cmd("remove", _remove, "make a new version without an object")
     p.add_argument("name")

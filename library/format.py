@@ -27,6 +27,8 @@ __all__ = [
     "check_format_version",
     "validate_name",
     "validate_hash",
+    "parse_version",
+    "check_version",
     "blob_relpath",
 ]
 
@@ -46,6 +48,7 @@ _BLOB_PATH = "blobs/{shard}/{rest}"  # shard = first two hex digits of the sha25
 # Matched with fullmatch: `$` would also accept a trailing newline ("mug\n" as a second "mug").
 MAX_VERSION = 2**53 - 1  # version numbers stay exact in any JSON reader (float64)
 
+_VERSION_TEXT = re.compile(r"0|[1-9][0-9]{0,15}")  # ASCII digits, no sign, space, "_" or leading zero
 _NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 _HASH = re.compile(r"[0-9a-f]{64}")
 
@@ -99,6 +102,26 @@ def validate_hash(value, what: str = "hash") -> str:
     if not isinstance(value, str) or not _HASH.fullmatch(value):
         raise InputError(f"{what} {str(value)[:80]!r}: expected 64 lowercase hex digits (a sha256)")
     return value
+
+
+def parse_version(text, what: str = "version") -> int:
+    """A version number written as text (selector, command line): plain ASCII digits, 0 to ``MAX_VERSION``.
+
+    ``int()`` would also read " 1", "+1", "0001", "1_0" and non-ASCII digits, so two spellings
+    could name one version and a huge one reach SQLite; raises InputError instead.
+    """
+    if not isinstance(text, str) or not _VERSION_TEXT.fullmatch(text) or int(text) > MAX_VERSION:
+        shown = text if not isinstance(text, str) or len(text) <= 40 else text[:40] + "..."
+        raise InputError(f"{what} {shown!r}: expected a version number (plain digits 0 to {MAX_VERSION}, "
+                         "no sign or leading zeros)")
+    return int(text)
+
+
+def check_version(number, what: str = "version") -> int:
+    """A version number given as a Python int: not a bool, not a float; InputError otherwise."""
+    if not isinstance(number, int) or isinstance(number, bool):
+        raise InputError(f"{what} {number!r}: expected a version number (an integer)")
+    return number
 
 
 def blob_relpath(sha256: str) -> str:

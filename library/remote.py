@@ -20,6 +20,7 @@ from demograsp.keys import DEFAULT_NAMESPACE
 from demograsp.protocol.messages import ErrorReport
 from library.blobs import BlobStore
 from library.codecs import parse_json
+from library.format import check_version
 from library.keys import LibraryKeys
 from library.manifest import Manifest, ManifestRoot, VersionInfo
 from library.messages import EVENT_TYPE, decode_blob, decode_log, decode_version, encode_bundle
@@ -137,7 +138,7 @@ class RemoteLibrary:
         return decode_version(self._get(self.keys.head))
 
     def log(self, since: int = 0) -> list[VersionInfo]:
-        return decode_log(self._get(f"{self.keys.log}?since={int(since)}"))
+        return decode_log(self._get(f"{self.keys.log}?since={check_version(since, 'since')}"))
 
     def _fetch(self, hashes: list[str], report: SyncReport, progress) -> None:
         """Fetch the blobs the cache lacks, a batch of queries at a time, checking every hash."""
@@ -161,11 +162,11 @@ class RemoteLibrary:
         """Bring the cache to the head (or version ``number``) and switch to it atomically."""
         progress = progress or NullProgress()
         with self._sync_lock:
-            sel = self.keys.manifest("head" if number is None else int(number))
+            sel = self.keys.manifest("head" if number is None else check_version(number))
             data, fields = decode_blob(self._get(sel))
             # The number comes from the hash-checked manifest, not from the reply's free fields.
             root = ManifestRoot.from_bytes(data, f"manifest from {sel}")
-            if number is not None and root.number != int(number):
+            if number is not None and root.number != number:
                 raise FormatError(f"library service answered {sel} with the manifest of version {root.number}")
             current = self._view
             if current is not None and current.hash == fields["sha256"]:

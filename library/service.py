@@ -18,7 +18,7 @@ from typing import Callable
 from demograsp.errors import DemoGraspError, FormatError, InputError
 from demograsp.keys import DEFAULT_NAMESPACE
 from demograsp.protocol.messages import ErrorReport
-from library.format import validate_hash, validate_name
+from library.format import parse_version, validate_hash, validate_name
 from library.keys import PROCESS, LibraryKeys
 from library.messages import EVENT_TYPE, decode_bundle, encode_blob, encode_log, encode_version
 from library.record_codec import decode_record
@@ -27,14 +27,12 @@ from library.store import Library
 __all__ = ["LibraryService", "serve", "main"]
 
 
-def _version_param(query, lib: Library) -> int | None:
+def _version_param(query) -> int | None:
+    """The selector parameter ``version`` as a version number; None for the head (absent or "head")."""
     raw = query.parameters.get("version")
     if raw is None or raw == "head":
         return None
-    try:
-        return int(raw)
-    except ValueError:
-        raise InputError(f"selector parameter version={raw[:40]!r}: expected a version number or 'head'") from None
+    return parse_version(raw, "selector parameter version=")
 
 
 class LibraryService:
@@ -87,24 +85,18 @@ class LibraryService:
         return encode_version(self.library.head())
 
     def _log(self, query) -> bytes:
-        try:
-            since = int(query.parameters.get("since") or 0)
-        except ValueError:
-            raise InputError("selector parameter since=: expected a version number") from None
-        return encode_log(self.library.log(since))
+        raw = query.parameters.get("since")
+        return encode_log(self.library.log(0 if raw is None else parse_version(raw, "selector parameter since=")))
 
     def _manifest(self, query) -> bytes:
         chunk = self.keys.last_chunk(query.key_expr)
-        try:
-            number = None if chunk == "head" else int(chunk)
-        except ValueError:
-            raise InputError(f"manifests/{chunk[:40]}: expected a version number or 'head'") from None
+        number = None if chunk == "head" else parse_version(chunk, "manifests/<number or head>:")
         info = self.library.version(number)
         return encode_blob(info.hash, self.library.blobs.get(info.hash), number=info.number)
 
     def _record(self, query) -> bytes:
         name = validate_name(self.keys.last_chunk(query.key_expr))
-        view = self.library.checkout(_version_param(query, self.library))
+        view = self.library.checkout(_version_param(query))
         rid = view.record_id(name)
         return encode_blob(rid, self.library.blobs.get(rid), name=name, version=view.number)
 

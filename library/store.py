@@ -17,8 +17,8 @@ from demograsp.errors import FormatError, InputError, NotFoundError
 from library.blobs import BlobStore, _fsync_dir, _pid_alive, parse_pid
 from library.catalog import Catalog, EntryRow
 from library.codecs import canonical_json, parse_json
-from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, check_format_version,
-                            validate_name)
+from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, MAX_VERSION,
+                            check_format_version, check_version, validate_name)
 from library.manifest import Manifest, ManifestRoot, VersionInfo, parse_shard, shard_bytes, shard_of
 from library.merge import merge_documents, summary_row
 from library.record import Record
@@ -148,7 +148,13 @@ class Library:
 
     @_locked
     def version(self, number: int | None = None) -> VersionInfo:
-        return self.catalog.head() if number is None else self.catalog.version(int(number))
+        if number is None:
+            return self.catalog.head()
+        number = check_version(number)
+        if not 0 <= number <= MAX_VERSION:  # beyond SQLite's integers too: it cannot exist
+            raise NotFoundError(f"library version {number} does not exist (versions are 0..{self.head_number()}); "
+                                "see `demograsp library log`")
+        return self.catalog.version(number)
 
     @_locked
     def log(self, since: int = 0) -> list[VersionInfo]:

@@ -7,9 +7,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import trimesh
 
 from demograsp.cli import main
+from demograsp.errors import InputError, NotFoundError
 from library.record_codec import write_record_dir
 
 REPO = Path(__file__).resolve().parents[2]
@@ -59,6 +61,27 @@ def test_user_errors_exit_2_with_a_message(tmp_path, make_record, capsys):
                         (["diff", "0", "5"], "version 5 does not exist")]:
         code, _, err = _run(capsys, *argv, *lib)
         assert code == 2 and match in err and "Traceback" not in err
+
+
+def test_version_arguments_are_strict_digits(tmp_path, make_record, capsys):
+    lib = ["--library", str(tmp_path / "lib")]
+    write_record_dir(make_record("mug", 1), tmp_path / "rec")
+    _run(capsys, "add", str(tmp_path / "rec"), *lib)
+    for argv in (["checkout", "+1"], ["checkout", "01"], ["checkout", "1_0"], ["checkout", "\u0661"],
+                 ["checkout", " 1"], ["rollback", "99999999999999999999"], ["list", "--version", "-1"],
+                 ["diff", "0", "0x1"], ["show", "mug", "--version", "1.0"]):
+        with pytest.raises(SystemExit) as exit_:
+            _run(capsys, *argv, *lib)
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2 and "expected a version number" in err and "Traceback" not in err, argv
+    assert _run(capsys, "checkout", "1", *lib)[0] == 0
+
+
+def test_version_beyond_sqlite_integers_is_not_found(lib):
+    with pytest.raises(NotFoundError, match=f"version {10**30} does not exist"):
+        lib.checkout(10**30)
+    with pytest.raises(InputError, match="expected a version number"):
+        lib.version(True)
 
 
 def test_export_glb_and_ply_load_in_trimesh(tmp_path, make_record, capsys):

@@ -198,6 +198,25 @@ def _refusal(session, selector, payload=None) -> ErrorReport:
     return ErrorReport.from_bytes(replies[0].err.payload.to_bytes())
 
 
+BAD_VERSION_SELECTORS = [
+    "manifests/ 1", "manifests/+1", "manifests/0001", "manifests/1_0", "manifests/\u0661", "manifests/-1",
+    "manifests/99999999999999999999999", "manifests/1e3", "records/mug?version=+1", "records/mug?version=01",
+    "records/mug?version=\u0661", "records/mug?version=99999999999999999999999", "log?since=+1", "log?since=",
+    "log?since=99999999999999999999999",
+]
+
+
+def test_version_numbers_in_selectors_are_strict_ascii_digits(served, reader_session):
+    """``int()`` reads " 1", "+1", "0001", "1_0" and Arabic-Indic digits; a selector must say "1"."""
+    base = f"demograsp/{NS}/library"
+    for selector in BAD_VERSION_SELECTORS:
+        report = _refusal(reader_session, f"{base}/{selector}")
+        assert report.kind == "input" and "expected a version number" in report.why, (selector, report)
+    assert _refusal(reader_session, f"{base}/manifests/2").kind == "not_found"  # plain digits: read
+    assert decode_blob(list(reader_session.get(f"{base}/manifests/1", timeout=10))[0].ok.payload.to_bytes())[1][
+        "number"] == 1
+
+
 def test_reader_picks_the_error_class_from_the_kind_not_the_text(tmp_path, free_port):
     """A peer whose text says one thing and whose kind another: the kind decides, the text is shown."""
     keys = LibraryKeys(NS)
