@@ -13,14 +13,9 @@ import time
 from pathlib import Path
 
 from demograsp.cligroup import add_group, add_json_flag
+from library.format import default_library_dir
 
 __all__ = ["register", "default_library_dir"]
-
-
-def default_library_dir() -> Path:
-    from demograsp.paths import user_data_dir
-
-    return user_data_dir() / "library"
 
 
 def _when(t: float) -> str:

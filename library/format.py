@@ -8,6 +8,7 @@ written by a newer format is refused with an explicit error instead of being mis
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 from demograsp.errors import FormatError, InputError
 
@@ -30,6 +31,7 @@ __all__ = [
     "parse_version",
     "check_version",
     "blob_relpath",
+    "default_library_dir",
 ]
 
 FORMAT_NAME = "demograsp-library"
@@ -44,6 +46,7 @@ CATALOG_PATH = "catalog.sqlite"
 BLOBS_DIR = "blobs"
 TMP_DIR = "tmp"
 _BLOB_PATH = "blobs/{shard}/{rest}"  # shard = first two hex digits of the sha256
+DEFAULT_LIBRARY_SUBDIR = "library"  # under the per-user data folder
 
 # Matched with fullmatch: `$` would also accept a trailing newline ("mug\n" as a second "mug").
 MAX_VERSION = 2**53 - 1  # version numbers stay exact in any JSON reader (float64)
@@ -127,3 +130,10 @@ def check_version(number, what: str = "version") -> int:
 def blob_relpath(sha256: str) -> str:
     """Where the blob with this hash lives, relative to the library (or cache) root."""
     return _BLOB_PATH.format(shard=sha256[:2], rest=sha256[2:])
+
+
+def default_library_dir() -> Path:
+    """Where a library lives unless ``--library`` says otherwise: ``<user data dir>/library``."""
+    from demograsp.paths import user_data_dir
+
+    return user_data_dir() / DEFAULT_LIBRARY_SUBDIR

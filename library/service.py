@@ -185,7 +185,7 @@ def run_from_args(args) -> int:
 
 
 def main() -> int:
-    from library.cli import default_library_dir
+    from library.format import default_library_dir
 
     parser = argparse.ArgumentParser(prog="python -m library.service", description=__doc__.splitlines()[0])
     parser.add_argument("--library", type=Path, default=default_library_dir())
