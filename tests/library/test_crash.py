@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import random
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -42,17 +43,60 @@ def _check_whole(root: Path) -> dict[int, str]:
         return {v.number: v.hash for v in log}
 
 
-def _kill_trials(root: Path, trials: int, seed: int) -> int:
+def _add_duration_s(root: Path) -> float:
+    """How long one ``Library.add`` of the writer takes on this machine (median of 6, in a scratch library)."""
+    proc = _writer(root, "cal", 6, seed=99)
+    durations, start = [], None
+    for line in proc.stdout:
+        now = time.perf_counter()
+        if line.startswith("adding"):
+            start = now
+        elif line.startswith("committed"):
+            durations.append(now - start)
+    assert proc.wait() == 0 and len(durations) == 6, proc.stderr.read()
+    return statistics.median(durations)
+
+
+def _kill_inside_an_add(proc: subprocess.Popen, rng: random.Random, add_s: float) -> list[str]:
+    """SIGKILL the writer at a random moment of its first, second or third add; returns all its output lines.
+
+    The third add merges a grasp into the shared object, so kills also land inside the
+    read-merge-write of an update. The window is the measured add duration (and a little
+    beyond: a commit that returned but was not yet reported must survive too).
+    """
+    lines, target, seen = [], rng.randrange(3), 0
+    while True:
+        line = proc.stdout.readline()
+        assert line, proc.stderr.read()
+        lines.append(line)
+        if line.startswith("adding"):
+            if seen == target:
+                break
+            seen += 1
+    time.sleep(rng.uniform(0.0, 1.2 * add_s))
+    proc.send_signal(signal.SIGKILL)
+    out, _ = proc.communicate()
+    assert proc.returncode == -signal.SIGKILL
+    return lines + out.splitlines()
+
+
+def _kill_trials(root: Path, min_trials: int, min_mid_write: int, max_trials: int, seed: int) -> tuple[int, int]:
+    """Kill writers inside adds until ``min_trials`` kills, of which ``min_mid_write`` landed mid-write.
+
+    A kill is mid-write when it left evidence of an unfinished add: a temp file (inside a blob
+    write) or orphan blobs (written, never committed). Kill moments are drawn inside the add
+    duration measured first, and trials continue (up to ``max_trials``) until enough of them
+    landed mid-write, so the test proves the same thing on a fast machine and a slow one.
+    Returns (trials, kills mid-write).
+    """
     rng = random.Random(seed)
-    kills_mid_write = 0
-    for trial in range(trials):
-        proc = _writer(root, f"t{trial}", 0, seed * 1000 + trial, shared=f"shared{trial // 40}")
+    add_s = _add_duration_s(root.parent / f"{root.name}-calibration")
+    trials = kills_mid_write = 0
+    while trials < min_trials or (kills_mid_write < min_mid_write and trials < max_trials):
+        proc = _writer(root, f"t{trials}", 0, seed * 1000 + trials, shared=f"shared{trials // 40}")
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
-        time.sleep(rng.uniform(0.0, 0.12))
-        proc.send_signal(signal.SIGKILL)
-        out, _ = proc.communicate()
-        assert proc.returncode == -signal.SIGKILL
-        reported = [line.split() for line in out.splitlines() if line.startswith("committed")]
+        lines = _kill_inside_an_add(proc, rng, add_s)
+        reported = [line.split() for line in lines if line.startswith("committed")]
         temp_left = any((root / "tmp").glob("*.tmp"))
         versions = _check_whole(root)
         for _, number, vhash in reported:  # a commit the writer saw returned survives the kill
@@ -60,18 +104,20 @@ def _kill_trials(root: Path, trials: int, seed: int) -> int:
         with Library(root) as lib:
             orphans, _ = lib.gc(grace_s=0)  # blobs of the add that the kill interrupted
         kills_mid_write += bool(temp_left or orphans)
-    return kills_mid_write
+        trials += 1
+    return trials, kills_mid_write
 
 
 def test_sigkill_at_random_points_never_leaves_a_partial_version(tmp_path):
-    # Most kills land inside an add (blobs half written, or written but not committed).
-    assert _kill_trials(tmp_path / "lib", trials=50, seed=1) >= 10
+    trials, mid_write = _kill_trials(tmp_path / "lib", min_trials=50, min_mid_write=10, max_trials=200, seed=1)
+    assert mid_write >= 10, f"only {mid_write} of {trials} kills landed inside an add's writes"
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # about 8 minutes on 2 cores: every trial re-verifies the growing library
 def test_sigkill_many_trials(tmp_path):
-    assert _kill_trials(tmp_path / "lib", trials=300, seed=2) >= 60
+    trials, mid_write = _kill_trials(tmp_path / "lib", min_trials=300, min_mid_write=60, max_trials=900, seed=2)
+    assert mid_write >= 60, f"only {mid_write} of {trials} kills landed inside an add's writes"
 
 
 def test_two_concurrent_writers_both_land_without_lost_updates(tmp_path):

@@ -1,8 +1,10 @@
 """A writer process for the crash and concurrency tests: adds records until done (or killed).
 
 Usage: python writer_proc.py LIBRARY_DIR TAG COUNT SEED [SHARED_NAME]
-(COUNT 0 = forever; every third add merges a new grasp into SHARED_NAME, default "shared"). Prints ``ready`` once open, then ``committed <number> <hash>`` after each
-commit returns, so the test can check that every reported commit survived.
+(COUNT 0 = forever; every third add merges a new grasp into SHARED_NAME, default "shared"). Prints ``ready``
+once open, ``adding`` just before each ``Library.add`` (so the crash test can aim its kills inside one), then
+``committed <number> <hash>`` after each commit returns, so the test can check that every reported commit
+survived.
 """
 
 import sys
@@ -26,6 +28,7 @@ def main() -> None:
             rec = base.__class__(**{**base.__dict__, "grasps": (synthetic_grasp(seed * 100_000 + i),)})
         else:
             rec = synthetic_record(f"{tag}_{i}", seed * 1000 + i, n_points=int(rng.integers(100, 3000)))
+        print("adding", flush=True)
         info = lib.add(rec)
         print(f"committed {info.number} {info.hash}", flush=True)
         i += 1
