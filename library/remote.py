@@ -4,7 +4,9 @@
 the head, fetches only the blobs the cache lacks (manifest root, changed manifest shards,
 record documents, data), checks each against its hash, and only then swaps the current
 :class:`VersionView`, so a reader never sees a partial version. ``follow()`` syncs on
-every ``library/events`` message. Many readers can follow one writer.
+every ``library/events`` message and, every ``resync_s``, when the service's head differs
+from its version (a version committed while the service was down has no event of its own).
+Many readers can follow one writer.
 """
 
 from __future__ import annotations
@@ -63,10 +65,14 @@ class RemoteLibrary:
         cache_dir: folder of the local blob cache (reused across runs).
         namespace: key prefix ``demograsp/<namespace>/``.
         timeout_s: how long to wait for each answer.
+        resync_s: while following, how often to ask the service for its head, so a version
+            whose event was missed (committed while the service was down, or lost) still comes.
     """
 
-    def __init__(self, session, cache_dir: Path, namespace: str = DEFAULT_NAMESPACE, timeout_s: float = 10.0):
+    def __init__(self, session, cache_dir: Path, namespace: str = DEFAULT_NAMESPACE, timeout_s: float = 10.0,
+                 resync_s: float = 2.0):
         self.session = session
+        self.resync_s = resync_s
         self.keys = LibraryKeys(namespace)
         self.cache = BlobStore(Path(cache_dir))
         self.cache.remove_stale_temp_files()
@@ -118,8 +124,9 @@ class RemoteLibrary:
 
     # Queries --------------------------------------------------------------------------
 
-    def _get(self, selector: str, payload: bytes | None = None) -> bytes:
-        replies = list(self.session.get(selector, payload=payload, timeout=self.timeout_s))
+    def _get(self, selector: str, payload: bytes | None = None, timeout_s: float | None = None) -> bytes:
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        replies = list(self.session.get(selector, payload=payload, timeout=timeout_s))
         for reply in replies:
             if reply.ok is not None:
                 return reply.ok.payload.to_bytes()
@@ -131,7 +138,7 @@ class RemoteLibrary:
             if report.kind in ("busy", "internal"):
                 raise ServiceError(f"library service failed to answer {selector} ({report.kind}): {report.why}")
             raise _ERRORS_BY_KIND[report.kind](f"library service refused {selector}: {report.why}")
-        raise NotFoundError(f"no library service answered {selector} within {self.timeout_s:g} s: is "
+        raise NotFoundError(f"no library service answered {selector} within {timeout_s:g} s: is "
                             "`demograsp library serve` running with the same --namespace and transport flags?")
 
     def head(self) -> VersionInfo:
@@ -200,7 +207,7 @@ class RemoteLibrary:
     # Following events -----------------------------------------------------------------
 
     def follow(self) -> None:
-        """Sync now and on every ``library/events`` message (in a background thread)."""
+        """Sync now, on every ``library/events`` message and when a head check finds it moved (background thread)."""
         if self._subscriber is None:
             self._subscriber = self.session.declare_subscriber(self.keys.events, self._on_event)
             self._worker = threading.Thread(target=self._follow_loop, name="library-follow", daemon=True)
@@ -218,15 +225,22 @@ class RemoteLibrary:
 
     def _follow_loop(self) -> None:
         while not self._closed.is_set():
-            if not self._wake.wait(0.5):
-                continue
+            woken = self._wake.wait(self.resync_s)
+            if self._closed.is_set():
+                return
             self._wake.clear()
             try:
-                self.sync()
+                if woken or self._head_moved():
+                    self.sync()
             except DemoGraspError as exc:  # service away or a bad reply: keep the current version
                 self.last_error = exc
             except Exception as exc:  # anything else a peer provokes must not end following either
                 self.last_error = exc
+
+    def _head_moved(self) -> bool:
+        """Whether the service's head differs from the current version (one small query)."""
+        head = decode_version(self._get(self.keys.head, timeout_s=min(self.timeout_s, self.resync_s)))
+        return self._view is None or head.hash != self._view.hash
 
     def wait_for(self, number: int, timeout_s: float = 10.0) -> bool:
         """Block until the current version is at least ``number``; False on timeout."""

@@ -2,7 +2,8 @@
 
 Queryables answer head, log, manifests, records and blobs by version or hash, and accept
 records to add (the one writer). Every new version, whoever committed it (this service or
-a ``demograsp library add`` beside it), is published on ``library/events``. A malformed
+a ``demograsp library add`` beside it), is published on ``library/events``; so is the head
+at start and whenever followers appear, for versions committed while no service ran. A malformed
 query gets an error reply, is reported on ``errors/library``, and the service keeps running.
 """
 
@@ -55,6 +56,10 @@ class LibraryService:
         self.errors_reported = 0
         self._events = session.declare_publisher(self.keys.events)
         self._errors = session.declare_publisher(self.keys.errors)
+        # A follower (re)appearing on events (e.g. reconnecting after this service restarted) is
+        # told the head, which may have moved while no service was running to announce it.
+        self._announce = threading.Event()
+        self._matching = self._events.declare_matching_listener(self._on_matching)
         handlers: dict[str, Callable] = {
             self.keys.head: self._head, self.keys.log: self._log, self.keys.manifests: self._manifest,
             self.keys.records: self._record, self.keys.blobs: self._blob, self.keys.add: self._add,
@@ -125,20 +130,42 @@ class LibraryService:
     def publish_new_versions(self) -> int:
         """Publish an event for every version committed since the last one published."""
         with self._publish_lock:
-            count = 0
-            for info in self.library.log(self._published + 1):
-                self._events.put(encode_version(info, EVENT_TYPE))
-                self._published = info.number
-                count += 1
-            return count
+            return self._publish_new_locked()
+
+    def _publish_new_locked(self) -> int:
+        count = 0
+        for info in self.library.log(self._published + 1):
+            self._events.put(encode_version(info, EVENT_TYPE))
+            self._published = info.number
+            count += 1
+        return count
+
+    def announce_head(self) -> None:
+        """Publish the head on events (it may repeat one already published: followers skip what they hold).
+
+        Versions committed while no service ran were never announced; a follower that missed
+        them learns the head from this, at service start and when followers appear.
+        """
+        with self._publish_lock:
+            if self._publish_new_locked() == 0:
+                self._events.put(encode_version(self.library.head(), EVENT_TYPE))
+
+    def _on_matching(self, status) -> None:
+        if status.matching:
+            self._announce.set()  # published from run(), not from zenoh's callback thread
 
     def run(self, stop: threading.Event) -> None:
-        """Publish new versions until ``stop`` is set."""
+        """Announce the head, then publish new versions (and re-announce to new followers) until ``stop``."""
+        self.announce_head()
         while not stop.wait(self.poll_s):
-            if self.library.head_number() > self._published:
+            if self._announce.is_set():
+                self._announce.clear()
+                self.announce_head()
+            elif self.library.head_number() > self._published:
                 self.publish_new_versions()
 
     def close(self) -> None:
+        self._matching.undeclare()
         for q in self._queryables:
             q.undeclare()
         self._events.undeclare()

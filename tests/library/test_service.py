@@ -41,25 +41,35 @@ def zenoh_config(listen=(), connect=()):
 NS = "libtest"
 
 
+def _start_service(root: Path, port: int) -> subprocess.Popen:
+    """``demograsp library serve`` on tcp/127.0.0.1:<port>, once it says it is serving."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root), "--namespace", NS,
+         "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    line = proc.stdout.readline()
+    assert "serving version" in line, proc.stderr.read() if proc.poll() is not None else line
+    return proc
+
+
+def _stop_service(proc: subprocess.Popen) -> None:
+    proc.terminate()
+    try:
+        assert proc.wait(timeout=20) == 0
+    finally:
+        proc.kill()
+
+
 @pytest.fixture
 def served(tmp_path, free_port, make_record):
     """``demograsp library serve`` on tcp/127.0.0.1:<port> over a library holding 'mug' (version 1)."""
     root = tmp_path / "served"
     with Library(root) as lib:
         lib.add(make_record("mug", 1))
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root), "--namespace", NS,
-         "--listen", f"tcp/127.0.0.1:{free_port}", "--no-multicast"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
-    line = proc.stdout.readline()
-    assert "serving version 1" in line, proc.stderr.read() if proc.poll() is not None else line
+    proc = _start_service(root, free_port)
     yield root, free_port
-    proc.terminate()
-    try:
-        assert proc.wait(timeout=20) == 0
-    finally:
-        proc.kill()
+    _stop_service(proc)
 
 
 @pytest.fixture
@@ -276,6 +286,76 @@ def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
                 service.close()
     with pytest.raises(FormatError):
         decode_blob(b"DGM1" + b"\xff\xff\xff\xff")
+
+
+def test_follower_catches_up_with_a_version_committed_while_the_service_was_down(tmp_path, free_port,
+                                                                               make_record):
+    """No event announces a version committed while no service ran: the follower must re-sync anyway."""
+    root = tmp_path / "served"
+    with Library(root) as lib:
+        lib.add(make_record("mug", 1))
+    proc = _start_service(root, free_port)
+    with zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as session:
+        remote = _remote(session, tmp_path)
+        remote.follow()
+        try:
+            _stop_service(proc)
+            with Library(root) as lib:  # a local writer while the service is down
+                v2 = lib.add(make_record("drill", 2))
+            proc = _start_service(root, free_port)
+            assert remote.wait_for(2, timeout_s=20), remote.last_error
+            assert remote.view().hash == v2.hash and remote.view().names() == ["drill", "mug"]
+        finally:
+            remote.close()
+            _stop_service(proc)
+
+
+def test_service_announces_its_head_to_a_follower_that_appears(tmp_path, free_port, make_record):
+    """A subscriber to events that appears after the service started hears the head without any commit."""
+    from library.messages import EVENT_TYPE, decode_version
+
+    with Library(tmp_path / "lib", threadsafe=True) as lib:
+        head = lib.add(make_record("mug", 1))
+        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+            service = LibraryService(lib, server, NS)
+            stop = threading.Event()
+            runner = threading.Thread(target=service.run, args=(stop,))
+            runner.start()
+            heard = threading.Event()
+            events = []
+
+            def on_event(sample):
+                events.append(decode_version(sample.payload.to_bytes(), EVENT_TYPE))
+                heard.set()
+
+            try:
+                sub = client.declare_subscriber(LibraryKeys(NS).events, on_event)
+                assert heard.wait(10), "no event announced the head to the new follower"
+                assert events[0].number == 1 and events[0].hash == head.hash
+                sub.undeclare()
+            finally:
+                stop.set()
+                runner.join()
+                service.close()
+
+
+def test_follower_checks_the_head_when_no_event_comes(tmp_path, free_port, make_record):
+    """A service that publishes no events at all (its run loop is not started): following still catches up."""
+    with Library(tmp_path / "lib", threadsafe=True) as lib:
+        lib.add(make_record("mug", 1))
+        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+            service = LibraryService(lib, server, NS)  # queryables only: no run(), so no events
+            remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=5, resync_s=0.5)
+            try:
+                remote.follow()
+                lib.add(make_record("drill", 2))
+                assert remote.wait_for(2, timeout_s=20), remote.last_error
+                assert remote.view().names() == ["drill", "mug"]
+            finally:
+                remote.close()
+                service.close()
 
 
 def test_pull_command_mirrors_then_fetches_nothing_new(served, tmp_path):
