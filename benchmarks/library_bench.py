@@ -4,11 +4,14 @@ Measures, as medians of several runs: ``list`` of the head (open + query), openi
 version (open + manifest + every record document), loading every record in full, one
 ``add`` (storage part only: encoding, durable blob writes and the catalog commit, on the
 full library), the ``demograsp library list`` command end to end, ``verify``, and the
-disk used per record. Records are synthetic (box mesh, N points with normals, PPF-like
+disk used per record. Then, over real zenoh on loopback, the rate of ``records/<name>``
+queries answered by ``demograsp library serve`` (a subprocess) for libraries of 200 and
+1,000 records: one client, one query at a time, random names (seeded). Records are synthetic (box mesh, N points with normals, PPF-like
 feature arrays, a 32-d descriptor, hand mesh + 21 keypoints, a 32x32 PNG), seeded.
 
 Usage: python benchmarks/library_bench.py [--records 1000] [--points 2000] [--runs 7]
-       [--dir DIR] [--json out/library_bench.json]
+       [--dir DIR] [--json out/library_bench.json] [--query-sizes 200,1000] [--queries 1000]
+       [--queries-only]
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ import argparse
 import json
 import os
 import platform
+import random
+import socket
 import sqlite3
 import statistics
 import subprocess
@@ -55,6 +60,79 @@ def _machine() -> dict:
             "sqlite": sqlite3.sqlite_version}
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _query_rate(root: Path, names: list[str], queries: int, seed: int) -> float:
+    """records/<name> queries answered per second by `demograsp library serve` on ``root``, one at a time."""
+    import zenoh
+
+    from demograsp.transport import make_zenoh_config
+    from library.keys import LibraryKeys
+
+    port, keys = _free_port(), LibraryKeys("bench")
+    repo = Path(__file__).resolve().parents[1]
+    service = subprocess.Popen([sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root),
+                                "--namespace", "bench", "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast"],
+                               stdout=subprocess.PIPE, text=True, cwd=repo,
+                               env={**os.environ, "PYTHONPATH": str(repo)})
+    try:
+        assert "serving version" in service.stdout.readline()
+        conf = make_zenoh_config(connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
+        with zenoh.open(conf) as session:
+            rng = random.Random(seed)
+            ask = lambda: [r for r in session.get(keys.record(rng.choice(names)), timeout=10) if r.ok]  # noqa: E731
+            deadline = time.monotonic() + 20
+            while not ask():  # the route to the service may need a moment
+                assert time.monotonic() < deadline, "no answer from the library service"
+                time.sleep(0.1)
+            for _ in range(min(100, queries)):  # warm-up (caches, connections)
+                ask()
+            t = time.perf_counter()
+            for _ in range(queries):
+                assert ask(), "a records/<name> query got no answer"
+            return queries / (time.perf_counter() - t)
+    finally:
+        service.terminate()
+        service.wait(timeout=20)
+
+
+def record_query_rates(sizes: list[int], queries: int, workdir: Path) -> dict[int, float]:
+    """Queries/s of records/<name> for a library of each size (small synthetic records, seeded)."""
+    rates = {}
+    for n in sizes:
+        root = workdir / f"query_lib_{n}"
+        with Library(root, durable=False) as lib:  # throwaway: the figure is about reads
+            for i in range(lib.head().n_records, n):
+                lib.add(synthetic_record(f"obj_{i:05d}", seed=i, n_points=200))
+        rates[n] = _query_rate(root, [f"obj_{i:05d}" for i in range(n)], queries, seed=n)
+    return rates
+
+
+def _print_query_rates(rates: dict[int, float], queries: int) -> None:
+    print(f"\nrecords/<name> over zenoh (tcp loopback, `demograsp library serve` subprocess, {queries} sequential "
+          "queries, random names):")
+    for n, rate in rates.items():
+        print(f"  library of {n:>6} records: {rate:8.0f} queries/s")
+
+
+def _queries_only(args) -> int:
+    workdir = args.dir or Path(tempfile.mkdtemp(prefix="library_bench_"))
+    rates = record_query_rates(args.query_sizes, args.queries, workdir)
+    m = _machine()
+    print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}, Python {m['python']}")
+    _print_query_rates(rates, args.queries)
+    out = {"benchmark": "library-record-queries", "machine": m, "queries": args.queries,
+           "record_queries_per_s": {str(n): r for n, r in rates.items()}}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2))
+    print(f"wrote {args.json}")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--records", type=int, default=1000)
@@ -62,7 +140,13 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=7, help="runs per timed operation (median reported)")
     parser.add_argument("--dir", type=Path, default=None, help="where to build the library (default: a temp dir)")
     parser.add_argument("--json", type=Path, default=Path("out/library_bench.json"), help="where to write JSON")
+    parser.add_argument("--query-sizes", type=lambda t: [int(x) for x in t.split(",")], default=[200, 1000],
+                        help="library sizes for the records/<name> query rate (default: 200,1000)")
+    parser.add_argument("--queries", type=int, default=1000, help="timed records/<name> queries per size")
+    parser.add_argument("--queries-only", action="store_true", help="only the records/<name> query rate")
     args = parser.parse_args()
+    if args.queries_only:
+        return _queries_only(args)
 
     root = (args.dir or Path(tempfile.mkdtemp(prefix="library_bench_"))) / "lib"
     lib = Library(root)
@@ -122,6 +206,7 @@ def main() -> int:
         assert report.ok
     cli = [sys.executable, "-m", "demograsp.cli", "library", "list", "--library", str(root), "--json"]
     results["cli_list_process"] = _median_s(lambda: subprocess.run(cli, capture_output=True, check=True), 3)
+    query_rates = record_query_rates(args.query_sizes, args.queries, root.parent)
 
     per_record_disk = disk / args.records
     rows = [
@@ -149,6 +234,7 @@ def main() -> int:
           f"{manifest_bytes / args.records / 1024:.1f} KiB: one add = one version = a root listing {SHARD_COUNT} shard "
           f"hashes + the one shard it touched; rest: catalog)\nallocated on this file system (du): {allocated / args.records / 1024:.1f} KiB per record "
           "(each blob rounds up to whole file-system blocks)")
+    _print_query_rates(query_rates, args.queries)
     out = {
         "benchmark": "library", "records": args.records, "points_per_record": args.points, "runs": args.runs,
         "machine": m, "targets_s": TARGETS_S,
@@ -159,6 +245,7 @@ def main() -> int:
         "manifest_bytes_per_record": manifest_bytes / args.records, "manifest_shards": SHARD_COUNT,
         "allocated_bytes_per_record": allocated / args.records, "record_bytes_per_record": logical / args.records,
         "library_dir": str(root),
+        "record_queries": args.queries, "record_queries_per_s": {str(n): r for n, r in query_rates.items()},
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2))

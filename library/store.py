@@ -11,6 +11,7 @@ import functools
 import os
 import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 from demograsp.errors import FormatError, InputError, NotFoundError
@@ -29,6 +30,7 @@ __all__ = ["Library"]
 
 
 _INFO_TMP_PREFIX = ".library."  # + <pid>.tmp: library.json being created
+_CACHED_VIEWS = 4  # versions whose index stays in memory (the head, and a few a reader asks for)
 
 
 def _info_tmp_pid(name: str) -> int | None:
@@ -78,6 +80,7 @@ class Library:
     def __init__(self, root: Path | str, create: bool = True, durable: bool = True, threadsafe: bool = False):
         self.root = Path(root).expanduser()
         self._lock = threading.RLock()
+        self._views: OrderedDict[str, VersionView] = OrderedDict()  # by version hash, see checkout()
         self._open_info(create)
         self.blobs = BlobStore(self.root, durable=durable)
         self.catalog = Catalog(self.root / CATALOG_PATH, durable=durable, check_same_thread=not threadsafe)
@@ -167,11 +170,23 @@ class Library:
 
     @_locked
     def checkout(self, version: int | None = None) -> VersionView:
-        """A read-only view of exactly what ``version`` held (head by default)."""
+        """A read-only view of exactly what ``version`` held (head by default).
+
+        Views are cached by version hash (a version never changes), so reading the version's
+        index (root + shards, O(records)) happens once per version, not once per call: a
+        service answering ``records/<name>`` costs one catalog query plus the record. A new
+        head has a new hash, so it is read afresh. Views are shared: do not mutate them.
+        """
         info = self.version(version)
-        manifest = Manifest.from_bytes(self.blobs.get(info.hash), f"manifest of version {info.number}",
-                                       self.blobs.get)
-        return VersionView(manifest, self.blobs)
+        view = self._views.get(info.hash)
+        if view is None:
+            manifest = Manifest.from_bytes(self.blobs.get(info.hash), f"manifest of version {info.number}",
+                                           self.blobs.get)
+            view = self._views[info.hash] = VersionView(manifest, self.blobs)
+            while len(self._views) > _CACHED_VIEWS:
+                self._views.popitem(last=False)  # least recently used
+        self._views.move_to_end(info.hash)
+        return view
 
     def get(self, name: str, version: int | None = None) -> Record:
         return self.checkout(version).record(name)

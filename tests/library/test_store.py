@@ -133,6 +133,19 @@ def test_names_and_hashes_with_a_trailing_newline_are_refused(lib, make_record):
     assert [r.name for r in lib.list()] == ["mug"] and lib.head().number == 1
 
 
+def test_checkout_reuses_the_view_of_a_version_until_the_head_moves(lib, make_record):
+    """Reading a version's index (root + 64 shards) costs O(records): once per version, not per query."""
+    lib.add(make_record("mug", 1))
+    head = lib.checkout()
+    assert lib.checkout() is head and lib.checkout(1) is head  # same version, same view
+    lib.add(make_record("drill", 2))
+    moved = lib.checkout()
+    assert moved is not head and moved.names() == ["drill", "mug"] and head.names() == ["mug"]
+    with Library(lib.root) as other:  # another writer (here: another handle) moves the head
+        other.add(make_record("box", 3))
+    assert lib.checkout().names() == ["box", "drill", "mug"] and lib.checkout(2) is moved
+
+
 def test_gc_removes_orphans_only(lib, make_record):
     lib.add(make_record("mug", 1))
     orphan = lib.blobs.put(b"left by a writer killed before its commit")
