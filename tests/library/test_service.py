@@ -358,6 +358,26 @@ def test_follower_checks_the_head_when_no_event_comes(tmp_path, free_port, make_
                 service.close()
 
 
+@pytest.mark.slow
+def test_a_100_mib_add_payload_is_dropped_by_a_limited_session(tmp_path, free_port, make_record):
+    """At the real bound (64 MiB + framing): zenoh drops the payload as it arrives; the service answers on."""
+    from demograsp.protocol.limits import apply_payload_limits
+
+    with Library(tmp_path / "lib", threadsafe=True) as lib:
+        lib.add(make_record("mug", 1))
+        server_conf = apply_payload_limits(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"]))
+        with zenoh.open(server_conf) as server, \
+                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+            service = LibraryService(lib, server, NS)
+            try:
+                remote = _remote(client, tmp_path)
+                replies = list(client.get(LibraryKeys(NS).add, payload=bytes(100 * 1024 * 1024), timeout=5))
+                assert not any(r.ok for r in replies) and service.errors_reported == 0  # never reached the handler
+                assert remote.head().number == 1 and lib.head().number == 1
+            finally:
+                service.close()
+
+
 def test_pull_command_mirrors_then_fetches_nothing_new(served, tmp_path):
     """`demograsp library pull` (another process) fetches the blobs once; a second pull reuses the cache."""
     _, port = served
