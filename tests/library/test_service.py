@@ -10,12 +10,14 @@ import dataclasses
 import hashlib
 import json
 import os
+import struct
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zenoh
 
@@ -225,6 +227,58 @@ def test_version_numbers_in_selectors_are_strict_ascii_digits(served, reader_ses
     assert _refusal(reader_session, f"{base}/manifests/2").kind == "not_found"  # plain digits: read
     assert decode_blob(list(reader_session.get(f"{base}/manifests/1", timeout=10))[0].ok.payload.to_bytes())[1][
         "number"] == 1
+
+
+def _envelope(header_text: str, body: bytes = b"") -> bytes:
+    raw = header_text.encode()
+    return b"DGM1" + struct.pack("<I", len(raw)) + raw + body
+
+
+def _bundle_header(**array) -> str:
+    desc = {"name": "document", "dtype": "uint8", "shape": [4], "offset": 0, "nbytes": 4, **array}
+    return json.dumps({"schema": 1, "type": "library_record_bundle", "fields": {"message": "", "index": []},
+                       "arrays": [desc]})
+
+
+# The crafted headers that used to escape decode() (tests/demograsp/test_codec_fuzz.py has the full set).
+CRAFTED_BUNDLES = [
+    _envelope(_bundle_header(shape=[2**32, 2**32], nbytes=0), b"abcd"),
+    _envelope(_bundle_header(shape=[10**30], nbytes=0), b"abcd"),
+    _envelope(_bundle_header().replace('"offset": 0', '"offset": 1e999'), b"abcd"),
+    _envelope('{"schema": 1, "type": "library_record_bundle", "fields": {"n": 1' + "0" * 5000 + "}}"),
+    _envelope(_bundle_header(offset=0.0), b"abcd"),
+    _envelope(_bundle_header(shape=[True, 4]), b"abcd"),
+    _envelope(_bundle_header().replace('"schema": 1', '"schema": true'), b"abcd"),
+    _envelope(_bundle_header(shape=[1] * 1000, nbytes=1), b"abcd"),
+]
+
+
+def test_crafted_and_mutated_payloads_never_take_the_service_down(served, reader_session, tmp_path, make_record):
+    """The payloads that killed `sim serve` (and a few hundred seeded mutations) sent to a running service."""
+    remote = _remote(reader_session, tmp_path)
+    add = f"demograsp/{NS}/library/add"
+    for payload in CRAFTED_BUNDLES:
+        report = _refusal(reader_session, add, payload)
+        assert report.kind == "format", report
+    enc = encode_record(make_record("crafted", 5))
+    good = encode_bundle(enc.document_bytes, enc.blobs)
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        data = bytearray(good)
+        if rng.random() < 0.5:
+            del data[int(rng.integers(8, len(data))):]  # truncated
+        else:
+            for i in rng.integers(0, min(len(data), 4096), int(rng.integers(1, 6))):  # mostly in the header
+                data[i] ^= int(rng.integers(1, 256))
+        replies = list(reader_session.get(add, payload=bytes(data), timeout=10))
+        assert len(replies) == 1, "the service stopped answering"
+        if replies[0].err is not None:  # a mutation may leave a valid bundle: then it is simply added
+            report = ErrorReport.from_bytes(replies[0].err.payload.to_bytes())
+            assert report.kind != "internal", report
+    # Still serving, and a well-formed request gets a good answer.
+    info = remote.add(make_record("after", 6))
+    assert info.number == remote.head().number and remote.sync().number == info.number
+    assert "after" in remote.view().names() and remote.record("mug").name == "mug"
 
 
 def test_reader_picks_the_error_class_from_the_kind_not_the_text(tmp_path, free_port):
