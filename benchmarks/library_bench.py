@@ -6,8 +6,9 @@ version (open + manifest + every record document), loading every record in full,
 full library), the ``demograsp library list`` command end to end, ``verify``, and the
 disk used per record. Then, over real zenoh on loopback, the rate of ``records/<name>``
 queries answered by ``demograsp library serve`` (a subprocess) for libraries of 200 and
-1,000 records: one client, one query at a time, random names (seeded). Records are synthetic (box mesh, N points with normals, PPF-like
-feature arrays, a 32-d descriptor, hand mesh + 21 keypoints, a 32x32 PNG), seeded.
+1,000 records: one client, one query at a time, random names (seeded). Records are
+synthetic (box mesh, N points with normals, PPF-like feature arrays, a 32-d descriptor,
+hand mesh + 21 keypoints, a 32x32 PNG), seeded.
 
 Usage: python benchmarks/library_bench.py [--records 1000] [--points 2000] [--runs 7]
        [--dir DIR] [--json out/library_bench.json] [--query-sizes 200,1000] [--queries 1000]

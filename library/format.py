@@ -48,9 +48,9 @@ TMP_DIR = "tmp"
 _BLOB_PATH = "blobs/{shard}/{rest}"  # shard = first two hex digits of the sha256
 DEFAULT_LIBRARY_SUBDIR = "library"  # under the per-user data folder
 
-# Matched with fullmatch: `$` would also accept a trailing newline ("mug\n" as a second "mug").
 MAX_VERSION = 2**53 - 1  # version numbers stay exact in any JSON reader (float64)
 
+# Matched with fullmatch: `$` would also accept a trailing newline ("mug\n" as a second "mug").
 _VERSION_TEXT = re.compile(r"0|[1-9][0-9]{0,15}")  # ASCII digits, no sign, space, "_" or leading zero
 _NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 _HASH = re.compile(r"[0-9a-f]{64}")

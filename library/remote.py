@@ -41,9 +41,9 @@ class ServiceError(DemoGraspError):
     """The library service could not answer: busy, or an internal error on its side (not the caller's input)."""
 
 
-# Error replies by their machine-readable kind (ErrorReport.kind), never by parsing the text.
-_ERRORS_BY_KIND = {"input": InputError, "not_found": NotFoundError, "format": FormatError, "busy": ServiceError,
-                   "internal": ServiceError}
+# Refusals by their machine-readable kind (ErrorReport.kind), never by parsing the text; the
+# other kinds (busy, internal) are the service's failure: ServiceError.
+_REFUSALS = {"input": InputError, "not_found": NotFoundError, "format": FormatError}
 
 
 @dataclass
@@ -135,9 +135,10 @@ class RemoteLibrary:
                 report = ErrorReport.from_bytes(reply.err.payload.to_bytes())
             except FormatError:
                 raise FormatError(f"library service answered {selector} with an unreadable error") from None
-            if report.kind in ("busy", "internal"):
+            refusal = _REFUSALS.get(report.kind)
+            if refusal is None:
                 raise ServiceError(f"library service failed to answer {selector} ({report.kind}): {report.why}")
-            raise _ERRORS_BY_KIND[report.kind](f"library service refused {selector}: {report.why}")
+            raise refusal(f"library service refused {selector}: {report.why}")
         raise NotFoundError(f"no library service answered {selector} within {timeout_s:g} s: is "
                             "`demograsp library serve` running with the same --namespace and transport flags?")
 
