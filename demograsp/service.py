@@ -26,9 +26,8 @@ log = logging.getLogger("demograsp.service")
 
 
 def error_report(process: str, what: str, exc: BaseException) -> ErrorReport:
-    """The error message for an exception: its text as ``why`` (unexpected ones say so)."""
-    why = str(exc) if isinstance(exc, DemoGraspError) else f"internal error ({type(exc).__name__}: {exc})"
-    return ErrorReport(process, what=what, why=why)
+    """The error message for an exception: its kind from the class, its text as ``why``."""
+    return ErrorReport.from_exception(process, what, exc)
 
 
 class ErrorPolicy:

@@ -1,8 +1,11 @@
 """Shared zenoh transport flags and session configuration (one helper for every service).
 
-Default: peer mode on loopback, multicast scouting on (processes on one machine find each
-other). Across machines: ``--connect tcp/HOST:7447`` to a router or peer, or a full
-``--zenoh-config FILE`` (JSON5).
+Default: peer mode listening on loopback only (``tcp/127.0.0.1``, a free port), multicast
+scouting on, so processes on one machine find each other and nothing on a shared robot
+network can reach them. Across machines, say so explicitly: ``--listen tcp/0.0.0.0:7447``
+on one side and ``--connect tcp/HOST:7447`` on the other, or a full ``--zenoh-config FILE``
+(JSON5). Every session also bounds what it accepts to the protocol's message limit
+(:mod:`demograsp.protocol.limits`).
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from demograsp.keys import DEFAULT_NAMESPACE, validate_namespace
 __all__ = ["add_transport_args", "zenoh_config_from_args", "make_zenoh_config", "open_session"]
 
 _MODES = ("peer", "client", "router")
+DEFAULT_LISTEN = "tcp/127.0.0.1:0"  # loopback only, any free port: other machines cannot connect
 
 
 def add_transport_args(parser: argparse.ArgumentParser) -> None:
@@ -25,7 +29,8 @@ def add_transport_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
     g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 for other machines (repeatable; "
+                        f"default: {DEFAULT_LISTEN}, this machine only)")
     g.add_argument("--mode", choices=_MODES, default=None, help="zenoh session mode (default: peer)")
     g.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE",
                    help="zenoh JSON5 configuration file (flags above override it)")
@@ -47,6 +52,8 @@ def make_zenoh_config(connect=(), listen=(), mode: str | None = None, config_fil
     """Build a ``zenoh.Config`` from explicit settings; raises InputError on bad ones."""
     import zenoh
 
+    from demograsp.protocol.limits import apply_payload_limits
+
     if config_file is not None:
         if not Path(config_file).is_file():
             raise InputError(f"--zenoh-config {config_file}: no such file")
@@ -66,8 +73,11 @@ def make_zenoh_config(connect=(), listen=(), mode: str | None = None, config_fil
         conf.insert_json5("connect/endpoints", json.dumps([_check_endpoint(e) for e in connect]))
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps([_check_endpoint(e) for e in listen]))
+    elif config_file is None:
+        conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
     if not multicast:
         conf.insert_json5("scouting/multicast/enabled", "false")
+    apply_payload_limits(conf)
     return conf
 
 

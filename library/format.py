@@ -8,6 +8,7 @@ written by a newer format is refused with an explicit error instead of being mis
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 from demograsp.errors import FormatError, InputError
 
@@ -23,10 +24,14 @@ __all__ = [
     "TMP_DIR",
     "Limits",
     "LIMITS",
+    "MAX_VERSION",
     "check_format_version",
     "validate_name",
     "validate_hash",
+    "parse_version",
+    "check_version",
     "blob_relpath",
+    "default_library_dir",
 ]
 
 FORMAT_NAME = "demograsp-library"
@@ -41,9 +46,14 @@ CATALOG_PATH = "catalog.sqlite"
 BLOBS_DIR = "blobs"
 TMP_DIR = "tmp"
 _BLOB_PATH = "blobs/{shard}/{rest}"  # shard = first two hex digits of the sha256
+DEFAULT_LIBRARY_SUBDIR = "library"  # under the per-user data folder
 
-_NAME = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
-_HASH = re.compile(r"^[0-9a-f]{64}$")
+MAX_VERSION = 2**53 - 1  # version numbers stay exact in any JSON reader (float64)
+
+# Matched with fullmatch: `$` would also accept a trailing newline ("mug\n" as a second "mug").
+_VERSION_TEXT = re.compile(r"0|[1-9][0-9]{0,15}")  # ASCII digits, no sign, space, "_" or leading zero
+_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
+_HASH = re.compile(r"[0-9a-f]{64}")
 
 
 class Limits:
@@ -82,7 +92,7 @@ def check_format_version(found, where: str) -> None:
 
 def validate_name(name) -> str:
     """An object name: 1-64 letters, digits, ``_`` or ``-`` (so it is safe as a path part and a key)."""
-    if not isinstance(name, str) or not _NAME.match(name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         shown = name if not isinstance(name, str) or len(name) <= 80 else name[:80] + "..."
         raise InputError(
             f"object name {shown!r}: use 1-64 letters, digits, '_' or '-' (no spaces, '/', '.' or other characters)"
@@ -92,11 +102,38 @@ def validate_name(name) -> str:
 
 def validate_hash(value, what: str = "hash") -> str:
     """A lowercase hex sha256 (64 characters)."""
-    if not isinstance(value, str) or not _HASH.match(value):
+    if not isinstance(value, str) or not _HASH.fullmatch(value):
         raise InputError(f"{what} {str(value)[:80]!r}: expected 64 lowercase hex digits (a sha256)")
     return value
+
+
+def parse_version(text, what: str = "version") -> int:
+    """A version number written as text (selector, command line): plain ASCII digits, 0 to ``MAX_VERSION``.
+
+    ``int()`` would also read " 1", "+1", "0001", "1_0" and non-ASCII digits, so two spellings
+    could name one version and a huge one reach SQLite; raises InputError instead.
+    """
+    if not isinstance(text, str) or not _VERSION_TEXT.fullmatch(text) or int(text) > MAX_VERSION:
+        shown = text if not isinstance(text, str) or len(text) <= 40 else text[:40] + "..."
+        raise InputError(f"{what} {shown!r}: expected a version number (plain digits 0 to {MAX_VERSION}, "
+                         "no sign or leading zeros)")
+    return int(text)
+
+
+def check_version(number, what: str = "version") -> int:
+    """A version number given as a Python int: not a bool, not a float; InputError otherwise."""
+    if not isinstance(number, int) or isinstance(number, bool):
+        raise InputError(f"{what} {number!r}: expected a version number (an integer)")
+    return number
 
 
 def blob_relpath(sha256: str) -> str:
     """Where the blob with this hash lives, relative to the library (or cache) root."""
     return _BLOB_PATH.format(shard=sha256[:2], rest=sha256[2:])
+
+
+def default_library_dir() -> Path:
+    """Where a library lives unless ``--library`` says otherwise: ``<user data dir>/library``."""
+    from demograsp.paths import user_data_dir
+
+    return user_data_dir() / DEFAULT_LIBRARY_SUBDIR

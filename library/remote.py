@@ -4,7 +4,9 @@
 the head, fetches only the blobs the cache lacks (manifest root, changed manifest shards,
 record documents, data), checks each against its hash, and only then swaps the current
 :class:`VersionView`, so a reader never sees a partial version. ``follow()`` syncs on
-every ``library/events`` message. Many readers can follow one writer.
+every ``library/events`` message and, every ``resync_s``, when the service's head differs
+from its version (a version committed while the service was down has no event of its own).
+Many readers can follow one writer.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from demograsp.keys import DEFAULT_NAMESPACE
 from demograsp.protocol.messages import ErrorReport
 from library.blobs import BlobStore
 from library.codecs import parse_json
+from library.format import check_version
 from library.keys import LibraryKeys
 from library.manifest import Manifest, ManifestRoot, VersionInfo
 from library.messages import EVENT_TYPE, decode_blob, decode_log, decode_version, encode_bundle
@@ -28,11 +31,19 @@ from library.record import Record
 from library.record_codec import encode_record, record_blob_hashes
 from library.view import VersionView
 
-__all__ = ["RemoteLibrary", "SyncReport"]
+__all__ = ["RemoteLibrary", "SyncReport", "ServiceError"]
 
 _CURRENT = "current.json"
 _BATCH = 32  # blob queries in flight at once
-_ERRORS = {cls.__name__: cls for cls in (InputError, NotFoundError, FormatError)}  # error replies by kind
+
+
+class ServiceError(DemoGraspError):
+    """The library service could not answer: busy, or an internal error on its side (not the caller's input)."""
+
+
+# Refusals by their machine-readable kind (ErrorReport.kind), never by parsing the text; the
+# other kinds (busy, internal) are the service's failure: ServiceError.
+_REFUSALS = {"input": InputError, "not_found": NotFoundError, "format": FormatError}
 
 
 @dataclass
@@ -54,10 +65,14 @@ class RemoteLibrary:
         cache_dir: folder of the local blob cache (reused across runs).
         namespace: key prefix ``demograsp/<namespace>/``.
         timeout_s: how long to wait for each answer.
+        resync_s: while following, how often to ask the service for its head, so a version
+            whose event was missed (committed while the service was down, or lost) still comes.
     """
 
-    def __init__(self, session, cache_dir: Path, namespace: str = DEFAULT_NAMESPACE, timeout_s: float = 10.0):
+    def __init__(self, session, cache_dir: Path, namespace: str = DEFAULT_NAMESPACE, timeout_s: float = 10.0,
+                 resync_s: float = 2.0):
         self.session = session
+        self.resync_s = resync_s
         self.keys = LibraryKeys(namespace)
         self.cache = BlobStore(Path(cache_dir))
         self.cache.remove_stale_temp_files()
@@ -109,8 +124,9 @@ class RemoteLibrary:
 
     # Queries --------------------------------------------------------------------------
 
-    def _get(self, selector: str, payload: bytes | None = None) -> bytes:
-        replies = list(self.session.get(selector, payload=payload, timeout=self.timeout_s))
+    def _get(self, selector: str, payload: bytes | None = None, timeout_s: float | None = None) -> bytes:
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        replies = list(self.session.get(selector, payload=payload, timeout=timeout_s))
         for reply in replies:
             if reply.ok is not None:
                 return reply.ok.payload.to_bytes()
@@ -119,16 +135,18 @@ class RemoteLibrary:
                 report = ErrorReport.from_bytes(reply.err.payload.to_bytes())
             except FormatError:
                 raise FormatError(f"library service answered {selector} with an unreadable error") from None
-            kind, _, why = report.why.partition(": ")
-            raise _ERRORS.get(kind, FormatError)(f"library service refused {selector}: {why or kind}")
-        raise NotFoundError(f"no library service answered {selector} within {self.timeout_s:g} s: is "
+            refusal = _REFUSALS.get(report.kind)
+            if refusal is None:
+                raise ServiceError(f"library service failed to answer {selector} ({report.kind}): {report.why}")
+            raise refusal(f"library service refused {selector}: {report.why}")
+        raise NotFoundError(f"no library service answered {selector} within {timeout_s:g} s: is "
                             "`demograsp library serve` running with the same --namespace and transport flags?")
 
     def head(self) -> VersionInfo:
         return decode_version(self._get(self.keys.head))
 
     def log(self, since: int = 0) -> list[VersionInfo]:
-        return decode_log(self._get(f"{self.keys.log}?since={int(since)}"))
+        return decode_log(self._get(f"{self.keys.log}?since={check_version(since, 'since')}"))
 
     def _fetch(self, hashes: list[str], report: SyncReport, progress) -> None:
         """Fetch the blobs the cache lacks, a batch of queries at a time, checking every hash."""
@@ -152,11 +170,11 @@ class RemoteLibrary:
         """Bring the cache to the head (or version ``number``) and switch to it atomically."""
         progress = progress or NullProgress()
         with self._sync_lock:
-            sel = self.keys.manifest("head" if number is None else int(number))
+            sel = self.keys.manifest("head" if number is None else check_version(number))
             data, fields = decode_blob(self._get(sel))
             # The number comes from the hash-checked manifest, not from the reply's free fields.
             root = ManifestRoot.from_bytes(data, f"manifest from {sel}")
-            if number is not None and root.number != int(number):
+            if number is not None and root.number != number:
                 raise FormatError(f"library service answered {sel} with the manifest of version {root.number}")
             current = self._view
             if current is not None and current.hash == fields["sha256"]:
@@ -190,7 +208,7 @@ class RemoteLibrary:
     # Following events -----------------------------------------------------------------
 
     def follow(self) -> None:
-        """Sync now and on every ``library/events`` message (in a background thread)."""
+        """Sync now, on every ``library/events`` message and when a head check finds it moved (background thread)."""
         if self._subscriber is None:
             self._subscriber = self.session.declare_subscriber(self.keys.events, self._on_event)
             self._worker = threading.Thread(target=self._follow_loop, name="library-follow", daemon=True)
@@ -208,15 +226,22 @@ class RemoteLibrary:
 
     def _follow_loop(self) -> None:
         while not self._closed.is_set():
-            if not self._wake.wait(0.5):
-                continue
+            woken = self._wake.wait(self.resync_s)
+            if self._closed.is_set():
+                return
             self._wake.clear()
             try:
-                self.sync()
+                if woken or self._head_moved():
+                    self.sync()
             except DemoGraspError as exc:  # service away or a bad reply: keep the current version
                 self.last_error = exc
             except Exception as exc:  # anything else a peer provokes must not end following either
                 self.last_error = exc
+
+    def _head_moved(self) -> bool:
+        """Whether the service's head differs from the current version (one small query)."""
+        head = decode_version(self._get(self.keys.head, timeout_s=min(self.timeout_s, self.resync_s)))
+        return self._view is None or head.hash != self._view.hash
 
     def wait_for(self, number: int, timeout_s: float = 10.0) -> bool:
         """Block until the current version is at least ``number``; False on timeout."""

@@ -2,7 +2,8 @@
 
 Queryables answer head, log, manifests, records and blobs by version or hash, and accept
 records to add (the one writer). Every new version, whoever committed it (this service or
-a ``demograsp library add`` beside it), is published on ``library/events``. A malformed
+a ``demograsp library add`` beside it), is published on ``library/events``; so is the head
+at start and whenever followers appear, for versions committed while no service ran. A malformed
 query gets an error reply, is reported on ``errors/library``, and the service keeps running.
 """
 
@@ -18,7 +19,7 @@ from typing import Callable
 from demograsp.errors import DemoGraspError, FormatError, InputError
 from demograsp.keys import DEFAULT_NAMESPACE
 from demograsp.protocol.messages import ErrorReport
-from library.format import validate_hash, validate_name
+from library.format import parse_version, validate_hash, validate_name
 from library.keys import PROCESS, LibraryKeys
 from library.messages import EVENT_TYPE, decode_bundle, encode_blob, encode_log, encode_version
 from library.record_codec import decode_record
@@ -27,14 +28,12 @@ from library.store import Library
 __all__ = ["LibraryService", "serve", "main"]
 
 
-def _version_param(query, lib: Library) -> int | None:
+def _version_param(query) -> int | None:
+    """The selector parameter ``version`` as a version number; None for the head (absent or "head")."""
     raw = query.parameters.get("version")
     if raw is None or raw == "head":
         return None
-    try:
-        return int(raw)
-    except ValueError:
-        raise InputError(f"selector parameter version={raw[:40]!r}: expected a version number or 'head'") from None
+    return parse_version(raw, "selector parameter version=")
 
 
 class LibraryService:
@@ -57,6 +56,10 @@ class LibraryService:
         self.errors_reported = 0
         self._events = session.declare_publisher(self.keys.events)
         self._errors = session.declare_publisher(self.keys.errors)
+        # A follower (re)appearing on events (e.g. reconnecting after this service restarted) is
+        # told the head, which may have moved while no service was running to announce it.
+        self._announce = threading.Event()
+        self._matching = self._events.declare_matching_listener(self._on_matching)
         handlers: dict[str, Callable] = {
             self.keys.head: self._head, self.keys.log: self._log, self.keys.manifests: self._manifest,
             self.keys.records: self._record, self.keys.blobs: self._blob, self.keys.add: self._add,
@@ -71,14 +74,12 @@ class LibraryService:
                     if any(c in key for c in "*$"):
                         raise InputError(f"query {key!r}: ask for one concrete key (no wildcards)")
                     query.reply(key, fn(query))
-                except DemoGraspError as exc:
-                    self._report(query, key, f"{type(exc).__name__}: {exc}")
-                except Exception as exc:  # a bug must not take the service down; it is reported
-                    self._report(query, key, f"internal error {type(exc).__name__}: {exc}")
+                except Exception as exc:  # the peer's mistake (or a bug): reported with its kind, never fatal
+                    self._report(query, ErrorReport.from_exception(PROCESS, key, exc))
         return callback
 
-    def _report(self, query, what: str, why: str) -> None:
-        payload = ErrorReport(PROCESS, what, why).to_bytes()
+    def _report(self, query, report: ErrorReport) -> None:
+        payload = report.to_bytes()
         self.errors_reported += 1
         query.reply_err(payload)
         self._errors.put(payload)
@@ -89,24 +90,18 @@ class LibraryService:
         return encode_version(self.library.head())
 
     def _log(self, query) -> bytes:
-        try:
-            since = int(query.parameters.get("since") or 0)
-        except ValueError:
-            raise InputError("selector parameter since=: expected a version number") from None
-        return encode_log(self.library.log(since))
+        raw = query.parameters.get("since")
+        return encode_log(self.library.log(0 if raw is None else parse_version(raw, "selector parameter since=")))
 
     def _manifest(self, query) -> bytes:
         chunk = self.keys.last_chunk(query.key_expr)
-        try:
-            number = None if chunk == "head" else int(chunk)
-        except ValueError:
-            raise InputError(f"manifests/{chunk[:40]}: expected a version number or 'head'") from None
+        number = None if chunk == "head" else parse_version(chunk, "manifests/<number or head>:")
         info = self.library.version(number)
         return encode_blob(info.hash, self.library.blobs.get(info.hash), number=info.number)
 
     def _record(self, query) -> bytes:
         name = validate_name(self.keys.last_chunk(query.key_expr))
-        view = self.library.checkout(_version_param(query, self.library))
+        view = self.library.checkout(_version_param(query))
         rid = view.record_id(name)
         return encode_blob(rid, self.library.blobs.get(rid), name=name, version=view.number)
 
@@ -135,20 +130,42 @@ class LibraryService:
     def publish_new_versions(self) -> int:
         """Publish an event for every version committed since the last one published."""
         with self._publish_lock:
-            count = 0
-            for info in self.library.log(self._published + 1):
-                self._events.put(encode_version(info, EVENT_TYPE))
-                self._published = info.number
-                count += 1
-            return count
+            return self._publish_new_locked()
+
+    def _publish_new_locked(self) -> int:
+        count = 0
+        for info in self.library.log(self._published + 1):
+            self._events.put(encode_version(info, EVENT_TYPE))
+            self._published = info.number
+            count += 1
+        return count
+
+    def announce_head(self) -> None:
+        """Publish the head on events (it may repeat one already published: followers skip what they hold).
+
+        Versions committed while no service ran were never announced; a follower that missed
+        them learns the head from this, at service start and when followers appear.
+        """
+        with self._publish_lock:
+            if self._publish_new_locked() == 0:
+                self._events.put(encode_version(self.library.head(), EVENT_TYPE))
+
+    def _on_matching(self, status) -> None:
+        if status.matching:
+            self._announce.set()  # published from run(), not from zenoh's callback thread
 
     def run(self, stop: threading.Event) -> None:
-        """Publish new versions until ``stop`` is set."""
+        """Announce the head, then publish new versions (and re-announce to new followers) until ``stop``."""
+        self.announce_head()
         while not stop.wait(self.poll_s):
-            if self.library.head_number() > self._published:
+            if self._announce.is_set():
+                self._announce.clear()
+                self.announce_head()
+            elif self.library.head_number() > self._published:
                 self.publish_new_versions()
 
     def close(self) -> None:
+        self._matching.undeclare()
         for q in self._queryables:
             q.undeclare()
         self._events.undeclare()
@@ -195,7 +212,7 @@ def run_from_args(args) -> int:
 
 
 def main() -> int:
-    from library.cli import default_library_dir
+    from library.format import default_library_dir
 
     parser = argparse.ArgumentParser(prog="python -m library.service", description=__doc__.splitlines()[0])
     parser.add_argument("--library", type=Path, default=default_library_dir())

@@ -11,14 +11,15 @@ import functools
 import os
 import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 
 from demograsp.errors import FormatError, InputError, NotFoundError
-from library.blobs import BlobStore, _fsync_dir, _pid_alive
+from library.blobs import BlobStore, _fsync_dir, _pid_alive, parse_pid
 from library.catalog import Catalog, EntryRow
 from library.codecs import canonical_json, parse_json
-from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, check_format_version,
-                            validate_name)
+from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, MAX_VERSION,
+                            check_format_version, check_version, validate_name)
 from library.manifest import Manifest, ManifestRoot, VersionInfo, parse_shard, shard_bytes, shard_of
 from library.merge import merge_documents, summary_row
 from library.record import Record
@@ -29,6 +30,15 @@ __all__ = ["Library"]
 
 
 _INFO_TMP_PREFIX = ".library."  # + <pid>.tmp: library.json being created
+_CACHED_VIEWS = 4  # versions whose index stays in memory (the head, and a few a reader asks for)
+
+
+def _info_tmp_pid(name: str) -> int | None:
+    """The pid in a creator's temp file name ``.library.<pid>.tmp``, or None for any other name."""
+    if not (name.startswith(_INFO_TMP_PREFIX) and name.endswith(".tmp")):
+        return None
+    pid = name[len(_INFO_TMP_PREFIX):-len(".tmp")]
+    return parse_pid(pid)
 
 
 def _is_library_part(name: str) -> bool:
@@ -39,14 +49,13 @@ def _is_library_part(name: str) -> bool:
     """
     if name in (CATALOG_PATH, CATALOG_PATH + "-wal", CATALOG_PATH + "-shm", "blobs", "tmp"):
         return True
-    pid = name[len(_INFO_TMP_PREFIX):-len(".tmp")]
-    return name.startswith(_INFO_TMP_PREFIX) and name.endswith(".tmp") and pid.isdigit()
+    return _info_tmp_pid(name) is not None
 
 
 def _remove_dead_info_temps(root: Path) -> None:
     for tmp in root.glob(f"{_INFO_TMP_PREFIX}*.tmp"):
-        pid = tmp.name[len(_INFO_TMP_PREFIX):-len(".tmp")]
-        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+        pid = _info_tmp_pid(tmp.name)
+        if pid is not None and pid != os.getpid() and not _pid_alive(pid):
             tmp.unlink(missing_ok=True)
 
 
@@ -71,6 +80,7 @@ class Library:
     def __init__(self, root: Path | str, create: bool = True, durable: bool = True, threadsafe: bool = False):
         self.root = Path(root).expanduser()
         self._lock = threading.RLock()
+        self._views: OrderedDict[str, VersionView] = OrderedDict()  # by version hash, see checkout()
         self._open_info(create)
         self.blobs = BlobStore(self.root, durable=durable)
         self.catalog = Catalog(self.root / CATALOG_PATH, durable=durable, check_same_thread=not threadsafe)
@@ -141,7 +151,13 @@ class Library:
 
     @_locked
     def version(self, number: int | None = None) -> VersionInfo:
-        return self.catalog.head() if number is None else self.catalog.version(int(number))
+        if number is None:
+            return self.catalog.head()
+        number = check_version(number)
+        if not 0 <= number <= MAX_VERSION:  # beyond SQLite's integers too: it cannot exist
+            raise NotFoundError(f"library version {number} does not exist (versions are 0..{self.head_number()}); "
+                                "see `demograsp library log`")
+        return self.catalog.version(number)
 
     @_locked
     def log(self, since: int = 0) -> list[VersionInfo]:
@@ -154,11 +170,23 @@ class Library:
 
     @_locked
     def checkout(self, version: int | None = None) -> VersionView:
-        """A read-only view of exactly what ``version`` held (head by default)."""
+        """A read-only view of exactly what ``version`` held (head by default).
+
+        Views are cached by version hash (a version never changes), so reading the version's
+        index (root + shards, O(records)) happens once per version, not once per call: a
+        service answering ``records/<name>`` costs one catalog query plus the record. A new
+        head has a new hash, so it is read afresh. Views are shared: do not mutate them.
+        """
         info = self.version(version)
-        manifest = Manifest.from_bytes(self.blobs.get(info.hash), f"manifest of version {info.number}",
-                                       self.blobs.get)
-        return VersionView(manifest, self.blobs)
+        view = self._views.get(info.hash)
+        if view is None:
+            manifest = Manifest.from_bytes(self.blobs.get(info.hash), f"manifest of version {info.number}",
+                                           self.blobs.get)
+            view = self._views[info.hash] = VersionView(manifest, self.blobs)
+            while len(self._views) > _CACHED_VIEWS:
+                self._views.popitem(last=False)  # least recently used
+        self._views.move_to_end(info.hash)
+        return view
 
     def get(self, name: str, version: int | None = None) -> Record:
         return self.checkout(version).record(name)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from demograsp.camera import CameraIntrinsics
-from demograsp.errors import FormatError
+from demograsp.errors import FormatError, InputError, NotBuiltError, NotFoundError, UnreachableError
 from demograsp.protocol import (
     ErrorReport,
     FoundObject,
@@ -20,6 +20,7 @@ from demograsp.protocol import (
     decode,
     encode,
 )
+from demograsp.protocol.messages import kind_of
 
 
 def _frame(depth_unit="m") -> SceneFrame:
@@ -85,6 +86,15 @@ def test_malformed_bytes_are_refused(data, match):
         SceneFrame.from_bytes(data)
 
 
+def test_well_formed_edge_cases_still_decode():
+    """The checks of docs/protocol.md refuse nothing legal: empty arrays, 64-bit integers, big floats."""
+    _, _, arrays = decode(_with_header({"schema": 1, "type": "t", "fields": {}, "arrays": [
+        {"name": "a", "dtype": "float64", "shape": [0, 7], "offset": 0, "nbytes": 0}]}))
+    assert arrays["a"].shape == (0, 7)
+    _, fields, arrays = decode(_with_header({"schema": 1, "type": "t", "fields": {"big": 2**63 - 1, "x": 1e300}}))
+    assert fields == {"big": 2**63 - 1, "x": 1e300} and arrays == {}
+
+
 def test_scene_frame_field_checks():
     f = _frame()
     bad_pose = f.to_bytes().replace(b'"T_base_camera":[1.0', b'"T_base_camera":[7.0')
@@ -108,3 +118,35 @@ def test_size_limit_checked_before_decoding():
 def test_grasp_command_limits():
     with pytest.raises(FormatError, match="one opening each"):
         GraspCommand.from_bytes(GraspCommand("mug", [np.eye(4)], [0.05, 0.06]).to_bytes())
+
+
+@pytest.mark.parametrize("exc, kind", [
+    (InputError("bad flag"), "input"), (NotFoundError("no mug"), "not_found"), (FormatError("damaged"), "format"),
+    (UnreachableError("too far"), "input"), (NotBuiltError("later"), "not_found"), (TimeoutError("locked"), "busy"),
+    (KeyError("x"), "internal"), (ZeroDivisionError(), "internal"),
+])
+def test_error_reports_carry_a_kind_derived_from_the_exception(exc, kind):
+    assert kind_of(exc) == kind
+    report = ErrorReport.from_bytes(ErrorReport.from_exception("library", "records/mug", exc).to_bytes())
+    assert report.kind == kind and report.process == "library" and report.what == "records/mug"
+    assert ("internal error (" in report.why) == (kind == "internal")
+
+
+def test_error_kind_of_a_class_that_names_it():
+    class Busy(Exception):
+        error_kind = "busy"
+
+    assert kind_of(Busy()) == "busy" and ErrorReport.from_exception("p", "w", Busy("held")).kind == "busy"
+
+
+def test_error_report_kind_decoding_is_backward_and_forward_compatible():
+    old = encode("error", {"process": "sim", "what": "x", "why": "InputError: y", "timestamp": 1.0})
+    assert ErrorReport.from_bytes(old).kind == "internal"  # older peers named no kind
+    newer = encode("error", {"process": "sim", "what": "x", "why": "y", "timestamp": 1.0, "kind": "quota"})
+    assert ErrorReport.from_bytes(newer).kind == "internal"  # a kind added later
+    with pytest.raises(FormatError, match="'kind' must be str"):
+        ErrorReport.from_bytes(encode("error", {"process": "s", "what": "x", "why": "y", "timestamp": 1.0,
+                                                "kind": 3}))
+    assert ErrorReport("sim", "x", "y").kind == "input"  # built directly: a rejected input
+    with pytest.raises(ValueError, match="not one of"):
+        ErrorReport("sim", "x", "y", kind="oops")

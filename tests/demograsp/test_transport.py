@@ -59,3 +59,34 @@ def test_keys_are_namespaced():
     assert keys.library_events("lab") == "demograsp/lab/library/events"
     with pytest.raises(InputError):
         keys.grasps("../x")
+
+
+def test_default_listens_on_loopback_only_and_bounds_payloads():
+    """A robot on a shared network is not reachable unless told to be (--listen)."""
+    import json
+
+    from demograsp.protocol.limits import MAX_RX_MESSAGE_BYTES
+
+    conf = zenoh_config_from_args(_args([]))
+    assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]
+    assert json.loads(conf.get_json("transport/link/rx/max_message_size")) == MAX_RX_MESSAGE_BYTES
+    wide = zenoh_config_from_args(_args(["--listen", "tcp/0.0.0.0:7447"]))
+    assert json.loads(wide.get_json("listen/endpoints")) == ["tcp/0.0.0.0:7447"]
+
+
+def test_two_default_sessions_on_one_machine_find_each_other():
+    a = open_session(zenoh_config_from_args(_args([])))
+    b = open_session(zenoh_config_from_args(_args([])))
+    try:
+        got = []
+        key = keys.errors("scout")
+        sub = b.declare_subscriber(key, lambda s: got.append(1))
+        deadline = time.monotonic() + 10
+        while not got and time.monotonic() < deadline:
+            a.put(key, b"hello")
+            time.sleep(0.05)
+        assert got
+        sub.undeclare()
+    finally:
+        a.close()
+        b.close()

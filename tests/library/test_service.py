@@ -10,12 +10,14 @@ import dataclasses
 import hashlib
 import json
 import os
+import struct
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zenoh
 
@@ -27,7 +29,7 @@ from library.keys import LibraryKeys
 from library.manifest import ManifestRoot, shard_of
 from library.messages import decode_blob, encode_bundle
 from library.record_codec import encode_record, record_blob_hashes
-from library.remote import RemoteLibrary
+from library.remote import RemoteLibrary, ServiceError
 from library.service import LibraryService
 from library.store import Library
 
@@ -41,25 +43,35 @@ def zenoh_config(listen=(), connect=()):
 NS = "libtest"
 
 
+def _start_service(root: Path, port: int) -> subprocess.Popen:
+    """``demograsp library serve`` on tcp/127.0.0.1:<port>, once it says it is serving."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root), "--namespace", NS,
+         "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    line = proc.stdout.readline()
+    assert "serving version" in line, proc.stderr.read() if proc.poll() is not None else line
+    return proc
+
+
+def _stop_service(proc: subprocess.Popen) -> None:
+    proc.terminate()
+    try:
+        assert proc.wait(timeout=20) == 0
+    finally:
+        proc.kill()
+
+
 @pytest.fixture
 def served(tmp_path, free_port, make_record):
     """``demograsp library serve`` on tcp/127.0.0.1:<port> over a library holding 'mug' (version 1)."""
     root = tmp_path / "served"
     with Library(root) as lib:
         lib.add(make_record("mug", 1))
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root), "--namespace", NS,
-         "--listen", f"tcp/127.0.0.1:{free_port}", "--no-multicast"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
-    line = proc.stdout.readline()
-    assert "serving version 1" in line, proc.stderr.read() if proc.poll() is not None else line
+    proc = _start_service(root, free_port)
     yield root, free_port
-    proc.terminate()
-    try:
-        assert proc.wait(timeout=20) == 0
-    finally:
-        proc.kill()
+    _stop_service(proc)
 
 
 @pytest.fixture
@@ -155,46 +167,150 @@ def test_malformed_queries_get_error_replies_and_service_keeps_running(served, r
                                             lambda s: errors.append(ErrorReport.from_bytes(s.payload.to_bytes())))
     remote = _remote(reader_session, tmp_path)
     base = f"demograsp/{NS}/library"
-    bad = {f"{base}/blobs/not-a-hash": "expected 64 lowercase hex",
-           f"{base}/blobs/{'0' * 64}": "is missing",
-           f"{base}/records/..": "object name",
-           f"{base}/records/mug?version=x": "version=",
-           f"{base}/manifests/77": "does not exist"}
-    for selector, match in bad.items():
-        replies = list(reader_session.get(selector, timeout=10))
-        assert len(replies) == 1 and replies[0].err is not None, selector
-        assert match in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
-    replies = list(reader_session.get(f"{base}/add", payload=b"\x00garbage", timeout=10))
-    assert "bad magic" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    bad = {f"{base}/blobs/not-a-hash": ("input", "expected 64 lowercase hex"),
+           f"{base}/blobs/{'0' * 64}": ("not_found", "is missing"),
+           f"{base}/records/..": ("input", "object name"),
+           f"{base}/records/mug?version=x": ("input", "version="),
+           f"{base}/manifests/77": ("not_found", "does not exist")}
+    for selector, (kind, match) in bad.items():
+        report = _refusal(reader_session, selector)
+        assert report.kind == kind and match in report.why, (selector, report)
+    report = _refusal(reader_session, f"{base}/add", b"\x00garbage")
+    assert report.kind == "format" and "bad magic" in report.why
     enc = encode_record(make_record("x", 3))
     tampered = dict(enc.blobs)
     tampered.pop(next(iter(tampered)))  # a bundle missing a blob
-    replies = list(reader_session.get(f"{base}/add", payload=encode_bundle(enc.document_bytes, tampered), timeout=10))
-    assert "lacks blob" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
+    report = _refusal(reader_session, f"{base}/add", encode_bundle(enc.document_bytes, tampered))
+    assert report.kind == "format" and "lacks blob" in report.why
     evil = dict(enc.document, name="../../etc")  # a peer that skips validation
-    replies = list(reader_session.get(f"{base}/add", payload=encode_bundle(canonical_json(evil), enc.blobs),
-                                      timeout=10))
-    assert "object name '../../etc'" in ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why
-    with pytest.raises(FormatError, match="record bundle: missing or malformed"):
-        broken = dict(enc.document)
-        broken.pop("grasps")
-        raise _refusal(reader_session, f"{base}/add", encode_bundle(canonical_json(broken), enc.blobs))
+    report = _refusal(reader_session, f"{base}/add", encode_bundle(canonical_json(evil), enc.blobs))
+    assert report.kind == "format" and "object name '../../etc'" in report.why
+    broken = dict(enc.document)
+    broken.pop("grasps")
+    report = _refusal(reader_session, f"{base}/add", encode_bundle(canonical_json(broken), enc.blobs))
+    assert report.kind == "format" and "record bundle: missing or malformed" in report.why
+    # The reader raises the class the kind names: a missing version is NotFoundError.
+    with pytest.raises(NotFoundError, match="library service refused .*manifests/77: library version 77 does not"):
+        remote.sync(77)
     # Still serving, nothing was written.
     assert remote.head().number == 1
     data, fields = decode_blob(list(reader_session.get(f"{base}/records/mug?version=1", timeout=10))[0].ok.payload.to_bytes())
     assert fields["name"] == "mug" and fields["version"] == 1
     deadline = time.time() + 5
-    while len(errors) < len(bad) + 4 and time.time() < deadline:
+    while len(errors) < len(bad) + 5 and time.time() < deadline:
         time.sleep(0.05)
-    assert len(errors) >= len(bad) + 4 and all(e.process == "library" for e in errors)
+    assert len(errors) >= len(bad) + 5 and all(e.process == "library" for e in errors)
     sub.undeclare()
 
 
-def _refusal(session, selector, payload) -> FormatError:
-    """The service's error reply to a query, as the FormatError it reports."""
+def _refusal(session, selector, payload=None) -> ErrorReport:
+    """The service's error reply to a query (exactly one reply, an error)."""
     replies = list(session.get(selector, payload=payload, timeout=10))
-    assert len(replies) == 1 and replies[0].err is not None
-    return FormatError(ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).why)
+    assert len(replies) == 1 and replies[0].err is not None, selector
+    return ErrorReport.from_bytes(replies[0].err.payload.to_bytes())
+
+
+BAD_VERSION_SELECTORS = [
+    "manifests/ 1", "manifests/+1", "manifests/0001", "manifests/1_0", "manifests/\u0661", "manifests/-1",
+    "manifests/99999999999999999999999", "manifests/1e3", "records/mug?version=+1", "records/mug?version=01",
+    "records/mug?version=\u0661", "records/mug?version=99999999999999999999999", "log?since=+1", "log?since=",
+    "log?since=99999999999999999999999",
+]
+
+
+def test_version_numbers_in_selectors_are_strict_ascii_digits(served, reader_session):
+    """``int()`` reads " 1", "+1", "0001", "1_0" and Arabic-Indic digits; a selector must say "1"."""
+    base = f"demograsp/{NS}/library"
+    for selector in BAD_VERSION_SELECTORS:
+        report = _refusal(reader_session, f"{base}/{selector}")
+        assert report.kind == "input" and "expected a version number" in report.why, (selector, report)
+    assert _refusal(reader_session, f"{base}/manifests/2").kind == "not_found"  # plain digits: read
+    assert decode_blob(list(reader_session.get(f"{base}/manifests/1", timeout=10))[0].ok.payload.to_bytes())[1][
+        "number"] == 1
+
+
+def _envelope(header_text: str, body: bytes = b"") -> bytes:
+    raw = header_text.encode()
+    return b"DGM1" + struct.pack("<I", len(raw)) + raw + body
+
+
+def _bundle_header(**array) -> str:
+    desc = {"name": "document", "dtype": "uint8", "shape": [4], "offset": 0, "nbytes": 4, **array}
+    return json.dumps({"schema": 1, "type": "library_record_bundle", "fields": {"message": "", "index": []},
+                       "arrays": [desc]})
+
+
+# The crafted headers that used to escape decode() (tests/demograsp/test_codec_fuzz.py has the full set).
+CRAFTED_BUNDLES = [
+    _envelope(_bundle_header(shape=[2**32, 2**32], nbytes=0), b"abcd"),
+    _envelope(_bundle_header(shape=[10**30], nbytes=0), b"abcd"),
+    _envelope(_bundle_header().replace('"offset": 0', '"offset": 1e999'), b"abcd"),
+    _envelope('{"schema": 1, "type": "library_record_bundle", "fields": {"n": 1' + "0" * 5000 + "}}"),
+    _envelope(_bundle_header(offset=0.0), b"abcd"),
+    _envelope(_bundle_header(shape=[True, 4]), b"abcd"),
+    _envelope(_bundle_header().replace('"schema": 1', '"schema": true'), b"abcd"),
+    _envelope(_bundle_header(shape=[1] * 1000, nbytes=1), b"abcd"),
+]
+
+
+def test_crafted_and_mutated_payloads_never_take_the_service_down(served, reader_session, tmp_path, make_record):
+    """The payloads that killed `sim serve` (and a few hundred seeded mutations) sent to a running service."""
+    remote = _remote(reader_session, tmp_path)
+    add = f"demograsp/{NS}/library/add"
+    for payload in CRAFTED_BUNDLES:
+        report = _refusal(reader_session, add, payload)
+        assert report.kind == "format", report
+    enc = encode_record(make_record("crafted", 5))
+    good = encode_bundle(enc.document_bytes, enc.blobs)
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        data = bytearray(good)
+        if rng.random() < 0.5:
+            del data[int(rng.integers(8, len(data))):]  # truncated
+        else:
+            for i in rng.integers(0, min(len(data), 4096), int(rng.integers(1, 6))):  # mostly in the header
+                data[i] ^= int(rng.integers(1, 256))
+        replies = list(reader_session.get(add, payload=bytes(data), timeout=10))
+        assert len(replies) == 1, "the service stopped answering"
+        if replies[0].err is not None:  # a mutation may leave a valid bundle: then it is simply added
+            report = ErrorReport.from_bytes(replies[0].err.payload.to_bytes())
+            assert report.kind != "internal", report
+    # Still serving, and a well-formed request gets a good answer.
+    info = remote.add(make_record("after", 6))
+    assert info.number == remote.head().number and remote.sync().number == info.number
+    assert "after" in remote.view().names() and remote.record("mug").name == "mug"
+
+
+def test_reader_picks_the_error_class_from_the_kind_not_the_text(tmp_path, free_port):
+    """A peer whose text says one thing and whose kind another: the kind decides, the text is shown."""
+    keys = LibraryKeys(NS)
+    answers = {"head": ErrorReport("library", "head", "InputError: looks like input", kind="not_found"),
+               "log": ErrorReport("library", "log", "disk on fire", kind="internal"),
+               "manifests/head": ErrorReport("library", "m", "NotFoundError: x", kind="format")}
+
+    def fake(query):
+        with query:
+            query.reply_err(answers[str(query.key_expr).removeprefix(keys.base + "/")].to_bytes())
+
+    with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+        queryables = [server.declare_queryable(k, fake) for k in (keys.head, keys.log, keys.manifests)]
+        remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=5)
+        deadline = time.time() + 10
+        while True:  # until the routes to the fake peer exist
+            try:
+                remote.head()
+            except NotFoundError as exc:
+                if "looks like input" in str(exc):
+                    break
+                assert time.time() < deadline, exc
+                time.sleep(0.2)
+        with pytest.raises(ServiceError, match=r"failed to answer .*log.* \(internal\): disk on fire"):
+            remote.log()
+        with pytest.raises(FormatError, match="NotFoundError: x"):
+            remote.sync()
+        for q in queryables:
+            q.undeclare()
 
 
 def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
@@ -224,6 +340,96 @@ def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
                 service.close()
     with pytest.raises(FormatError):
         decode_blob(b"DGM1" + b"\xff\xff\xff\xff")
+
+
+def test_follower_catches_up_with_a_version_committed_while_the_service_was_down(tmp_path, free_port,
+                                                                               make_record):
+    """No event announces a version committed while no service ran: the follower must re-sync anyway."""
+    root = tmp_path / "served"
+    with Library(root) as lib:
+        lib.add(make_record("mug", 1))
+    proc = _start_service(root, free_port)
+    with zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as session:
+        remote = _remote(session, tmp_path)
+        remote.follow()
+        try:
+            _stop_service(proc)
+            with Library(root) as lib:  # a local writer while the service is down
+                v2 = lib.add(make_record("drill", 2))
+            proc = _start_service(root, free_port)
+            assert remote.wait_for(2, timeout_s=20), remote.last_error
+            assert remote.view().hash == v2.hash and remote.view().names() == ["drill", "mug"]
+        finally:
+            remote.close()
+            _stop_service(proc)
+
+
+def test_service_announces_its_head_to_a_follower_that_appears(tmp_path, free_port, make_record):
+    """A subscriber to events that appears after the service started hears the head without any commit."""
+    from library.messages import EVENT_TYPE, decode_version
+
+    with Library(tmp_path / "lib", threadsafe=True) as lib:
+        head = lib.add(make_record("mug", 1))
+        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+            service = LibraryService(lib, server, NS)
+            stop = threading.Event()
+            runner = threading.Thread(target=service.run, args=(stop,))
+            runner.start()
+            heard = threading.Event()
+            events = []
+
+            def on_event(sample):
+                events.append(decode_version(sample.payload.to_bytes(), EVENT_TYPE))
+                heard.set()
+
+            try:
+                sub = client.declare_subscriber(LibraryKeys(NS).events, on_event)
+                assert heard.wait(10), "no event announced the head to the new follower"
+                assert events[0].number == 1 and events[0].hash == head.hash
+                sub.undeclare()
+            finally:
+                stop.set()
+                runner.join()
+                service.close()
+
+
+def test_follower_checks_the_head_when_no_event_comes(tmp_path, free_port, make_record):
+    """A service that publishes no events at all (its run loop is not started): following still catches up."""
+    with Library(tmp_path / "lib", threadsafe=True) as lib:
+        lib.add(make_record("mug", 1))
+        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
+                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+            service = LibraryService(lib, server, NS)  # queryables only: no run(), so no events
+            remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=5, resync_s=0.5)
+            try:
+                remote.follow()
+                lib.add(make_record("drill", 2))
+                assert remote.wait_for(2, timeout_s=20), remote.last_error
+                assert remote.view().names() == ["drill", "mug"]
+            finally:
+                remote.close()
+                service.close()
+
+
+@pytest.mark.slow
+def test_a_100_mib_add_payload_is_dropped_by_a_limited_session(tmp_path, free_port, make_record):
+    """At the real bound (64 MiB + framing): zenoh drops the payload as it arrives; the service answers on."""
+    from demograsp.protocol.limits import apply_payload_limits
+
+    with Library(tmp_path / "lib", threadsafe=True) as lib:
+        lib.add(make_record("mug", 1))
+        server_conf = apply_payload_limits(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"]))
+        with zenoh.open(server_conf) as server, \
+                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+            service = LibraryService(lib, server, NS)
+            try:
+                remote = _remote(client, tmp_path)
+                replies = list(client.get(LibraryKeys(NS).add, payload=bytes(100 * 1024 * 1024), timeout=5))
+                assert not any(r.ok for r in replies) and service.errors_reported == 0  # never reached the handler
+                assert remote.head().number == 1 and lib.head().number == 1
+            finally:
+                service.close()
 
 
 def test_pull_command_mirrors_then_fetches_nothing_new(served, tmp_path):
