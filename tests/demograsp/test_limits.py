@@ -66,7 +66,8 @@ def test_oversized_payload_is_dropped_and_the_server_keeps_answering(free_port, 
     endpoint = f"tcp/127.0.0.1:{free_port}"
     server = apply_payload_limits(make_zenoh_config(listen=[endpoint], multicast=False), max_message_bytes=BOUND)
     client = make_zenoh_config(connect=[endpoint], multicast=False)
-    if client_pool is not None:
+    if client_pool is not None:  # a peer that does offer shared memory (ours turn it off by default)
+        client.insert_json5("transport/shared_memory/enabled", "true")
         client.insert_json5("transport/shared_memory/transport_optimization/pool_size", str(client_pool))
     # 8 KiB is over zenoh's shared-memory threshold: a client with a pool would have set it up by then.
     answered, seen = _exchange(server, client, [8192, OVERSIZED, 2000])
@@ -74,7 +75,8 @@ def test_oversized_payload_is_dropped_and_the_server_keeps_answering(free_port, 
     assert seen == [8192, 2000]  # the oversized payload never reached the handler
 
 
-def test_without_the_limits_the_same_payload_arrives(free_port):
+def test_without_the_small_bound_the_same_payload_arrives(free_port):
+    """Control: the default bound (the protocol's 64 MiB) lets the 8 MiB payload through."""
     endpoint = f"tcp/127.0.0.1:{free_port}"
     answered, seen = _exchange(make_zenoh_config(listen=[endpoint], multicast=False),
                                make_zenoh_config(connect=[endpoint], multicast=False), [OVERSIZED])
@@ -86,7 +88,9 @@ def test_shared_memory_bypasses_the_bound(free_port):
     endpoint = f"tcp/127.0.0.1:{free_port}"
     server = apply_payload_limits(make_zenoh_config(listen=[endpoint], multicast=False), max_message_bytes=BOUND,
                                   shared_memory=True)
+    server.insert_json5("transport/shared_memory/enabled", "true")  # make_zenoh_config turned it off
     client = make_zenoh_config(connect=[endpoint], multicast=False)
+    client.insert_json5("transport/shared_memory/enabled", "true")
     client.insert_json5("transport/shared_memory/transport_optimization/pool_size", str(64 * 1024 * 1024))
     answered, seen = _exchange(server, client, [8192, OVERSIZED])  # the first one sets the pool up
     assert answered == [True, True] and seen == [8192, OVERSIZED]
