@@ -57,8 +57,13 @@ def _machine() -> dict:
                 break
     except OSError:
         pass
-    return {"platform": platform.platform(), "cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "sqlite": sqlite3.sqlite_version}
+    return {
+        "platform": platform.platform(),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "sqlite": sqlite3.sqlite_version,
+    }
 
 
 def _free_port() -> int:
@@ -76,10 +81,26 @@ def _query_rate(root: Path, names: list[str], queries: int, seed: int) -> float:
 
     port, keys = _free_port(), LibraryKeys("bench")
     repo = Path(__file__).resolve().parents[1]
-    service = subprocess.Popen([sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root),
-                                "--namespace", "bench", "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast"],
-                               stdout=subprocess.PIPE, text=True, cwd=repo,
-                               env={**os.environ, "PYTHONPATH": str(repo)})
+    service = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "library",
+            "serve",
+            "--library",
+            str(root),
+            "--namespace",
+            "bench",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--no-multicast",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=repo,
+        env={**os.environ, "PYTHONPATH": str(repo)},
+    )
     try:
         assert "serving version" in service.stdout.readline()
         conf = make_zenoh_config(connect=[f"tcp/127.0.0.1:{port}"], multicast=False)
@@ -114,8 +135,10 @@ def record_query_rates(sizes: list[int], queries: int, workdir: Path) -> dict[in
 
 
 def _print_query_rates(rates: dict[int, float], queries: int) -> None:
-    print(f"\nrecords/<name> over zenoh (tcp loopback, `demograsp library serve` subprocess, {queries} sequential "
-          "queries, random names):")
+    print(
+        f"\nrecords/<name> over zenoh (tcp loopback, `demograsp library serve` subprocess, {queries} sequential "
+        "queries, random names):"
+    )
     for n, rate in rates.items():
         print(f"  library of {n:>6} records: {rate:8.0f} queries/s")
 
@@ -126,8 +149,12 @@ def _queries_only(args) -> int:
     m = _machine()
     print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}, Python {m['python']}")
     _print_query_rates(rates, args.queries)
-    out = {"benchmark": "library-record-queries", "machine": m, "queries": args.queries,
-           "record_queries_per_s": {str(n): r for n, r in rates.items()}}
+    out = {
+        "benchmark": "library-record-queries",
+        "machine": m,
+        "queries": args.queries,
+        "record_queries_per_s": {str(n): r for n, r in rates.items()},
+    }
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2))
     print(f"wrote {args.json}")
@@ -141,8 +168,12 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=7, help="runs per timed operation (median reported)")
     parser.add_argument("--dir", type=Path, default=None, help="where to build the library (default: a temp dir)")
     parser.add_argument("--json", type=Path, default=Path("out/library_bench.json"), help="where to write JSON")
-    parser.add_argument("--query-sizes", type=lambda t: [int(x) for x in t.split(",")], default=[200, 1000],
-                        help="library sizes for the records/<name> query rate (default: 200,1000)")
+    parser.add_argument(
+        "--query-sizes",
+        type=lambda t: [int(x) for x in t.split(",")],
+        default=[200, 1000],
+        help="library sizes for the records/<name> query rate (default: 200,1000)",
+    )
     parser.add_argument("--queries", type=int, default=1000, help="timed records/<name> queries per size")
     parser.add_argument("--queries-only", action="store_true", help="only the records/<name> query rate")
     args = parser.parse_args()
@@ -214,15 +245,20 @@ def main() -> int:
         ("list head (open + query)", results["list"][0], TARGETS_S["list"]),
         ("open a version (manifest + all record documents)", results["open_version"][0], TARGETS_S["open_version"]),
         ("load every record in full (decode, hash-checked)", results["load_all_records"][0], None),
-        (f"add one record, storage part (library of {args.records})", results["add_storage"][0],
-         TARGETS_S["add_storage"]),
+        (
+            f"add one record, storage part (library of {args.records})",
+            results["add_storage"][0],
+            TARGETS_S["add_storage"],
+        ),
         ("fill: add, median over the first N adds", statistics.median(fill_add_s), None),
         ("`demograsp library list --json` process", results["cli_list_process"][0], None),
         ("verify every hash (whole library)", results["verify"][0], None),
     ]
     m = _machine()
-    print(f"library benchmark: {args.records} synthetic records, {args.points} points each, "
-          f"median of {args.runs} runs; seeds 0..{args.records - 1}")
+    print(
+        f"library benchmark: {args.records} synthetic records, {args.points} points each, "
+        f"median of {args.runs} runs; seeds 0..{args.records - 1}"
+    )
     print(f"machine: {m['cpu']}, {m['cores']} cores, {m['platform']}, Python {m['python']}, SQLite {m['sqlite']}")
     print(f"library at {root} (filled in {fill_s:.1f} s)\n")
     print(f"{'operation':<60}{'median':>12}{'target':>10}  ok")
@@ -230,23 +266,36 @@ def main() -> int:
         ok = "" if target is None else ("yes" if value < target else "NO")
         tgt = "" if target is None else f"< {target * 1000:.0f} ms"
         print(f"{name:<60}{value * 1000:>9.1f} ms{tgt:>10}  {ok}")
-    print(f"\ndisk used: {disk / 1e6:.1f} MB for {args.records} records = {per_record_disk / 1024:.1f} KiB per record "
-          f"(record content {logical / args.records / 1024:.1f} KiB; version manifests "
-          f"{manifest_bytes / args.records / 1024:.1f} KiB: one add = one version = a root listing {SHARD_COUNT} shard "
-          f"hashes + the one shard it touched; rest: catalog)\nallocated on this file system (du): {allocated / args.records / 1024:.1f} KiB per record "
-          "(each blob rounds up to whole file-system blocks)")
+    print(
+        f"\ndisk used: {disk / 1e6:.1f} MB for {args.records} records = {per_record_disk / 1024:.1f} KiB per record "
+        f"(record content {logical / args.records / 1024:.1f} KiB; version manifests "
+        f"{manifest_bytes / args.records / 1024:.1f} KiB: one add = one version = a root listing {SHARD_COUNT} shard "
+        f"hashes + the one shard it touched; rest: catalog)\n"
+        f"allocated on this file system (du): {allocated / args.records / 1024:.1f} KiB per record "
+        "(each blob rounds up to whole file-system blocks)"
+    )
     _print_query_rates(query_rates, args.queries)
     out = {
-        "benchmark": "library", "records": args.records, "points_per_record": args.points, "runs": args.runs,
-        "machine": m, "targets_s": TARGETS_S,
+        "benchmark": "library",
+        "records": args.records,
+        "points_per_record": args.points,
+        "runs": args.runs,
+        "machine": m,
+        "targets_s": TARGETS_S,
         "median_s": {k: v[0] for k, v in results.items()},
         "all_runs_s": {k: v[1] for k, v in results.items()},
-        "fill_add_median_s": statistics.median(fill_add_s), "fill_total_s": fill_s,
-        "disk_bytes": disk, "disk_bytes_per_record": per_record_disk, "manifest_bytes": manifest_bytes,
-        "manifest_bytes_per_record": manifest_bytes / args.records, "manifest_shards": SHARD_COUNT,
-        "allocated_bytes_per_record": allocated / args.records, "record_bytes_per_record": logical / args.records,
+        "fill_add_median_s": statistics.median(fill_add_s),
+        "fill_total_s": fill_s,
+        "disk_bytes": disk,
+        "disk_bytes_per_record": per_record_disk,
+        "manifest_bytes": manifest_bytes,
+        "manifest_bytes_per_record": manifest_bytes / args.records,
+        "manifest_shards": SHARD_COUNT,
+        "allocated_bytes_per_record": allocated / args.records,
+        "record_bytes_per_record": logical / args.records,
         "library_dir": str(root),
-        "record_queries": args.queries, "record_queries_per_s": {str(n): r for n, r in query_rates.items()},
+        "record_queries": args.queries,
+        "record_queries_per_s": {str(n): r for n, r in query_rates.items()},
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=2))

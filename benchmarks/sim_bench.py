@@ -44,8 +44,12 @@ def render_benchmark(objects: list[str], frames: int) -> dict:
                 t0 = time.perf_counter()
                 render(world.client, T, HSR_HEAD_INTRINSICS, noise=noise, rng=rng)
                 times.append(time.perf_counter() - t0)
-            results[label] = {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-                              "frames": frames}
+            results[label] = {
+                "median_s": statistics.median(times),
+                "min_s": min(times),
+                "max_s": max(times),
+                "frames": frames,
+            }
     finally:
         world.close()
     return results
@@ -77,8 +81,8 @@ def main() -> int:
 
     from demograsp.errors import DemoGraspError
     from demograsp.progress import progress_bar
-    from sim.evaluation.harness import format_table, run_trials, summarize
     from sim.commands.evaluate import machine_info
+    from sim.evaluation.harness import format_table, run_trials, summarize
 
     if args.trials < 1 or args.frames < 1:
         print("error: --trials and --frames must be at least 1", file=sys.stderr)
@@ -101,15 +105,28 @@ def main() -> int:
     print(f"{'setting':<18} {'median s':>9} {'min s':>7} {'max s':>7} {'frames':>6}")
     for label, r in render.items():
         print(f"{label:<18} {r['median_s']:9.3f} {r['min_s']:7.3f} {r['max_s']:7.3f} {r['frames']:6d}")
-    print(f"\noracle grasps: {args.trials} trials per object, seeds 0..{args.trials - 1}, areas cycled; "
-          f"{oracle_s:.0f} s")
+    print(
+        f"\noracle grasps: {args.trials} trials per object, seeds 0..{args.trials - 1}, areas cycled; {oracle_s:.0f} s"
+    )
     print(format_table(rows))
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({
-        "benchmark": "sim", "machine": machine, "render": render,
-        "oracle": {"trials_per_object": args.trials, "seeds": list(range(args.trials)), "summary": rows,
-                   "trials": [t.to_dict() for t in trials], "total_s": oracle_s},
-    }, indent=2))
+    args.json.write_text(
+        json.dumps(
+            {
+                "benchmark": "sim",
+                "machine": machine,
+                "render": render,
+                "oracle": {
+                    "trials_per_object": args.trials,
+                    "seeds": list(range(args.trials)),
+                    "summary": rows,
+                    "trials": [t.to_dict() for t in trials],
+                    "total_s": oracle_s,
+                },
+            },
+            indent=2,
+        )
+    )
     print(f"wrote {args.json}")
     return 0
 

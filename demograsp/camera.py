@@ -28,7 +28,7 @@ class CameraIntrinsics:
     cy: float
 
     @classmethod
-    def from_fov(cls, width: int, height: int, hfov_deg: float) -> "CameraIntrinsics":
+    def from_fov(cls, width: int, height: int, hfov_deg: float) -> CameraIntrinsics:
         """Square pixels, principal point at the image centre, horizontal field of view."""
         f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0)
@@ -45,12 +45,13 @@ class CameraIntrinsics:
         """The 3x3 camera matrix K."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def scaled(self, factor: float) -> "CameraIntrinsics":
+    def scaled(self, factor: float) -> CameraIntrinsics:
         """The same camera at a different resolution (e.g. 0.25 for fast tests)."""
         w, h = int(round(self.width * factor)), int(round(self.height * factor))
         sx, sy = w / self.width, h / self.height
-        return CameraIntrinsics(w, h, self.fx * sx, self.fy * sy,
-                                (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5)
+        return CameraIntrinsics(
+            w, h, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5, (self.cy + 0.5) * sy - 0.5
+        )
 
     def to_open3d_json(self) -> dict:
         """Open3D ``PinholeCameraIntrinsic`` JSON layout (matrix column-major)."""
@@ -61,7 +62,7 @@ class CameraIntrinsics:
         }
 
     @classmethod
-    def from_open3d_json(cls, data: dict) -> "CameraIntrinsics":
+    def from_open3d_json(cls, data: dict) -> CameraIntrinsics:
         """Inverse of :meth:`to_open3d_json`; raises FormatError on a malformed dict."""
         from demograsp.errors import FormatError
 

@@ -22,5 +22,10 @@ def add_config_flag(parser: argparse.ArgumentParser) -> None:
     """``--config FILE``: a JSON/TOML file of typed-config overrides (see ``demograsp config dump``)."""
     from pathlib import Path
 
-    parser.add_argument("--config", type=Path, default=None, metavar="FILE",
-                        help="JSON or TOML config overrides (default: $DEMOGRASP_CONFIG; see `demograsp config dump`)")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="JSON or TOML config overrides (default: $DEMOGRASP_CONFIG; see `demograsp config dump`)",
+    )

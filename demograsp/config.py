@@ -57,8 +57,9 @@ def read_config_file(path: Path) -> dict[str, Any]:
 
             data = tomllib.loads(text)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"config file {path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'} ({exc})") \
-            from None
+        raise InputError(
+            f"config file {path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'} ({exc})"
+        ) from None
     if not isinstance(data, dict):
         raise InputError(f"config file {path}: the top level must be a table/object of package sections")
     return data

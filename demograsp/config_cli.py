@@ -54,10 +54,13 @@ def _toml(values: dict, prefix: str = "") -> str:
 
 def register(sub: argparse._SubParsersAction) -> None:
     _, group = add_group(sub, "config", "typed configuration of every package")
-    dump = group.add_parser("dump", help="print every default (TOML, or --format json)",
-                            description="Print the typed configuration of every package: its defaults, or the "
-                                        "values in effect with --config FILE (or $DEMOGRASP_CONFIG). The output "
-                                        "is itself a valid --config file.")
+    dump = group.add_parser(
+        "dump",
+        help="print every default (TOML, or --format json)",
+        description="Print the typed configuration of every package: its defaults, or the "
+        "values in effect with --config FILE (or $DEMOGRASP_CONFIG). The output "
+        "is itself a valid --config file.",
+    )
     dump.add_argument("package", nargs="?", help="only this package (e.g. sim)")
     dump.add_argument("--config", type=Path, default=None, metavar="FILE", help="JSON or TOML config file to apply")
     dump.add_argument("--format", choices=("toml", "json"), default="toml", help="output format (default: toml)")

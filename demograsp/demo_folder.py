@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from demograsp.errors import FormatError, InputError, NotFoundError
 from demograsp.camera import CameraIntrinsics
+from demograsp.errors import FormatError, InputError, NotFoundError
 
 __all__ = [
     "DEMO_FORMAT",
@@ -95,8 +95,7 @@ class DemoFolderWriter:
             not a demonstration folder (even with ``overwrite``: nothing else is deleted).
     """
 
-    def __init__(self, out_dir: Path, intrinsics: CameraIntrinsics, overwrite: bool = False,
-                 write_masks: bool = False):
+    def __init__(self, out_dir: Path, intrinsics: CameraIntrinsics, overwrite: bool = False, write_masks: bool = False):
         self.out_dir = Path(out_dir)
         self.intrinsics = intrinsics
         self.write_masks = write_masks
@@ -106,11 +105,15 @@ class DemoFolderWriter:
                 raise InputError(f"--out {self.out_dir}: exists and is not a folder; choose another path")
             if any(self.out_dir.iterdir()):
                 if not overwrite:
-                    raise InputError(f"--out {self.out_dir}: folder exists and is not empty; "
-                                     "pass --overwrite to replace it or choose another path")
+                    raise InputError(
+                        f"--out {self.out_dir}: folder exists and is not empty; "
+                        "pass --overwrite to replace it or choose another path"
+                    )
                 if not _is_demo_folder(self.out_dir):
-                    raise InputError(f"--out {self.out_dir}: not a demonstration folder (no {INTRINSIC_PATH}); "
-                                     "refusing to replace it even with --overwrite")
+                    raise InputError(
+                        f"--out {self.out_dir}: not a demonstration folder (no {INTRINSIC_PATH}); "
+                        "refusing to replace it even with --overwrite"
+                    )
         self.partial = self.out_dir.with_name(self.out_dir.name + ".partial")
         if self.partial.exists():
             shutil.rmtree(self.partial)  # left over from an interrupted run of ours
@@ -119,7 +122,7 @@ class DemoFolderWriter:
             (self.partial / sub).mkdir(parents=True)
         (self.partial / INTRINSIC_PATH).write_text(json.dumps(intrinsics.to_open3d_json(), indent=2))
 
-    def __enter__(self) -> "DemoFolderWriter":
+    def __enter__(self) -> DemoFolderWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -147,8 +150,12 @@ class DemoFolderWriter:
             if np.asarray(value).dtype == object:
                 raise ValueError(f"gt array {name!r} has dtype object; only numeric arrays are stored")
         np.savez_compressed(self.partial / GT_ARRAYS_PATH, **{k: np.asarray(v) for k, v in arrays.items()})
-        info = {"format": DEMO_FORMAT, "format_version": DEMO_FORMAT_VERSION, **info,
-                "arrays": {k: list(np.asarray(v).shape) for k, v in arrays.items()}}
+        info = {
+            "format": DEMO_FORMAT,
+            "format_version": DEMO_FORMAT_VERSION,
+            **info,
+            "arrays": {k: list(np.asarray(v).shape) for k, v in arrays.items()},
+        }
         (self.partial / GT_INFO_PATH).write_text(json.dumps(info, indent=2))
 
     def commit(self, meta: dict) -> Path:
@@ -246,16 +253,20 @@ def read_demo_folder(path: Path) -> DemoFolder:
             raise FormatError(f"{root / META_PATH}: not valid JSON ({exc})") from None
         version = meta.get("format_version", DEMO_FORMAT_VERSION)
         if not isinstance(version, int) or version > DEMO_FORMAT_VERSION:
-            raise FormatError(f"{root / META_PATH}: format_version {version!r} is newer than this software "
-                              f"reads ({DEMO_FORMAT_VERSION}); upgrade demograsp")
+            raise FormatError(
+                f"{root / META_PATH}: format_version {version!r} is newer than this software "
+                f"reads ({DEMO_FORMAT_VERSION}); upgrade demograsp"
+            )
     colors = sorted(p.name for p in (root / "color").glob("*.png"))
     depths = sorted(p.name for p in (root / "depth").glob("*.png"))
     if not colors:
         raise FormatError(f"{root}: no frames in color/ (expected color/000000.png ...)")
     expected = [COLOR_PATH.format(index=i).split("/")[1] for i in range(len(colors))]
     if colors != expected or depths != expected:
-        raise FormatError(f"{root}: color/ and depth/ must hold the same numbered frames 000000.png .. "
-                          f"({len(colors)} colour, {len(depths)} depth)")
+        raise FormatError(
+            f"{root}: color/ and depth/ must hold the same numbered frames 000000.png .. "
+            f"({len(colors)} colour, {len(depths)} depth)"
+        )
     masks = sorted(p.name for p in (root / "mask").glob("*.png"))
     if masks and masks != expected:
         raise FormatError(f"{root}: mask/ must hold one mask per frame ({len(masks)} for {len(colors)} frames)")

@@ -31,9 +31,7 @@ def validate_namespace(namespace: str) -> str:
     from demograsp.errors import InputError
 
     if not isinstance(namespace, str) or not _TOKEN.fullmatch(namespace):
-        raise InputError(
-            f"zenoh key token {namespace!r}: use 1-64 letters, digits, '_' or '-' (no '/', '*', '$')"
-        )
+        raise InputError(f"zenoh key token {namespace!r}: use 1-64 letters, digits, '_' or '-' (no '/', '*', '$')")
     return namespace
 
 

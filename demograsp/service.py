@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Callable
+from collections.abc import Callable
 
 from demograsp import keys
 from demograsp.errors import DemoGraspError
@@ -62,6 +62,10 @@ class ErrorPolicy:
         except Exception:  # a closing session must not turn one bad request into a dead service
             log.exception("%s: could not publish an error report", self.process)
         return report
+
+    def close(self) -> None:
+        """Undeclare the ``errors/<process>`` publisher."""
+        self.publisher.undeclare()
 
     def guard(self, what: str, handler: Callable[[], object], reply_err: Callable[[bytes], None] | None = None):
         """Run ``handler()``; on any exception report it, send ``reply_err(report bytes)``, return None."""

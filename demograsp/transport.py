@@ -26,18 +26,35 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:0"  # loopback only, any free port: other machin
 def add_transport_args(parser: argparse.ArgumentParser) -> None:
     """Add ``--connect/--listen/--mode/--zenoh-config/--no-multicast/--namespace``."""
     g = parser.add_argument_group("zenoh transport")
-    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
-    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 for other machines (repeatable; "
-                        f"default: {DEFAULT_LISTEN}, this machine only)")
+    g.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 for other machines (repeatable; "
+        f"default: {DEFAULT_LISTEN}, this machine only)",
+    )
     g.add_argument("--mode", choices=_MODES, default=None, help="zenoh session mode (default: peer)")
-    g.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE",
-                   help="zenoh JSON5 configuration file (flags above override it)")
-    g.add_argument("--no-multicast", action="store_true",
-                   help="disable multicast scouting (use explicit --connect/--listen)")
-    g.add_argument("--namespace", default=DEFAULT_NAMESPACE,
-                   help="key prefix demograsp/<namespace>/ (default: %(default)s)")
+    g.add_argument(
+        "--zenoh-config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="zenoh JSON5 configuration file (flags above override it)",
+    )
+    g.add_argument(
+        "--no-multicast", action="store_true", help="disable multicast scouting (use explicit --connect/--listen)"
+    )
+    g.add_argument(
+        "--namespace", default=DEFAULT_NAMESPACE, help="key prefix demograsp/<namespace>/ (default: %(default)s)"
+    )
 
 
 def _check_endpoint(endpoint: str) -> str:
@@ -47,8 +64,9 @@ def _check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def make_zenoh_config(connect=(), listen=(), mode: str | None = None, config_file: Path | None = None,
-                      multicast: bool = True):
+def make_zenoh_config(
+    connect=(), listen=(), mode: str | None = None, config_file: Path | None = None, multicast: bool = True
+):
     """Build a ``zenoh.Config`` from explicit settings; raises InputError on bad ones."""
     import zenoh
 
@@ -84,8 +102,7 @@ def make_zenoh_config(connect=(), listen=(), mode: str | None = None, config_fil
 def zenoh_config_from_args(args: argparse.Namespace):
     """The ``zenoh.Config`` described by the flags of :func:`add_transport_args`."""
     validate_namespace(args.namespace)
-    return make_zenoh_config(args.connect, args.listen, args.mode, args.zenoh_config,
-                             multicast=not args.no_multicast)
+    return make_zenoh_config(args.connect, args.listen, args.mode, args.zenoh_config, multicast=not args.no_multicast)
 
 
 def open_session(conf):

@@ -13,8 +13,8 @@ import os
 import re
 import secrets
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from demograsp.errors import FormatError, NotFoundError
 from library.format import BLOBS_DIR, TMP_DIR, blob_relpath, validate_hash
@@ -94,7 +94,7 @@ class BlobStore:
         return digest
 
     def _sync_name(self, final: Path) -> None:
-        """fsync the shard folder (the blob's entry) and ``blobs/`` (the shard's entry, new or not)."""
+        """Fsync the shard folder (the blob's entry) and ``blobs/`` (the shard's entry, new or not)."""
         if self.durable:
             _fsync_dir(final.parent)
             _fsync_dir(self.blobs_dir)
@@ -107,8 +107,10 @@ class BlobStore:
         except FileNotFoundError:
             raise NotFoundError(f"blob {sha256} is missing from {self.root}") from None
         if verify and hashlib.sha256(data).hexdigest() != sha256:
-            raise FormatError(f"blob {sha256} at {path} is damaged (its content no longer matches its hash); "
-                              "run `demograsp library verify`")
+            raise FormatError(
+                f"blob {sha256} at {path} is damaged (its content no longer matches its hash); "
+                "run `demograsp library verify`"
+            )
         return data
 
     def size(self, sha256: str) -> int:

@@ -27,6 +27,7 @@ class CatalogBusyError(DemoGraspError):
 
     error_kind = "busy"  # for error replies (demograsp.protocol.messages.kind_of): retrying may help
 
+
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS versions (
@@ -89,13 +90,13 @@ _VERSION_COLS = "number, hash, parent_hash, created_unix, op, change_json, n_rec
 class Catalog:
     """Connection to ``catalog.sqlite``; one per thread (or guarded by the caller)."""
 
-    def __init__(self, path: Path, durable: bool = True, check_same_thread: bool = True,
-                 busy_timeout_s: float = 60.0):
+    def __init__(self, path: Path, durable: bool = True, check_same_thread: bool = True, busy_timeout_s: float = 60.0):
         self.path = Path(path)
         self.busy_timeout_s = busy_timeout_s
         try:
-            self.db = sqlite3.connect(self.path, timeout=busy_timeout_s, isolation_level=None,
-                                      check_same_thread=check_same_thread)
+            self.db = sqlite3.connect(
+                self.path, timeout=busy_timeout_s, isolation_level=None, check_same_thread=check_same_thread
+            )
             self._set_wal()
             self.db.execute(f"PRAGMA synchronous={'FULL' if durable else 'OFF'}")
             self.db.execute(f"PRAGMA busy_timeout={int(busy_timeout_s * 1000)}")
@@ -104,7 +105,8 @@ class Catalog:
 
     def _set_wal(self) -> None:
         """Switch to WAL. Two processes creating one library race for this switch, and
-        SQLite may answer "database is locked" at once instead of waiting: retry."""
+        SQLite may answer "database is locked" at once instead of waiting: retry.
+        """
         deadline = time.monotonic() + 60.0
         while True:
             try:
@@ -125,8 +127,9 @@ class Catalog:
                 self.db.execute(statement)  # not executescript(): it would commit the open transaction
             row = self.db.execute("SELECT value FROM meta WHERE key='format_version'").fetchone()
             if row is None:
-                self.db.execute("INSERT INTO meta VALUES ('format', ?), ('format_version', ?)",
-                                (FORMAT_NAME, str(FORMAT_VERSION)))
+                self.db.execute(
+                    "INSERT INTO meta VALUES ('format', ?), ('format_version', ?)", (FORMAT_NAME, str(FORMAT_VERSION))
+                )
                 return True
         return False
 
@@ -159,8 +162,9 @@ class Catalog:
         except sqlite3.OperationalError as exc:
             if exc.sqlite_errorname not in ("SQLITE_BUSY", "SQLITE_LOCKED"):
                 raise
-            raise CatalogBusyError(f"{self.path}: the write lock was held by another writer for more than "
-                                   f"{self.busy_timeout_s:g} s; retry") from None
+            raise CatalogBusyError(
+                f"{self.path}: the write lock was held by another writer for more than {self.busy_timeout_s:g} s; retry"
+            ) from None
         try:
             yield self.db
         except BaseException:
@@ -181,8 +185,9 @@ class Catalog:
         row = self.db.execute(f"SELECT {_VERSION_COLS} FROM versions WHERE number=?", (number,)).fetchone()
         if row is None:
             head = self.head_number()
-            raise NotFoundError(f"library version {number} does not exist (versions are 0..{head}); "
-                                "see `demograsp library log`")
+            raise NotFoundError(
+                f"library version {number} does not exist (versions are 0..{head}); see `demograsp library log`"
+            )
         return _version(row)
 
     def version_by_hash(self, hash_: str) -> VersionInfo:
@@ -199,7 +204,8 @@ class Catalog:
         rows = self.db.execute(
             "SELECT e.name, e.record_id, r.created_unix, r.n_grasps, r.n_points, r.n_faces, r.total_bytes "
             f"FROM entries e JOIN records r ON r.record_id = e.record_id WHERE {_IN_VERSION} ORDER BY e.name",
-            {"v": number})
+            {"v": number},
+        )
         return [EntryRow(*r) for r in rows]
 
     def entry_map(self, number: int) -> dict[str, str]:
@@ -213,18 +219,40 @@ class Catalog:
         return [r[0] for r in self.db.execute("SELECT record_id FROM records ORDER BY record_id")]
 
     def insert_record(self, row: EntryRow, blob_hashes: list[str]) -> None:
-        self.db.execute("INSERT OR IGNORE INTO records VALUES (?,?,?,?,?,?,?,?)",
-                        (row.record_id, row.name, row.created_unix, row.n_grasps, row.n_points, row.n_faces,
-                         row.total_bytes, json.dumps(blob_hashes)))
+        self.db.execute(
+            "INSERT OR IGNORE INTO records VALUES (?,?,?,?,?,?,?,?)",
+            (
+                row.record_id,
+                row.name,
+                row.created_unix,
+                row.n_grasps,
+                row.n_points,
+                row.n_faces,
+                row.total_bytes,
+                json.dumps(blob_hashes),
+            ),
+        )
 
     def insert_version(self, info: VersionInfo, records: dict[str, str]) -> None:
         """Insert version ``info`` holding ``records`` (name -> id); call inside ``write()``."""
         parent = self.entry_map(info.number - 1) if info.number > 0 else {}
-        self.db.execute(f"INSERT INTO versions ({_VERSION_COLS}) VALUES (?,?,?,?,?,?,?)",
-                        (info.number, info.hash, info.parent_hash, info.created_unix, info.op,
-                         json.dumps(info.change, sort_keys=True), info.n_records))
+        self.db.execute(
+            f"INSERT INTO versions ({_VERSION_COLS}) VALUES (?,?,?,?,?,?,?)",
+            (
+                info.number,
+                info.hash,
+                info.parent_hash,
+                info.created_unix,
+                info.op,
+                json.dumps(info.change, sort_keys=True),
+                info.n_records,
+            ),
+        )
         ended = [n for n, r in parent.items() if records.get(n) != r]
-        self.db.executemany("UPDATE entries SET to_version=? WHERE name=? AND to_version IS NULL",
-                            [(info.number, n) for n in ended])
-        self.db.executemany("INSERT INTO entries VALUES (?,?,?,NULL)",
-                            [(n, r, info.number) for n, r in sorted(records.items()) if parent.get(n) != r])
+        self.db.executemany(
+            "UPDATE entries SET to_version=? WHERE name=? AND to_version IS NULL", [(info.number, n) for n in ended]
+        )
+        self.db.executemany(
+            "INSERT INTO entries VALUES (?,?,?,NULL)",
+            [(n, r, info.number) for n, r in sorted(records.items()) if parent.get(n) != r],
+        )

@@ -48,14 +48,19 @@ def _version_line(v) -> str:
 
 # Handlers ---------------------------------------------------------------------------
 
+
 def _list(args) -> int:
     with _open(args) as lib:
         info = lib.version(args.version)
         rows = lib.list(info.number)
     data = {"version": info.number, "hash": info.hash, "records": [r.to_json() for r in rows]}
-    table = _table(["name", "record", "grasps", "points", "faces", "bytes", "created"],
-                   [[r.name, r.record_id[:12], r.n_grasps, r.n_points, r.n_faces, r.total_bytes,
-                     _when(r.created_unix)] for r in rows])
+    table = _table(
+        ["name", "record", "grasps", "points", "faces", "bytes", "created"],
+        [
+            [r.name, r.record_id[:12], r.n_grasps, r.n_points, r.n_faces, r.total_bytes, _when(r.created_unix)]
+            for r in rows
+        ],
+    )
     return _out(args, data, f"library version {info.number} ({info.hash[:12]}): {len(rows)} objects\n{table}")
 
 
@@ -65,26 +70,33 @@ def _show(args) -> int:
         doc = view.document(args.name)
         rid = view.record_id(args.name)
     geo = doc["geometry"]
-    lines = [f"{doc['name']}  record {rid}  (library version {view.number})",
-             f"  created {_when(doc['created_unix'])}, software {doc['software_version']}, "
-             f"demo {doc['demo_digest'][:16]}",
-             f"  mesh: {geo['mesh']['vertices']} vertices, {geo['mesh']['faces']} faces; "
-             f"cloud: {geo['cloud']['points']} points; descriptor: {geo['descriptor']['dim']} dims",
-             f"  features: {', '.join(geo['features']['arrays']) or 'none'}; symmetry: {geo['symmetry']}",
-             f"  quality: {json.dumps(doc['quality'])}"]
+    lines = [
+        f"{doc['name']}  record {rid}  (library version {view.number})",
+        f"  created {_when(doc['created_unix'])}, software {doc['software_version']}, demo {doc['demo_digest'][:16]}",
+        f"  mesh: {geo['mesh']['vertices']} vertices, {geo['mesh']['faces']} faces; "
+        f"cloud: {geo['cloud']['points']} points; descriptor: {geo['descriptor']['dim']} dims",
+        f"  features: {', '.join(geo['features']['arrays']) or 'none'}; symmetry: {geo['symmetry']}",
+        f"  quality: {json.dumps(doc['quality'])}",
+    ]
     for i, g in enumerate(doc["grasps"]):
         t = g["T_object_palm"]
-        lines.append(f"  grasp {i}: {g['kind']}, opening {g['opening_m']:.3f} m, palm at "
-                     f"({t[3]:.3f}, {t[7]:.3f}, {t[11]:.3f}) m, hand fit {g['hand']['fit_residual_m'] * 1000:.1f} mm")
+        lines.append(
+            f"  grasp {i}: {g['kind']}, opening {g['opening_m']:.3f} m, palm at "
+            f"({t[3]:.3f}, {t[7]:.3f}, {t[11]:.3f}) m, hand fit {g['hand']['fit_residual_m'] * 1000:.1f} mm"
+        )
     return _out(args, {"version": view.number, "record_id": rid, "record": doc}, "\n".join(lines))
 
 
 def _log(args) -> int:
     with _open(args) as lib:
         versions = lib.log()
-    table = _table(["version", "hash", "op", "names", "records", "created"],
-                   [[v.number, v.hash[:12], v.op, ",".join(v.change.get("names", [])), v.n_records,
-                     _when(v.created_unix)] for v in reversed(versions)])
+    table = _table(
+        ["version", "hash", "op", "names", "records", "created"],
+        [
+            [v.number, v.hash[:12], v.op, ",".join(v.change.get("names", [])), v.n_records, _when(v.created_unix)]
+            for v in reversed(versions)
+        ],
+    )
     return _out(args, {"versions": [v.to_json() for v in versions]}, table)
 
 
@@ -94,8 +106,11 @@ def _diff(args) -> int:
     lines = [f"version {d['from']} -> {d['to']}"]
     lines += [f"+ {a['name']} ({a['record_id'][:12]})" for a in d["added"]]
     lines += [f"- {r['name']} ({r['record_id'][:12]})" for r in d["removed"]]
-    lines += [f"~ {c['name']} ({c['from_record'][:12]} -> {c['to_record'][:12]}, grasps {c['grasps_from']} -> "
-              f"{c['grasps_to']})" for c in d["changed"]]
+    lines += [
+        f"~ {c['name']} ({c['from_record'][:12]} -> {c['to_record'][:12]}, grasps {c['grasps_from']} -> "
+        f"{c['grasps_to']})"
+        for c in d["changed"]
+    ]
     lines.append(f"  {d['unchanged']} unchanged")
     return _out(args, d, "\n".join(lines))
 
@@ -150,8 +165,10 @@ def _verify(args) -> int:
         total = sum(1 for _ in lib.blobs.hashes()) + len(lib.catalog.all_record_ids()) + lib.head().number + 1
         with progress_bar(total, "verify", enabled=not args.json and sys.stderr.isatty()) as bar:
             report = lib.verify(bar)
-    human = (f"checked {report.blobs_checked} blobs ({report.bytes_checked} bytes), {report.records_checked} "
-             f"records, {report.versions_checked} versions: " + ("OK" if report.ok else "DAMAGED"))
+    human = (
+        f"checked {report.blobs_checked} blobs ({report.bytes_checked} bytes), {report.records_checked} "
+        f"records, {report.versions_checked} versions: " + ("OK" if report.ok else "DAMAGED")
+    )
     human += "".join(f"\n  {p}" for p in report.problems)
     _out(args, report.to_json(), human)
     return 0 if report.ok else 1
@@ -181,14 +198,20 @@ def _serve(args) -> int:
 
 # Registration -----------------------------------------------------------------------
 
+
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--library", type=Path, default=default_library_dir(), metavar="DIR",
-                   help="library folder (default: %(default)s)")
+    p.add_argument(
+        "--library",
+        type=Path,
+        default=default_library_dir(),
+        metavar="DIR",
+        help="library folder (default: %(default)s)",
+    )
     add_json_flag(p)
 
 
 def _version_number(text: str) -> int:
-    """argparse type of version arguments: strict digits (library.format.parse_version)."""
+    """Argparse type of version arguments: strict digits (library.format.parse_version)."""
     from demograsp.errors import InputError
     from library.format import parse_version
 

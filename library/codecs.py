@@ -115,8 +115,10 @@ def _check_npy_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, what: str) -> 
     for n in shape:
         declared *= int(n)
     if declared > info.file_size:
-        raise FormatError(f"{what}: array {info.filename!r} declares shape {tuple(shape)} "
-                          f"({declared} bytes) but its file holds only {info.file_size} bytes")
+        raise FormatError(
+            f"{what}: array {info.filename!r} declares shape {tuple(shape)} "
+            f"({declared} bytes) but its file holds only {info.file_size} bytes"
+        )
 
 
 def encode_ply(vertices: np.ndarray, faces: np.ndarray) -> bytes:
@@ -134,9 +136,24 @@ def encode_ply(vertices: np.ndarray, faces: np.ndarray) -> bytes:
     return header + v.tobytes() + face_rec.tobytes()
 
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 def _ply_header(data: bytes, what: str):
@@ -171,8 +188,10 @@ def decode_ply(data: bytes, what: str) -> tuple[np.ndarray, np.ndarray]:
         raise FormatError(f"{what}: malformed PLY header ({exc})") from None
     counts = {name: n for name, n, _ in elements}
     if counts.get("vertex", 0) > LIMITS.max_mesh_vertices or counts.get("face", 0) > LIMITS.max_mesh_faces:
-        raise FormatError(f"{what}: mesh of {counts} exceeds the limits "
-                          f"({LIMITS.max_mesh_vertices} vertices, {LIMITS.max_mesh_faces} faces)")
+        raise FormatError(
+            f"{what}: mesh of {counts} exceeds the limits "
+            f"({LIMITS.max_mesh_vertices} vertices, {LIMITS.max_mesh_faces} faces)"
+        )
     end = "<" if fmt != "binary_big_endian" else ">"
     text = data[pos:].decode("ascii", "replace").split() if fmt == "ascii" else None
     tpos = 0
@@ -185,7 +204,7 @@ def decode_ply(data: bytes, what: str) -> tuple[np.ndarray, np.ndarray]:
                     arr = np.frombuffer(data, dtype=dt, count=n, offset=pos)
                     pos += n * dt.itemsize
                 else:
-                    vals = np.array(text[tpos:tpos + n * len(props)], dtype=np.float64).reshape(n, len(props))
+                    vals = np.array(text[tpos : tpos + n * len(props)], dtype=np.float64).reshape(n, len(props))
                     tpos += n * len(props)
                     arr = {p[1]: vals[:, k] for k, p in enumerate(props)}
                 if name == "vertex":
@@ -198,7 +217,7 @@ def decode_ply(data: bytes, what: str) -> tuple[np.ndarray, np.ndarray]:
                     pos += n * dt.itemsize
                     ok, idx = np.all(arr["n"] == 3), arr["i"]
                 else:
-                    vals = np.array(text[tpos:tpos + 4 * n], dtype=np.int64).reshape(n, 4)
+                    vals = np.array(text[tpos : tpos + 4 * n], dtype=np.int64).reshape(n, 4)
                     tpos += 4 * n
                     ok, idx = np.all(vals[:, 0] == 3), vals[:, 1:]
                 if not ok:

@@ -20,8 +20,11 @@ def _glb(record: Record) -> bytes:
     import trimesh
 
     scene = trimesh.Scene()
-    scene.add_geometry(trimesh.Trimesh(record.geometry.vertices_m, record.geometry.faces, process=False),
-                       node_name="object", geom_name="object")
+    scene.add_geometry(
+        trimesh.Trimesh(record.geometry.vertices_m, record.geometry.faces, process=False),
+        node_name="object",
+        geom_name="object",
+    )
     for i, grasp in enumerate(record.grasps):
         hand = trimesh.Trimesh(grasp.hand.vertices_m, grasp.hand.faces, process=False)
         hand.visual.face_colors = [230, 180, 150, 255]

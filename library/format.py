@@ -115,8 +115,9 @@ def parse_version(text, what: str = "version") -> int:
     """
     if not isinstance(text, str) or not _VERSION_TEXT.fullmatch(text) or int(text) > MAX_VERSION:
         shown = text if not isinstance(text, str) or len(text) <= 40 else text[:40] + "..."
-        raise InputError(f"{what} {shown!r}: expected a version number (plain digits 0 to {MAX_VERSION}, "
-                         "no sign or leading zeros)")
+        raise InputError(
+            f"{what} {shown!r}: expected a version number (plain digits 0 to {MAX_VERSION}, no sign or leading zeros)"
+        )
     return int(text)
 
 

@@ -14,16 +14,31 @@ bytes instead of O(records); unchanged shards are the same blobs, shared by vers
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 from demograsp.errors import FormatError
 from library.codecs import canonical_json, parse_json
-from library.format import (FORMAT_VERSION, LIMITS, MANIFEST_SCHEMA, SHARD_SCHEMA, check_format_version,
-                            validate_hash, validate_name)
+from library.format import (
+    FORMAT_VERSION,
+    LIMITS,
+    MANIFEST_SCHEMA,
+    SHARD_SCHEMA,
+    check_format_version,
+    validate_hash,
+    validate_name,
+)
 
-__all__ = ["VersionInfo", "Manifest", "ManifestRoot", "CHANGE_OPS", "SHARD_COUNT", "shard_of", "shard_bytes",
-           "parse_shard"]
+__all__ = [
+    "VersionInfo",
+    "Manifest",
+    "ManifestRoot",
+    "CHANGE_OPS",
+    "SHARD_COUNT",
+    "shard_of",
+    "shard_bytes",
+    "parse_shard",
+]
 
 CHANGE_OPS = ("create", "add", "update", "remove", "rollback")
 SHARD_COUNT = 64  # fixed by the format: root ~4.5 KiB, a shard ~1.2 KiB per 1,000 records
@@ -36,8 +51,9 @@ def shard_of(name: str) -> int:
 
 def shard_bytes(records: dict[str, str]) -> bytes:
     """The canonical shard document listing ``records`` (name -> record id), all of one shard."""
-    return canonical_json({"schema": SHARD_SCHEMA, "format_version": FORMAT_VERSION,
-                           "records": dict(sorted(records.items()))})
+    return canonical_json(
+        {"schema": SHARD_SCHEMA, "format_version": FORMAT_VERSION, "records": dict(sorted(records.items()))}
+    )
 
 
 def parse_shard(data: bytes, index: int, what: str = "manifest shard") -> dict[str, str]:
@@ -95,22 +111,30 @@ class VersionInfo:
     n_records: int
 
     def to_json(self) -> dict:
-        return {"number": self.number, "hash": self.hash, "parent_hash": self.parent_hash,
-                "created_unix": self.created_unix, "op": self.op, "change": self.change,
-                "n_records": self.n_records}
+        return {
+            "number": self.number,
+            "hash": self.hash,
+            "parent_hash": self.parent_hash,
+            "created_unix": self.created_unix,
+            "op": self.op,
+            "change": self.change,
+            "n_records": self.n_records,
+        }
 
 
 def _root_bytes(number, parent_hash, created_unix, change, n_records, shards) -> bytes:
-    return canonical_json({
-        "schema": MANIFEST_SCHEMA,
-        "format_version": FORMAT_VERSION,
-        "number": number,
-        "parent": parent_hash,
-        "created_unix": created_unix,
-        "change": change,
-        "n_records": n_records,
-        "shards": list(shards),
-    })
+    return canonical_json(
+        {
+            "schema": MANIFEST_SCHEMA,
+            "format_version": FORMAT_VERSION,
+            "number": number,
+            "parent": parent_hash,
+            "created_unix": created_unix,
+            "change": change,
+            "n_records": n_records,
+            "shards": list(shards),
+        }
+    )
 
 
 @dataclass(frozen=True)
@@ -129,11 +153,18 @@ class ManifestRoot:
         return [h for h in self.shards if h is not None]
 
     def info(self) -> VersionInfo:
-        return VersionInfo(self.number, self.hash, self.parent_hash, self.created_unix,
-                           self.change.get("op", "?"), self.change, self.n_records)
+        return VersionInfo(
+            self.number,
+            self.hash,
+            self.parent_hash,
+            self.created_unix,
+            self.change.get("op", "?"),
+            self.change,
+            self.n_records,
+        )
 
     @classmethod
-    def from_bytes(cls, data: bytes, what: str = "manifest") -> "ManifestRoot":
+    def from_bytes(cls, data: bytes, what: str = "manifest") -> ManifestRoot:
         """Parse and validate a root document (from disk or from an untrusted peer)."""
         doc = parse_json(data, what)
         if doc.get("schema") != MANIFEST_SCHEMA:
@@ -193,19 +224,28 @@ class Manifest:
 
     def to_bytes(self) -> bytes:
         """The root document, whose sha256 is the version hash."""
-        return _root_bytes(self.number, self.parent_hash, self.created_unix, self.change, len(self.records),
-                           self.shard_hashes)
+        return _root_bytes(
+            self.number, self.parent_hash, self.created_unix, self.change, len(self.records), self.shard_hashes
+        )
 
     def hash(self) -> str:
         return hashlib.sha256(self.to_bytes()).hexdigest()
 
     def info(self) -> VersionInfo:
-        return VersionInfo(self.number, self.hash(), self.parent_hash, self.created_unix,
-                           self.change.get("op", "?"), self.change, len(self.records))
+        return VersionInfo(
+            self.number,
+            self.hash(),
+            self.parent_hash,
+            self.created_unix,
+            self.change.get("op", "?"),
+            self.change,
+            len(self.records),
+        )
 
     @classmethod
-    def from_root(cls, root: ManifestRoot, shard_blob: Callable[[str], bytes], what: str = "manifest",
-                  parsed: dict | None = None) -> "Manifest":
+    def from_root(
+        cls, root: ManifestRoot, shard_blob: Callable[[str], bytes], what: str = "manifest", parsed: dict | None = None
+    ) -> Manifest:
         """The full manifest of ``root``, reading each shard with ``shard_blob(hash) -> bytes`` (hash-checked).
 
         ``parsed``: an optional cache {(index, hash): records} shared across calls, so a
@@ -227,11 +267,13 @@ class Manifest:
         return cls(root.number, root.parent_hash, root.created_unix, root.change, records, root.shards)
 
     @classmethod
-    def from_bytes(cls, data: bytes, what: str = "manifest",
-                   shard_blob: Callable[[str], bytes] | None = None) -> "Manifest":
+    def from_bytes(
+        cls, data: bytes, what: str = "manifest", shard_blob: Callable[[str], bytes] | None = None
+    ) -> Manifest:
         """Parse and validate a root document and its shards (read with ``shard_blob``)."""
         root = ManifestRoot.from_bytes(data, what)
         if shard_blob is None and root.shard_hashes():
-            raise FormatError(f"{what}: lists {len(root.shard_hashes())} shard blobs but no blob store was "
-                              "given to read them")
+            raise FormatError(
+                f"{what}: lists {len(root.shard_hashes())} shard blobs but no blob store was given to read them"
+            )
         return cls.from_root(root, shard_blob or (lambda h: b""), what)

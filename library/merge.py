@@ -10,8 +10,8 @@ from __future__ import annotations
 import copy
 
 from demograsp.errors import InputError
-from library.codecs import canonical_json
 from library.catalog import EntryRow
+from library.codecs import canonical_json
 from library.format import LIMITS
 
 __all__ = ["merge_documents", "summary_row"]
@@ -43,5 +43,12 @@ def summary_row(name: str, record_id: str, doc: dict, doc_bytes: int) -> EntryRo
     for g in doc["grasps"]:
         refs += [g["hand"]["arrays"], g["hand"]["mesh"]]
     total = doc_bytes + sum(int(r["bytes"]) for r in {r["sha256"]: r for r in refs}.values())
-    return EntryRow(name, record_id, float(doc["created_unix"]), len(doc["grasps"]),
-                    int(geo["cloud"].get("points", 0)), int(geo["mesh"].get("faces", 0)), total)
+    return EntryRow(
+        name,
+        record_id,
+        float(doc["created_unix"]),
+        len(doc["grasps"]),
+        int(geo["cloud"].get("points", 0)),
+        int(geo["mesh"].get("faces", 0)),
+        total,
+    )

@@ -18,9 +18,20 @@ from library.format import LIMITS, MAX_VERSION, validate_hash
 from library.manifest import VersionInfo
 
 __all__ = [
-    "encode_version", "decode_version", "encode_blob", "decode_blob",
-    "encode_log", "decode_log", "encode_bundle", "decode_bundle", "MAX_BUNDLE_BYTES",
-    "VERSION_TYPE", "EVENT_TYPE", "BLOB_TYPE", "LOG_TYPE", "BUNDLE_TYPE",
+    "encode_version",
+    "decode_version",
+    "encode_blob",
+    "decode_blob",
+    "encode_log",
+    "decode_log",
+    "encode_bundle",
+    "decode_bundle",
+    "MAX_BUNDLE_BYTES",
+    "VERSION_TYPE",
+    "EVENT_TYPE",
+    "BLOB_TYPE",
+    "LOG_TYPE",
+    "BUNDLE_TYPE",
 ]
 
 VERSION_TYPE = "library_version"  # reply to head/manifests and to add
@@ -59,9 +70,15 @@ def _version_info(f, what: str) -> VersionInfo:
         if not isinstance(op, str) or not isinstance(change, dict):
             raise ValueError("op must be a string and change an object")
         parent = f["parent_hash"]
-        return VersionInfo(_integer(f["number"], "number", high=MAX_VERSION), validate_hash(f["hash"], "version hash"),
-                           None if parent is None else validate_hash(parent, "parent hash"), float(created), op,
-                           change, _integer(f["n_records"], "n_records", high=LIMITS.max_records))
+        return VersionInfo(
+            _integer(f["number"], "number", high=MAX_VERSION),
+            validate_hash(f["hash"], "version hash"),
+            None if parent is None else validate_hash(parent, "parent hash"),
+            float(created),
+            op,
+            change,
+            _integer(f["n_records"], "n_records", high=LIMITS.max_records),
+        )
     except (ValueError, OverflowError) as exc:
         raise FormatError(f"{what}: malformed version ({exc})") from None
     except InputError as exc:  # a hash check: the peer sent a bad message
@@ -74,8 +91,9 @@ def decode_version(data: bytes, msg_type: str = VERSION_TYPE) -> VersionInfo:
 
 
 def encode_blob(sha256: str, data: bytes, **fields) -> bytes:
-    return encode(BLOB_TYPE, {"sha256": sha256, "bytes": len(data), **fields},
-                  {"data": np.frombuffer(data, dtype=np.uint8)})
+    return encode(
+        BLOB_TYPE, {"sha256": sha256, "bytes": len(data), **fields}, {"data": np.frombuffer(data, dtype=np.uint8)}
+    )
 
 
 def decode_blob(data: bytes, expect_sha256: str | None = None) -> tuple[bytes, dict]:
@@ -110,8 +128,11 @@ def encode_bundle(document_bytes: bytes, blobs: dict[str, bytes], message: str =
     body = b"".join(parts)
     if len(body) + len(document_bytes) > MAX_BUNDLE_BYTES - 65536:
         raise FormatError(f"record bundle of {len(body)} bytes exceeds the message limit of {MAX_BUNDLE_BYTES} bytes")
-    return encode(BUNDLE_TYPE, {"message": message, "index": index},
-                  {"document": np.frombuffer(document_bytes, np.uint8), "blobs": np.frombuffer(body, np.uint8)})
+    return encode(
+        BUNDLE_TYPE,
+        {"message": message, "index": index},
+        {"document": np.frombuffer(document_bytes, np.uint8), "blobs": np.frombuffer(body, np.uint8)},
+    )
 
 
 def decode_bundle(data: bytes) -> tuple[bytes, dict[str, bytes], str]:
@@ -135,7 +156,7 @@ def decode_bundle(data: bytes) -> tuple[bytes, dict[str, bytes], str]:
             raise FormatError(f"record bundle: {exc}") from None
         if offset + size > len(body):
             raise FormatError("record bundle: index entry out of bounds")
-        content = body[offset:offset + size]
+        content = body[offset : offset + size]
         if hashlib.sha256(content).hexdigest() != digest:
             raise FormatError(f"record bundle: blob {digest[:16]}... does not match its hash")
         blobs[digest] = content

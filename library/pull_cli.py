@@ -23,13 +23,21 @@ def _default_cache() -> Path:
 
 def _line(report, elapsed_s: float) -> str:
     state = "switched to" if report.switched else "already at"
-    return (f"{state} version {report.number} ({report.hash[:12]}): fetched {len(report.fetched)} blobs, "
-            f"{report.fetched_bytes} bytes, {elapsed_s * 1000:.0f} ms")
+    return (
+        f"{state} version {report.number} ({report.hash[:12]}): fetched {len(report.fetched)} blobs, "
+        f"{report.fetched_bytes} bytes, {elapsed_s * 1000:.0f} ms"
+    )
 
 
 def _report_json(report, elapsed_s: float) -> dict:
-    return {"version": report.number, "hash": report.hash, "switched": report.switched,
-            "fetched_blobs": len(report.fetched), "fetched_bytes": report.fetched_bytes, "elapsed_s": elapsed_s}
+    return {
+        "version": report.number,
+        "hash": report.hash,
+        "switched": report.switched,
+        "fetched_blobs": len(report.fetched),
+        "fetched_bytes": report.fetched_bytes,
+        "elapsed_s": elapsed_s,
+    }
 
 
 def _pull(args: argparse.Namespace) -> int:
@@ -63,9 +71,12 @@ def _pull(args: argparse.Namespace) -> int:
                     view = remote.view()
                     seen = view.number
                     info = {"version": view.number, "hash": view.hash, "objects": sorted(view.names())}
-                    print(json.dumps(info) if args.json else
-                          f"now at version {view.number} ({view.hash[:12]}): {', '.join(info['objects']) or '-'}",
-                          flush=True)
+                    print(
+                        json.dumps(info)
+                        if args.json
+                        else f"now at version {view.number} ({view.hash[:12]}): {', '.join(info['objects']) or '-'}",
+                        flush=True,
+                    )
         except KeyboardInterrupt:
             pass
         finally:
@@ -77,10 +88,14 @@ def add_pull_command(cmds: argparse._SubParsersAction) -> None:
     from demograsp.cligroup import add_json_flag
     from demograsp.transport import add_transport_args
 
-    p = cmds.add_parser("pull", help="mirror a served library into a local cache (fetches only missing blobs)",
-                        description=__doc__.split("\n\n")[0])
-    p.add_argument("--cache", type=Path, default=_default_cache(), metavar="DIR",
-                   help="local blob cache (default: %(default)s)")
+    p = cmds.add_parser(
+        "pull",
+        help="mirror a served library into a local cache (fetches only missing blobs)",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument(
+        "--cache", type=Path, default=_default_cache(), metavar="DIR", help="local blob cache (default: %(default)s)"
+    )
     p.add_argument("--follow", action="store_true", help="keep following library/events and switch on each")
     p.add_argument("--duration", type=float, default=0.0, help="with --follow: stop after S seconds (0: never)")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the service (default: 10)")

@@ -38,8 +38,10 @@ def _mesh(vertices, faces, what: str) -> tuple[np.ndarray, np.ndarray]:
     v = _array(vertices, np.float64, (-1, 3), f"{what} vertices_m")
     f = _array(faces, np.int64, (-1, 3), f"{what} faces")
     if len(v) > LIMITS.max_mesh_vertices or len(f) > LIMITS.max_mesh_faces:
-        raise InputError(f"{what}: {len(v)} vertices / {len(f)} faces exceed the limits "
-                         f"({LIMITS.max_mesh_vertices} / {LIMITS.max_mesh_faces})")
+        raise InputError(
+            f"{what}: {len(v)} vertices / {len(f)} faces exceed the limits "
+            f"({LIMITS.max_mesh_vertices} / {LIMITS.max_mesh_faces})"
+        )
     if len(f) and (f.min() < 0 or f.max() >= len(v)):
         raise InputError(f"{what}: face indices out of range for {len(v)} vertices")
     return v, f.astype(np.int32)
@@ -120,11 +122,13 @@ class Hand:
     def __post_init__(self):
         if not isinstance(self.params, dict) or len(self.params) > LIMITS.max_hand_params:
             raise InputError(f"hand params: a dict of at most {LIMITS.max_hand_params} named arrays")
-        params = {validate_name(k): _array(v, np.float64, np.shape(v), f"hand param {k!r}")
-                  for k, v in self.params.items()}
+        params = {
+            validate_name(k): _array(v, np.float64, np.shape(v), f"hand param {k!r}") for k, v in self.params.items()
+        }
         object.__setattr__(self, "params", params)
-        object.__setattr__(self, "keypoints_m",
-                           _array(self.keypoints_m, np.float64, (HAND_KEYPOINTS, 3), "hand keypoints_m"))
+        object.__setattr__(
+            self, "keypoints_m", _array(self.keypoints_m, np.float64, (HAND_KEYPOINTS, 3), "hand keypoints_m")
+        )
         v, f = _mesh(self.vertices_m, self.faces, "hand mesh")
         object.__setattr__(self, "vertices_m", v)
         object.__setattr__(self, "faces", f)

@@ -10,9 +10,9 @@ A record folder (``demograsp library add RECORD_DIR``) holds the same document w
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -21,8 +21,15 @@ from library.codecs import canonical_json, decode_npz, decode_ply, encode_npz, e
 from library.format import FORMAT_VERSION, LIMITS, RECORD_SCHEMA, check_format_version, validate_hash
 from library.record import Geometry, Grasp, Hand, Record
 
-__all__ = ["EncodedRecord", "encode_record", "decode_record", "record_blob_hashes", "write_record_dir",
-           "read_record_dir", "RECORD_FILE"]
+__all__ = [
+    "EncodedRecord",
+    "encode_record",
+    "decode_record",
+    "record_blob_hashes",
+    "write_record_dir",
+    "read_record_dir",
+    "RECORD_FILE",
+]
 
 RECORD_FILE = "record.json"
 _PLY, _NPZ, _PNG = "model/ply", "application/x-npz", "image/png"
@@ -51,8 +58,10 @@ class _Blobs:
 
     def ref(self, data: bytes, media_type: str, **extra) -> dict:
         if len(data) > LIMITS.max_blob_bytes:
-            raise InputError(f"a {media_type} part of {len(data)} bytes exceeds the blob limit of "
-                             f"{LIMITS.max_blob_bytes} bytes; decimate the mesh or cloud")
+            raise InputError(
+                f"a {media_type} part of {len(data)} bytes exceeds the blob limit of "
+                f"{LIMITS.max_blob_bytes} bytes; decimate the mesh or cloud"
+            )
         digest = hashlib.sha256(data).hexdigest()
         self.blobs[digest] = data
         return {"sha256": digest, "bytes": len(data), "media_type": media_type, **extra}
@@ -65,8 +74,11 @@ def encode_record(record: Record) -> EncodedRecord:
     geometry = {
         "mesh": b.ref(encode_ply(g.vertices_m, g.faces), _PLY, vertices=len(g.vertices_m), faces=len(g.faces)),
         "cloud": b.ref(encode_npz({"points_m": g.points_m, "normals": g.normals}), _NPZ, points=len(g.points_m)),
-        "features": b.ref(encode_npz(g.features), _NPZ,
-                          arrays={k: {"dtype": v.dtype.name, "shape": list(v.shape)} for k, v in g.features.items()}),
+        "features": b.ref(
+            encode_npz(g.features),
+            _NPZ,
+            arrays={k: {"dtype": v.dtype.name, "shape": list(v.shape)} for k, v in g.features.items()},
+        ),
         "descriptor": b.ref(encode_npz({"descriptor": g.descriptor}), _NPZ, dim=len(g.descriptor)),
         "symmetry": g.symmetry,
         "completion_confidence": g.completion_confidence,
@@ -75,20 +87,26 @@ def encode_record(record: Record) -> EncodedRecord:
     for grasp in record.grasps:
         h = grasp.hand
         arrays = {"keypoints_m": h.keypoints_m, **{f"param_{k}": v for k, v in h.params.items()}}
-        grasps.append({
-            "T_object_palm": grasp.T_object_palm.reshape(-1).tolist(),
-            "opening_m": grasp.opening_m,
-            "kind": grasp.kind,
-            "demo_digest": grasp.demo_digest,
-            "hand": {"arrays": b.ref(encode_npz(arrays), _NPZ, params=sorted(h.params)),
-                     "mesh": b.ref(encode_ply(h.vertices_m, h.faces), _PLY, vertices=len(h.vertices_m),
-                                   faces=len(h.faces)),
-                     "fit_residual_m": h.fit_residual_m},
-        })
+        grasps.append(
+            {
+                "T_object_palm": grasp.T_object_palm.reshape(-1).tolist(),
+                "opening_m": grasp.opening_m,
+                "kind": grasp.kind,
+                "demo_digest": grasp.demo_digest,
+                "hand": {
+                    "arrays": b.ref(encode_npz(arrays), _NPZ, params=sorted(h.params)),
+                    "mesh": b.ref(
+                        encode_ply(h.vertices_m, h.faces), _PLY, vertices=len(h.vertices_m), faces=len(h.faces)
+                    ),
+                    "fit_residual_m": h.fit_residual_m,
+                },
+            }
+        )
     width, height = png_size(record.thumbnail_png, f"record {record.name!r} thumbnail")
     if max(width, height) > LIMITS.max_thumbnail_px:
-        raise InputError(f"record {record.name!r}: thumbnail {width}x{height} exceeds "
-                         f"{LIMITS.max_thumbnail_px} px; make it smaller")
+        raise InputError(
+            f"record {record.name!r}: thumbnail {width}x{height} exceeds {LIMITS.max_thumbnail_px} px; make it smaller"
+        )
     doc = {
         "schema": RECORD_SCHEMA,
         "format_version": FORMAT_VERSION,
@@ -99,15 +117,19 @@ def encode_record(record: Record) -> EncodedRecord:
         "notes": record.notes,
         "geometry": geometry,
         "grasps": grasps,
-        "quality": {"completion_confidence": g.completion_confidence,
-                    "hand_fit_residual_m": [gr.hand.fit_residual_m for gr in record.grasps], **record.quality},
+        "quality": {
+            "completion_confidence": g.completion_confidence,
+            "hand_fit_residual_m": [gr.hand.fit_residual_m for gr in record.grasps],
+            **record.quality,
+        },
         "thumbnail": b.ref(record.thumbnail_png, _PNG, width=width, height=height),
     }
     data = canonical_json(doc)
     enc = EncodedRecord(record.name, doc, data, hashlib.sha256(data).hexdigest(), b.blobs)
     if enc.total_bytes > LIMITS.max_record_bytes:
-        raise InputError(f"record {record.name!r}: {enc.total_bytes} bytes exceed the limit of "
-                         f"{LIMITS.max_record_bytes} bytes")
+        raise InputError(
+            f"record {record.name!r}: {enc.total_bytes} bytes exceed the limit of {LIMITS.max_record_bytes} bytes"
+        )
     return enc
 
 
@@ -159,21 +181,38 @@ def decode_record(document_bytes: bytes, fetch: Callable[[dict], bytes], what: s
         cloud = decode_npz(get(geo["cloud"], "point cloud"), f"{what} cloud")
         feats = decode_npz(get(geo["features"], "features"), f"{what} features")
         desc = decode_npz(get(geo["descriptor"], "descriptor"), f"{what} descriptor")
-        geometry = Geometry(v, f, cloud["points_m"], cloud["normals"], feats, desc["descriptor"],
-                            geo.get("symmetry"), geo.get("completion_confidence", 0.0))
+        geometry = Geometry(
+            v,
+            f,
+            cloud["points_m"],
+            cloud["normals"],
+            feats,
+            desc["descriptor"],
+            geo.get("symmetry"),
+            geo.get("completion_confidence", 0.0),
+        )
         grasps = []
         for i, g in enumerate(doc["grasps"][: LIMITS.max_grasps + 1]):
             arrays = decode_npz(get(g["hand"]["arrays"], f"grasp {i} hand arrays"), f"{what} hand {i}")
             hv, hf = decode_ply(get(g["hand"]["mesh"], f"grasp {i} hand mesh"), f"{what} hand mesh {i}")
-            params = {k[len("param_"):]: a for k, a in arrays.items() if k.startswith("param_")}
+            params = {k[len("param_") :]: a for k, a in arrays.items() if k.startswith("param_")}
             hand = Hand(params, arrays["keypoints_m"], hv, hf, g["hand"].get("fit_residual_m", 0.0))
             T = np.asarray(g["T_object_palm"], dtype=np.float64).reshape(4, 4)
             grasps.append(Grasp(T, g["opening_m"], g["kind"], hand, g.get("demo_digest", "")))
         thumb = get(doc["thumbnail"], "thumbnail")
         quality = {k: v for k, v in doc.get("quality", {}).items() if isinstance(v, (int, float))}
         quality.pop("completion_confidence", None)
-        return Record(doc["name"], geometry, tuple(grasps), thumb, doc.get("demo_digest", ""),
-                      doc.get("created_unix", 0.0), quality, doc.get("software_version", ""), doc.get("notes", ""))
+        return Record(
+            doc["name"],
+            geometry,
+            tuple(grasps),
+            thumb,
+            doc.get("demo_digest", ""),
+            doc.get("created_unix", 0.0),
+            quality,
+            doc.get("software_version", ""),
+            doc.get("notes", ""),
+        )
     except (KeyError, TypeError, ValueError) as exc:
         raise FormatError(f"{what}: missing or malformed field ({type(exc).__name__}: {exc})") from None
     except InputError as exc:

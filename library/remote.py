@@ -19,6 +19,7 @@ from pathlib import Path
 
 from demograsp.errors import DemoGraspError, FormatError, InputError, NotFoundError
 from demograsp.keys import DEFAULT_NAMESPACE
+from demograsp.progress import NullProgress
 from demograsp.protocol.messages import ErrorReport
 from library.blobs import BlobStore
 from library.codecs import parse_json
@@ -26,7 +27,6 @@ from library.format import check_version
 from library.keys import LibraryKeys
 from library.manifest import Manifest, ManifestRoot, VersionInfo
 from library.messages import EVENT_TYPE, decode_blob, decode_log, decode_version, encode_bundle
-from demograsp.progress import NullProgress
 from library.record import Record
 from library.record_codec import encode_record, record_blob_hashes
 from library.view import VersionView
@@ -69,8 +69,14 @@ class RemoteLibrary:
             whose event was missed (committed while the service was down, or lost) still comes.
     """
 
-    def __init__(self, session, cache_dir: Path, namespace: str = DEFAULT_NAMESPACE, timeout_s: float = 10.0,
-                 resync_s: float = 2.0):
+    def __init__(
+        self,
+        session,
+        cache_dir: Path,
+        namespace: str = DEFAULT_NAMESPACE,
+        timeout_s: float = 10.0,
+        resync_s: float = 2.0,
+    ):
         self.session = session
         self.resync_s = resync_s
         self.keys = LibraryKeys(namespace)
@@ -139,8 +145,10 @@ class RemoteLibrary:
             if refusal is None:
                 raise ServiceError(f"library service failed to answer {selector} ({report.kind}): {report.why}")
             raise refusal(f"library service refused {selector}: {report.why}")
-        raise NotFoundError(f"no library service answered {selector} within {timeout_s:g} s: is "
-                            "`demograsp library serve` running with the same --namespace and transport flags?")
+        raise NotFoundError(
+            f"no library service answered {selector} within {timeout_s:g} s: is "
+            "`demograsp library serve` running with the same --namespace and transport flags?"
+        )
 
     def head(self) -> VersionInfo:
         return decode_version(self._get(self.keys.head))
@@ -152,7 +160,7 @@ class RemoteLibrary:
         """Fetch the blobs the cache lacks, a batch of queries at a time, checking every hash."""
         missing = [h for h in dict.fromkeys(hashes) if not self.cache.has(h)]
         for start in range(0, len(missing), _BATCH):
-            batch = missing[start:start + _BATCH]
+            batch = missing[start : start + _BATCH]
             pending = [(h, self.session.get(self.keys.blob(h), timeout=self.timeout_s)) for h in batch]
             for digest, handler in pending:
                 data = None

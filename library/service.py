@@ -13,12 +13,13 @@ import argparse
 import signal
 import sys
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from demograsp.errors import DemoGraspError, FormatError, InputError
 from demograsp.keys import DEFAULT_NAMESPACE
-from demograsp.protocol.messages import ErrorReport
+from demograsp.service import ErrorPolicy
 from library.format import parse_version, validate_hash, validate_name
 from library.keys import PROCESS, LibraryKeys
 from library.messages import EVENT_TYPE, decode_bundle, encode_blob, encode_log, encode_version
@@ -53,36 +54,40 @@ class LibraryService:
         self.poll_s = poll_s
         self._publish_lock = threading.Lock()
         self._published = library.head().number
-        self.errors_reported = 0
         self._events = session.declare_publisher(self.keys.events)
-        self._errors = session.declare_publisher(self.keys.errors)
+        self._errors = ErrorPolicy(session, PROCESS, namespace)
         # A follower (re)appearing on events (e.g. reconnecting after this service restarted) is
         # told the head, which may have moved while no service was running to announce it.
         self._announce = threading.Event()
         self._matching = self._events.declare_matching_listener(self._on_matching)
         handlers: dict[str, Callable] = {
-            self.keys.head: self._head, self.keys.log: self._log, self.keys.manifests: self._manifest,
-            self.keys.records: self._record, self.keys.blobs: self._blob, self.keys.add: self._add,
+            self.keys.head: self._head,
+            self.keys.log: self._log,
+            self.keys.manifests: self._manifest,
+            self.keys.records: self._record,
+            self.keys.blobs: self._blob,
+            self.keys.add: self._add,
         }
         self._queryables = [session.declare_queryable(key, self._wrap(fn)) for key, fn in handlers.items()]
+
+    @property
+    def errors_reported(self) -> int:
+        return self._errors.rejected
 
     def _wrap(self, fn):
         def callback(query):
             with query:
                 key = str(query.key_expr)
-                try:
+
+                def handle():
                     if any(c in key for c in "*$"):
                         raise InputError(f"query {key!r}: ask for one concrete key (no wildcards)")
                     query.reply(key, fn(query))
-                except Exception as exc:  # the peer's mistake (or a bug): reported with its kind, never fatal
-                    self._report(query, ErrorReport.from_exception(PROCESS, key, exc))
-        return callback
 
-    def _report(self, query, report: ErrorReport) -> None:
-        payload = report.to_bytes()
-        self.errors_reported += 1
-        query.reply_err(payload)
-        self._errors.put(payload)
+                # the peer's mistake (or a bug): reported with its kind, never fatal
+                self._errors.guard(key, handle, query.reply_err)
+
+        return callback
 
     # Handlers: query -> reply payload -------------------------------------------------
 
@@ -169,28 +174,46 @@ class LibraryService:
         for q in self._queryables:
             q.undeclare()
         self._events.undeclare()
-        self._errors.undeclare()
+        self._errors.close()
 
 
-def serve(conf, library_dir: Path, namespace: str = DEFAULT_NAMESPACE, stop: threading.Event | None = None,
-          announce=print) -> None:
-    """Open a session with ``conf`` (a ``zenoh.Config``) and serve ``library_dir`` until ``stop``."""
+@dataclass
+class ServeConfig:
+    """Where and how the library is served.
+
+    Attributes:
+        namespace: key prefix ``demograsp/<namespace>/``.
+        poll_s: how often to look for versions committed by other processes.
+    """
+
+    namespace: str = DEFAULT_NAMESPACE
+    poll_s: float = 0.1
+
+
+def serve(
+    library: Library,
+    config: ServeConfig,
+    zenoh_config,
+    *,
+    stop: threading.Event | None = None,
+    on_ready: Callable[[str], None] | None = None,
+) -> None:
+    """Serve an open ``library`` (``threadsafe=True``) on a session of ``zenoh_config`` until ``stop``.
+
+    ``on_ready`` gets one line saying what is served, once the queryables are declared.
+    """
     from demograsp.transport import open_session
 
     stop = stop or threading.Event()
-    library = Library(library_dir, threadsafe=True)
-    try:
-        with open_session(conf) as session:
-            service = LibraryService(library, session, namespace)
-            head = library.head()
-            announce(f"library {library.root} serving version {head.number} ({head.hash[:12]}) "
-                     f"on {service.keys.all}")
-            try:
-                service.run(stop)
-            finally:
-                service.close()
-    finally:
-        library.close()
+    with open_session(zenoh_config) as session:
+        service = LibraryService(library, session, config.namespace, config.poll_s)
+        head = library.head()
+        if on_ready is not None:
+            on_ready(f"library {library.root} serving version {head.number} ({head.hash[:12]}) on {service.keys.all}")
+        try:
+            service.run(stop)
+        finally:
+            service.close()
 
 
 def add_serve_args(parser: argparse.ArgumentParser) -> None:
@@ -207,7 +230,11 @@ def run_from_args(args) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    serve(conf, Path(args.library), args.namespace, stop, announce=lambda s: print(s, flush=True))
+    library = Library(Path(args.library), threadsafe=True)
+    try:
+        serve(library, ServeConfig(args.namespace), conf, stop=stop, on_ready=lambda s: print(s, flush=True))
+    finally:
+        library.close()
     return 0
 
 

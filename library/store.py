@@ -18,8 +18,16 @@ from demograsp.errors import FormatError, InputError, NotFoundError
 from library.blobs import BlobStore, _fsync_dir, _pid_alive, parse_pid
 from library.catalog import Catalog, EntryRow
 from library.codecs import canonical_json, parse_json
-from library.format import (CATALOG_PATH, FORMAT_NAME, FORMAT_VERSION, LIBRARY_INFO_PATH, MAX_VERSION,
-                            check_format_version, check_version, validate_name)
+from library.format import (
+    CATALOG_PATH,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    LIBRARY_INFO_PATH,
+    MAX_VERSION,
+    check_format_version,
+    check_version,
+    validate_name,
+)
 from library.manifest import Manifest, ManifestRoot, VersionInfo, parse_shard, shard_bytes, shard_of
 from library.merge import merge_documents, summary_row
 from library.record import Record
@@ -37,7 +45,7 @@ def _info_tmp_pid(name: str) -> int | None:
     """The pid in a creator's temp file name ``.library.<pid>.tmp``, or None for any other name."""
     if not (name.startswith(_INFO_TMP_PREFIX) and name.endswith(".tmp")):
         return None
-    pid = name[len(_INFO_TMP_PREFIX):-len(".tmp")]
+    pid = name[len(_INFO_TMP_PREFIX) : -len(".tmp")]
     return parse_pid(pid)
 
 
@@ -64,6 +72,7 @@ def _locked(method):
     def wrapper(self, *args, **kwargs):
         with self._lock:
             return method(self, *args, **kwargs)
+
     return wrapper
 
 
@@ -98,15 +107,20 @@ class Library:
         info = self.root / LIBRARY_INFO_PATH
         if not info.is_file():
             if not create:
-                raise NotFoundError(f"no library at {self.root}: add a record first "
-                                    f"(`demograsp library add RECORD_DIR --library {self.root}`)")
+                raise NotFoundError(
+                    f"no library at {self.root}: add a record first "
+                    f"(`demograsp library add RECORD_DIR --library {self.root}`)"
+                )
             if self.root.is_dir() and any(not _is_library_part(p.name) for p in self.root.iterdir()):
                 raise InputError(f"{self.root} is a non-empty folder that is not a library; choose another --library")
             self.root.mkdir(parents=True, exist_ok=True)
             tmp = self.root / f"{_INFO_TMP_PREFIX}{os.getpid()}.tmp"
             with open(tmp, "wb") as f:
-                f.write(canonical_json({"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
-                                        "created_unix": time.time()}))
+                f.write(
+                    canonical_json(
+                        {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "created_unix": time.time()}
+                    )
+                )
                 f.flush()
                 os.fsync(f.fileno())  # library.json is never seen empty after a power loss
             try:
@@ -155,8 +169,10 @@ class Library:
             return self.catalog.head()
         number = check_version(number)
         if not 0 <= number <= MAX_VERSION:  # beyond SQLite's integers too: it cannot exist
-            raise NotFoundError(f"library version {number} does not exist (versions are 0..{self.head_number()}); "
-                                "see `demograsp library log`")
+            raise NotFoundError(
+                f"library version {number} does not exist (versions are 0..{self.head_number()}); "
+                "see `demograsp library log`"
+            )
         return self.catalog.version(number)
 
     @_locked
@@ -180,8 +196,9 @@ class Library:
         info = self.version(version)
         view = self._views.get(info.hash)
         if view is None:
-            manifest = Manifest.from_bytes(self.blobs.get(info.hash), f"manifest of version {info.number}",
-                                           self.blobs.get)
+            manifest = Manifest.from_bytes(
+                self.blobs.get(info.hash), f"manifest of version {info.number}", self.blobs.get
+            )
             view = self._views[info.hash] = VersionView(manifest, self.blobs)
             while len(self._views) > _CACHED_VIEWS:
                 self._views.popitem(last=False)  # least recently used
@@ -198,12 +215,20 @@ class Library:
         changed = sorted(n for n in set(old) & set(new) if old[n] != new[n])
         rows = {r.record_id: r for v in (a, b) for r in self.catalog.entries(v)}
         return {
-            "from": a, "to": b,
+            "from": a,
+            "to": b,
             "added": [{"name": n, "record_id": new[n]} for n in sorted(set(new) - set(old))],
             "removed": [{"name": n, "record_id": old[n]} for n in sorted(set(old) - set(new))],
-            "changed": [{"name": n, "from_record": old[n], "to_record": new[n],
-                         "grasps_from": rows[old[n]].n_grasps, "grasps_to": rows[new[n]].n_grasps}
-                        for n in changed],
+            "changed": [
+                {
+                    "name": n,
+                    "from_record": old[n],
+                    "to_record": new[n],
+                    "grasps_from": rows[old[n]].n_grasps,
+                    "grasps_to": rows[new[n]].n_grasps,
+                }
+                for n in changed
+            ],
             "unchanged": len([n for n in set(old) & set(new) if old[n] == new[n]]),
         }
 
@@ -248,8 +273,11 @@ class Library:
                 raise NotFoundError(f"no object named {enc.name!r} to replace; use add")
             if records[enc.name] == enc.record_id:
                 return None
-            return ({enc.name: (enc.document, enc.document_bytes)},
-                    {"op": "update", "names": [enc.name], "mode": "replace"}, set())
+            return (
+                {enc.name: (enc.document, enc.document_bytes)},
+                {"op": "update", "names": [enc.name], "mode": "replace"},
+                set(),
+            )
 
         return self._commit(change, message)
 
@@ -271,9 +299,11 @@ class Library:
         def change(records):
             old = self.catalog.entry_map(target.number)
             names = sorted(n for n in set(records) | set(old) if records.get(n) != old.get(n))
-            return ({n: (None, None) for n in old if records.get(n) != old[n]},
-                    {"op": "rollback", "names": names, "to_version": target.number, "to_hash": target.hash},
-                    set(records) - set(old))
+            return (
+                {n: (None, None) for n in old if records.get(n) != old[n]},
+                {"op": "rollback", "names": names, "to_version": target.number, "to_hash": target.hash},
+                set(records) - set(old),
+            )
 
         return self._commit(change, message)
 
@@ -352,8 +382,10 @@ class Library:
                     keep.update(ManifestRoot.from_bytes(self.blobs.get(v.hash)).shard_hashes())
                 except (FormatError, NotFoundError) as exc:
                     # Without this root gc cannot tell which shard blobs it needs: delete nothing.
-                    raise FormatError(f"gc refused: the manifest of version {v.number} is unreadable ({exc}); "
-                                      "run `demograsp library verify`") from None
+                    raise FormatError(
+                        f"gc refused: the manifest of version {v.number} is unreadable ({exc}); "
+                        "run `demograsp library verify`"
+                    ) from None
             for rid in self.catalog.all_record_ids():
                 keep.add(rid)
                 keep.update(self.catalog.record_blobs(rid))
@@ -378,4 +410,3 @@ class Library:
 
     def __repr__(self) -> str:
         return f"Library({str(self.root)!r})"
-

@@ -10,9 +10,9 @@ import hashlib
 from dataclasses import dataclass, field
 
 from demograsp.errors import DemoGraspError
+from demograsp.progress import NullProgress
 from library.codecs import parse_json
 from library.manifest import Manifest, ManifestRoot
-from demograsp.progress import NullProgress
 from library.record_codec import record_blob_hashes
 
 __all__ = ["Problem", "VerifyReport", "verify_library"]
@@ -45,9 +45,14 @@ class VerifyReport:
         return not self.problems
 
     def to_json(self) -> dict:
-        return {"ok": self.ok, "blobs_checked": self.blobs_checked, "records_checked": self.records_checked,
-                "versions_checked": self.versions_checked, "bytes_checked": self.bytes_checked,
-                "problems": [p.__dict__ for p in self.problems]}
+        return {
+            "ok": self.ok,
+            "blobs_checked": self.blobs_checked,
+            "records_checked": self.records_checked,
+            "versions_checked": self.versions_checked,
+            "bytes_checked": self.bytes_checked,
+            "problems": [p.__dict__ for p in self.problems],
+        }
 
 
 def verify_library(lib, progress=None) -> VerifyReport:
@@ -108,8 +113,9 @@ def verify_library(lib, progress=None) -> VerifyReport:
                 state = None if h is None else blob_state(h)
                 if state:
                     raise ValueError(f"manifest shard {i} blob {h} is {state}")
-            manifest = Manifest.from_root(root, lambda h: lib.blobs.path(h).read_bytes(), f"manifest {info.hash}",
-                                          shards)
+            manifest = Manifest.from_root(
+                root, lambda h: lib.blobs.path(h).read_bytes(), f"manifest {info.hash}", shards
+            )
             if manifest.number != info.number:
                 raise ValueError(f"manifest says number {manifest.number}")
             if manifest.parent_hash != parent:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 from demograsp.errors import NotFoundError
 from library.blobs import BlobStore
@@ -53,8 +53,9 @@ class VersionView:
             return self.manifest.records[name]
         except KeyError:
             known = ", ".join(self.names()[:20]) or "none"
-            raise NotFoundError(f"no object named {name!r} in library version {self.number} "
-                                f"(it holds: {known})") from None
+            raise NotFoundError(
+                f"no object named {name!r} in library version {self.number} (it holds: {known})"
+            ) from None
 
     def document(self, name: str) -> dict:
         """The record document (record.json content) of ``name``."""
@@ -63,8 +64,9 @@ class VersionView:
     def record(self, name: str) -> Record:
         """The full record of ``name``, decoded and hash-checked."""
         rid = self.record_id(name)
-        return decode_record(self.blobs.get(rid), lambda ref: self.blobs.get(ref["sha256"]),
-                             what=f"record {name!r} ({rid[:12]})")
+        return decode_record(
+            self.blobs.get(rid), lambda ref: self.blobs.get(ref["sha256"]), what=f"record {name!r} ({rid[:12]})"
+        )
 
     def records(self) -> Iterator[Record]:
         for name in self.names():

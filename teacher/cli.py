@@ -15,9 +15,11 @@ from demograsp.transport import add_transport_args
 
 __all__ = ["register"]
 
-_MISSING = ("the teaching pipeline (segmentation, TSDF fusion with hand-object tracking, shape completion, "
-            "hand fit) is not built yet; a demonstration folder can already be recorded with "
-            "`demograsp sim record-demo` and stored records added with `demograsp library add`")
+_MISSING = (
+    "the teaching pipeline (segmentation, TSDF fusion with hand-object tracking, shape completion, "
+    "hand fit) is not built yet; a demonstration folder can already be recorded with "
+    "`demograsp sim record-demo` and stored records added with `demograsp library add`"
+)
 
 
 def _not_built(args: argparse.Namespace) -> int:
@@ -27,8 +29,11 @@ def _not_built(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    teach = sub.add_parser("teach", help="turn one demonstration folder into a library record (not built yet)",
-                           description="Teach an object from a demonstration folder (SPEC layout). " + _MISSING)
+    teach = sub.add_parser(
+        "teach",
+        help="turn one demonstration folder into a library record (not built yet)",
+        description="Teach an object from a demonstration folder (SPEC layout). " + _MISSING,
+    )
     teach.add_argument("demo_dir", type=Path, metavar="DEMO_DIR", help="demonstration folder")
     teach.add_argument("--name", help="object name (default: meta.json's object name)")
     teach.add_argument("--library", type=Path, help="library folder (default: per-user data dir)")
@@ -36,7 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     teach.set_defaults(func=_not_built)
 
     _, group = add_group(sub, "teacher", "the teacher service (not built yet)")
-    serve = group.add_parser("serve", help="answer teach requests over zenoh (not built yet)",
-                             description="Serve the `teach` queryable. " + _MISSING)
+    serve = group.add_parser(
+        "serve",
+        help="answer teach requests over zenoh (not built yet)",
+        description="Serve the `teach` queryable. " + _MISSING,
+    )
     add_transport_args(serve)
     serve.set_defaults(func=_not_built)

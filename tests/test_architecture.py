@@ -1,10 +1,10 @@
 """The layers, checked on the import graph of the source (every import, also those inside functions).
 
-    demograsp/   shared core: imports no process package
-    library/     imports only the core
-    teacher/     the core and library, never sim/
-    grasper/     the core and library, never sim/
-    sim/         the core and library (talks to teacher and grasper over zenoh only)
+demograsp/   shared core: imports no process package
+library/     imports only the core
+teacher/     the core and library, never sim/
+grasper/     the core and library, never sim/
+sim/         the core and library (talks to teacher and grasper over zenoh only)
 """
 
 from __future__ import annotations
@@ -34,8 +34,13 @@ def imported_modules(source: str) -> set[str]:
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             found.add(node.module)
-        elif (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "import_module"
-              and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
+        elif (
+            isinstance(node, ast.Call)
+            and getattr(node.func, "attr", getattr(node.func, "id", "")) == "import_module"
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
             found.add(node.args[0].value)
     return found
 
@@ -60,7 +65,8 @@ def test_the_check_sees_lazy_and_dynamic_imports(tmp_path):
     core = tmp_path / "demograsp"
     core.mkdir()
     (core / "bad.py").write_text(
-        "import importlib\n\ndef f():\n    from sim.world import scene\n    importlib.import_module('teacher.cli')\n")
+        "import importlib\n\ndef f():\n    from sim.world import scene\n    importlib.import_module('teacher.cli')\n"
+    )
     found = violations("demograsp", tmp_path)
     assert found == ["demograsp/bad.py imports sim.world", "demograsp/bad.py imports teacher.cli"]
 

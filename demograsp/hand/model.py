@@ -22,7 +22,6 @@ so :func:`forward_kinematics` here and PyBullet's agree.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -106,8 +105,9 @@ class HandGeometry:
         default_factory=lambda: (
             # Thumb: rest frame turned distal-radial (yaw) and pronated (roll) so that its
             # flexion sweeps the tip across the front of the palm towards the fingers.
-            _finger("thumb", (0.022, 0.030, -0.010), (0.046, 0.034, 0.030), (0.0125, 0.0105, 0.0095),
-                    rpy=(-1.0, 0.0, 0.85)),
+            _finger(
+                "thumb", (0.022, 0.030, -0.010), (0.046, 0.034, 0.030), (0.0125, 0.0105, 0.0095), rpy=(-1.0, 0.0, 0.85)
+            ),
             _finger("index", (0.086, 0.0305, 0.0), (0.046, 0.027, 0.021), (0.0098, 0.0088, 0.0080)),
             _finger("middle", (0.090, 0.0105, 0.0), (0.050, 0.032, 0.023), (0.0100, 0.0090, 0.0082)),
             _finger("ring", (0.086, -0.0095, 0.0), (0.046, 0.031, 0.022), (0.0095, 0.0086, 0.0078)),
@@ -118,23 +118,32 @@ class HandGeometry:
     def finger(self, name: str) -> FingerGeometry:
         return next(f for f in self.fingers if f.name == name)
 
-    def scaled(self, scale: float = 1.0, finger_length: dict[str, float] | None = None) -> "HandGeometry":
+    def scaled(self, scale: float = 1.0, finger_length: dict[str, float] | None = None) -> HandGeometry:
         """Another hand: every dimension times ``scale``, then each finger's segment lengths
-        times ``finger_length[name]`` (1.0 for fingers not named). Joint limits are kept."""
+        times ``finger_length[name]`` (1.0 for fingers not named). Joint limits are kept.
+        """
         factors = finger_length or {}
         unknown = sorted(set(factors) - set(FINGER_NAMES))
         if unknown:
             raise ValueError(f"unknown finger(s) {unknown}; fingers are {FINGER_NAMES}")
         fingers = tuple(
-            replace(f, base_xyz_m=tuple(scale * v for v in f.base_xyz_m),
-                    lengths_m=tuple(scale * factors.get(f.name, 1.0) * v for v in f.lengths_m),
-                    radii_m=tuple(scale * v for v in f.radii_m))
+            replace(
+                f,
+                base_xyz_m=tuple(scale * v for v in f.base_xyz_m),
+                lengths_m=tuple(scale * factors.get(f.name, 1.0) * v for v in f.lengths_m),
+                radii_m=tuple(scale * v for v in f.radii_m),
+            )
             for f in self.fingers
         )
-        return replace(self, palm_length_m=scale * self.palm_length_m, palm_width_m=scale * self.palm_width_m,
-                       palm_thickness_m=scale * self.palm_thickness_m,
-                       forearm_length_m=scale * self.forearm_length_m,
-                       forearm_radius_m=scale * self.forearm_radius_m, fingers=fingers)
+        return replace(
+            self,
+            palm_length_m=scale * self.palm_length_m,
+            palm_width_m=scale * self.palm_width_m,
+            palm_thickness_m=scale * self.palm_thickness_m,
+            forearm_length_m=scale * self.forearm_length_m,
+            forearm_radius_m=scale * self.forearm_radius_m,
+            fingers=fingers,
+        )
 
 
 ADULT_HAND = HandGeometry()
@@ -174,7 +183,9 @@ def _rot(axis, angle: float) -> np.ndarray:
     return T
 
 
-def link_poses(geometry: HandGeometry, q: dict[str, float], T_ref_hand: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def link_poses(
+    geometry: HandGeometry, q: dict[str, float], T_ref_hand: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """``T_ref_link`` of every link frame for joint angles ``q`` (missing joints 0, clipped to limits)."""
     limits = joint_limits(geometry)
 

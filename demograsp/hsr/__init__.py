@@ -1,2 +1,3 @@
 """The Toyota HSR as a pure model, shared by every process: kinematic chain (:mod:`.kinematics`),
-gripper geometry (:mod:`.gripper`) and whole-body IK (:mod:`.ik`). No simulator here."""
+gripper geometry (:mod:`.gripper`) and whole-body IK (:mod:`.ik`). No simulator here.
+"""

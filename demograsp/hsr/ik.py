@@ -15,8 +15,8 @@ the grasper with its own scene model. No simulator is imported here.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -202,8 +202,16 @@ def _solve(x0, T_target, x_pref, boxes, posture_weight, base_xy, config: IKConfi
         return np.vstack(rows)
 
     x0 = np.clip(x0, _LOWER + 1e-9, _UPPER - 1e-9)
-    sol = least_squares(residual, x0, jac=jacobian, bounds=(_LOWER, _UPPER), method="trf", xtol=1e-10,
-                        ftol=1e-10, max_nfev=c.max_evaluations)
+    sol = least_squares(
+        residual,
+        x0,
+        jac=jacobian,
+        bounds=(_LOWER, _UPPER),
+        method="trf",
+        xtol=1e-10,
+        ftol=1e-10,
+        max_nfev=c.max_evaluations,
+    )
     return sol.x
 
 
@@ -288,7 +296,7 @@ def whole_body_ik(
     best: IKResult | None = None
     collided: IKResult | None = None
     tried = 0
-    for x0 in seeds[:config.max_restarts]:
+    for x0 in seeds[: config.max_restarts]:
         tried += 1
         x = _solve(x0, T_target, x0, boxes, config.posture_weight, base_xy, config)
         x = _solve(x, T_target, x, boxes, 0.0, base_xy, config)  # polish: drop the posture pull, keep the limits

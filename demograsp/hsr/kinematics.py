@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -81,35 +81,251 @@ _PRI = "prismatic"
 # Root -> leaves; every parent appears before its children.
 JOINTS: tuple[JointSpec, ...] = (
     # Omnidirectional base (virtual joints; the real base is holonomic with these speeds).
-    JointSpec("odom_x", _PRI, "world", "odom_x_link", axis=(1, 0, 0), lower=-10.0, upper=10.0, velocity=0.2, effort=5000.0),
-    JointSpec("odom_y", _PRI, "odom_x_link", "odom_y_link", axis=(0, 1, 0), lower=-10.0, upper=10.0, velocity=0.2, effort=5000.0),
-    JointSpec("odom_t", _REV, "odom_y_link", "base_footprint", axis=(0, 0, 1), lower=-2 * _PI, upper=2 * _PI, velocity=1.0, effort=5000.0),
+    JointSpec(
+        "odom_x", _PRI, "world", "odom_x_link", axis=(1, 0, 0), lower=-10.0, upper=10.0, velocity=0.2, effort=5000.0
+    ),
+    JointSpec(
+        "odom_y",
+        _PRI,
+        "odom_x_link",
+        "odom_y_link",
+        axis=(0, 1, 0),
+        lower=-10.0,
+        upper=10.0,
+        velocity=0.2,
+        effort=5000.0,
+    ),
+    JointSpec(
+        "odom_t",
+        _REV,
+        "odom_y_link",
+        "base_footprint",
+        axis=(0, 0, 1),
+        lower=-2 * _PI,
+        upper=2 * _PI,
+        velocity=1.0,
+        effort=5000.0,
+    ),
     JointSpec("base_footprint_joint", _FIXED, "base_footprint", "base_link"),
     # Torso and head.
-    JointSpec("torso_lift_joint", _PRI, "base_link", "torso_lift_link", xyz=(0, 0, 0.752), axis=(0, 0, 1), lower=0.0, upper=0.345, velocity=0.1, effort=1000.0),
-    JointSpec("head_pan_joint", _REV, "torso_lift_link", "head_pan_link", axis=(0, 0, 1), lower=-3.84, upper=1.75, velocity=1.0, effort=50.0),
-    JointSpec("head_tilt_joint", _REV, "head_pan_link", "head_tilt_link", xyz=(0.02, 0, 0), axis=(0, -1, 0), lower=-1.57, upper=0.52, velocity=1.0, effort=50.0),
-    JointSpec("head_rgbd_sensor_joint", _FIXED, "head_tilt_link", "head_rgbd_sensor_link", xyz=(-0.079796, 0.022, 0.215172), rpy=(-_PI / 2, 0, -_PI / 2)),
+    JointSpec(
+        "torso_lift_joint",
+        _PRI,
+        "base_link",
+        "torso_lift_link",
+        xyz=(0, 0, 0.752),
+        axis=(0, 0, 1),
+        lower=0.0,
+        upper=0.345,
+        velocity=0.1,
+        effort=1000.0,
+    ),
+    JointSpec(
+        "head_pan_joint",
+        _REV,
+        "torso_lift_link",
+        "head_pan_link",
+        axis=(0, 0, 1),
+        lower=-3.84,
+        upper=1.75,
+        velocity=1.0,
+        effort=50.0,
+    ),
+    JointSpec(
+        "head_tilt_joint",
+        _REV,
+        "head_pan_link",
+        "head_tilt_link",
+        xyz=(0.02, 0, 0),
+        axis=(0, -1, 0),
+        lower=-1.57,
+        upper=0.52,
+        velocity=1.0,
+        effort=50.0,
+    ),
+    JointSpec(
+        "head_rgbd_sensor_joint",
+        _FIXED,
+        "head_tilt_link",
+        "head_rgbd_sensor_link",
+        xyz=(-0.079796, 0.022, 0.215172),
+        rpy=(-_PI / 2, 0, -_PI / 2),
+    ),
     # Arm.
-    JointSpec("arm_lift_joint", _PRI, "base_link", "arm_lift_link", xyz=(0, 0, 0.340), axis=(0, 0, 1), lower=0.0, upper=0.69, velocity=0.2, effort=1000.0),
-    JointSpec("arm_flex_joint", _REV, "arm_lift_link", "arm_flex_link", xyz=(0.141, 0.078, 0.0), axis=(0, -1, 0), lower=-2.62, upper=0.0, velocity=1.2, effort=500.0),
-    JointSpec("arm_roll_joint", _REV, "arm_flex_link", "arm_roll_link", xyz=(0.005, 0.0, 0.345), axis=(0, 0, 1), lower=-2.09, upper=3.84, velocity=2.0, effort=300.0),
-    JointSpec("wrist_flex_joint", _REV, "arm_roll_link", "wrist_flex_link", axis=(0, -1, 0), lower=-1.92, upper=1.22, velocity=1.5, effort=300.0),
-    JointSpec("wrist_roll_joint", _REV, "wrist_flex_link", "wrist_ft_sensor_mount_link", axis=(0, 0, 1), lower=-1.92, upper=3.67, velocity=1.5, effort=300.0),
+    JointSpec(
+        "arm_lift_joint",
+        _PRI,
+        "base_link",
+        "arm_lift_link",
+        xyz=(0, 0, 0.340),
+        axis=(0, 0, 1),
+        lower=0.0,
+        upper=0.69,
+        velocity=0.2,
+        effort=1000.0,
+    ),
+    JointSpec(
+        "arm_flex_joint",
+        _REV,
+        "arm_lift_link",
+        "arm_flex_link",
+        xyz=(0.141, 0.078, 0.0),
+        axis=(0, -1, 0),
+        lower=-2.62,
+        upper=0.0,
+        velocity=1.2,
+        effort=500.0,
+    ),
+    JointSpec(
+        "arm_roll_joint",
+        _REV,
+        "arm_flex_link",
+        "arm_roll_link",
+        xyz=(0.005, 0.0, 0.345),
+        axis=(0, 0, 1),
+        lower=-2.09,
+        upper=3.84,
+        velocity=2.0,
+        effort=300.0,
+    ),
+    JointSpec(
+        "wrist_flex_joint",
+        _REV,
+        "arm_roll_link",
+        "wrist_flex_link",
+        axis=(0, -1, 0),
+        lower=-1.92,
+        upper=1.22,
+        velocity=1.5,
+        effort=300.0,
+    ),
+    JointSpec(
+        "wrist_roll_joint",
+        _REV,
+        "wrist_flex_link",
+        "wrist_ft_sensor_mount_link",
+        axis=(0, 0, 1),
+        lower=-1.92,
+        upper=3.67,
+        velocity=1.5,
+        effort=300.0,
+    ),
     # The force/torque sensor frame: two opposite half-turns whose product is the identity.
-    JointSpec("wrist_ft_sensor_frame_joint", _FIXED, "wrist_ft_sensor_mount_link", "wrist_ft_sensor_frame", xyz=(0, 0, 0.0735), rpy=(_PI, 0, 0)),
-    JointSpec("wrist_ft_sensor_frame_inverse_joint", _FIXED, "wrist_ft_sensor_frame", "wrist_roll_link", xyz=(0, 0, 0.0735), rpy=(-_PI, 0, 0)),
-    JointSpec("hand_palm_joint", _FIXED, "wrist_roll_link", "hand_palm_link", xyz=(0.012, 0.0, 0.1405), rpy=(0, 0, _PI)),
+    JointSpec(
+        "wrist_ft_sensor_frame_joint",
+        _FIXED,
+        "wrist_ft_sensor_mount_link",
+        "wrist_ft_sensor_frame",
+        xyz=(0, 0, 0.0735),
+        rpy=(_PI, 0, 0),
+    ),
+    JointSpec(
+        "wrist_ft_sensor_frame_inverse_joint",
+        _FIXED,
+        "wrist_ft_sensor_frame",
+        "wrist_roll_link",
+        xyz=(0, 0, 0.0735),
+        rpy=(-_PI, 0, 0),
+    ),
+    JointSpec(
+        "hand_palm_joint", _FIXED, "wrist_roll_link", "hand_palm_link", xyz=(0.012, 0.0, 0.1405), rpy=(0, 0, _PI)
+    ),
     # Gripper: one motor; both proximal joints follow it, the distal joints counter-rotate.
-    JointSpec("hand_motor_joint", _REV, "hand_palm_link", "hand_motor_dummy_link", axis=(1, 0, 0), lower=-0.798, upper=1.24, velocity=1.0, effort=10.0),
-    JointSpec("hand_l_proximal_joint", _REV, "hand_palm_link", "hand_l_proximal_link", xyz=(-0.01675, -0.0245, -0.0175), axis=(1, 0, 0), lower=-0.798, upper=1.24, velocity=1.0, effort=10.0),
-    JointSpec("hand_l_mimic_distal_joint", _REV, "hand_l_proximal_link", "hand_l_mimic_distal_link", xyz=(0, 0, 0.07), axis=(1, 0, 0), lower=-0.698, upper=0.0, velocity=1.0, effort=10.0),
-    JointSpec("hand_l_distal_joint", _REV, "hand_l_mimic_distal_link", "hand_l_distal_link", axis=(1, 0, 0), lower=-1.24, upper=0.798, velocity=1.0, effort=10.0),
-    JointSpec("hand_l_finger_tip_frame_joint", _FIXED, "hand_l_distal_link", "hand_l_finger_tip_frame", xyz=(0.01675, 0.01865, 0.04289)),
-    JointSpec("hand_r_proximal_joint", _REV, "hand_palm_link", "hand_r_proximal_link", xyz=(-0.01675, 0.0245, -0.0175), axis=(-1, 0, 0), lower=-0.798, upper=1.24, velocity=1.0, effort=10.0),
-    JointSpec("hand_r_mimic_distal_joint", _REV, "hand_r_proximal_link", "hand_r_mimic_distal_link", xyz=(0, 0, 0.07), axis=(-1, 0, 0), lower=-0.698, upper=0.0, velocity=1.0, effort=10.0),
-    JointSpec("hand_r_distal_joint", _REV, "hand_r_mimic_distal_link", "hand_r_distal_link", axis=(-1, 0, 0), lower=-1.24, upper=0.798, velocity=1.0, effort=10.0),
-    JointSpec("hand_r_finger_tip_frame_joint", _FIXED, "hand_r_distal_link", "hand_r_finger_tip_frame", xyz=(0.01675, -0.01865, 0.04289)),
+    JointSpec(
+        "hand_motor_joint",
+        _REV,
+        "hand_palm_link",
+        "hand_motor_dummy_link",
+        axis=(1, 0, 0),
+        lower=-0.798,
+        upper=1.24,
+        velocity=1.0,
+        effort=10.0,
+    ),
+    JointSpec(
+        "hand_l_proximal_joint",
+        _REV,
+        "hand_palm_link",
+        "hand_l_proximal_link",
+        xyz=(-0.01675, -0.0245, -0.0175),
+        axis=(1, 0, 0),
+        lower=-0.798,
+        upper=1.24,
+        velocity=1.0,
+        effort=10.0,
+    ),
+    JointSpec(
+        "hand_l_mimic_distal_joint",
+        _REV,
+        "hand_l_proximal_link",
+        "hand_l_mimic_distal_link",
+        xyz=(0, 0, 0.07),
+        axis=(1, 0, 0),
+        lower=-0.698,
+        upper=0.0,
+        velocity=1.0,
+        effort=10.0,
+    ),
+    JointSpec(
+        "hand_l_distal_joint",
+        _REV,
+        "hand_l_mimic_distal_link",
+        "hand_l_distal_link",
+        axis=(1, 0, 0),
+        lower=-1.24,
+        upper=0.798,
+        velocity=1.0,
+        effort=10.0,
+    ),
+    JointSpec(
+        "hand_l_finger_tip_frame_joint",
+        _FIXED,
+        "hand_l_distal_link",
+        "hand_l_finger_tip_frame",
+        xyz=(0.01675, 0.01865, 0.04289),
+    ),
+    JointSpec(
+        "hand_r_proximal_joint",
+        _REV,
+        "hand_palm_link",
+        "hand_r_proximal_link",
+        xyz=(-0.01675, 0.0245, -0.0175),
+        axis=(-1, 0, 0),
+        lower=-0.798,
+        upper=1.24,
+        velocity=1.0,
+        effort=10.0,
+    ),
+    JointSpec(
+        "hand_r_mimic_distal_joint",
+        _REV,
+        "hand_r_proximal_link",
+        "hand_r_mimic_distal_link",
+        xyz=(0, 0, 0.07),
+        axis=(-1, 0, 0),
+        lower=-0.698,
+        upper=0.0,
+        velocity=1.0,
+        effort=10.0,
+    ),
+    JointSpec(
+        "hand_r_distal_joint",
+        _REV,
+        "hand_r_mimic_distal_link",
+        "hand_r_distal_link",
+        axis=(-1, 0, 0),
+        lower=-1.24,
+        upper=0.798,
+        velocity=1.0,
+        effort=10.0,
+    ),
+    JointSpec(
+        "hand_r_finger_tip_frame_joint",
+        _FIXED,
+        "hand_r_distal_link",
+        "hand_r_finger_tip_frame",
+        xyz=(0.01675, -0.01865, 0.04289),
+    ),
 )
 
 JOINTS_BY_NAME: dict[str, JointSpec] = {j.name: j for j in JOINTS}
@@ -121,8 +337,12 @@ WHOLE_BODY_JOINTS = BASE_JOINTS + ARM_JOINTS
 HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
 FINGER_JOINTS = (
     "hand_motor_joint",
-    "hand_l_proximal_joint", "hand_l_mimic_distal_joint", "hand_l_distal_joint",
-    "hand_r_proximal_joint", "hand_r_mimic_distal_joint", "hand_r_distal_joint",
+    "hand_l_proximal_joint",
+    "hand_l_mimic_distal_joint",
+    "hand_l_distal_joint",
+    "hand_r_proximal_joint",
+    "hand_r_mimic_distal_joint",
+    "hand_r_distal_joint",
 )
 
 # The torso rises at half the arm lift's travel on the real robot (0.69 m -> 0.345 m).
@@ -152,7 +372,7 @@ def chain_to(link: str) -> tuple[JointSpec, ...]:
     return tuple(reversed(chain))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _origin(name: str) -> np.ndarray:
     j = JOINTS_BY_NAME[name]
     return origin_matrix(j.xyz, j.rpy)

@@ -20,8 +20,16 @@ import numpy as np
 
 from demograsp.errors import FormatError
 
-__all__ = ["MAGIC", "SCHEMA_VERSION", "MAX_MESSAGE_BYTES", "MAX_HEADER_BYTES", "MAX_ARRAYS", "MAX_NDIM", "encode",
-           "decode"]
+__all__ = [
+    "MAGIC",
+    "SCHEMA_VERSION",
+    "MAX_MESSAGE_BYTES",
+    "MAX_HEADER_BYTES",
+    "MAX_ARRAYS",
+    "MAX_NDIM",
+    "encode",
+    "decode",
+]
 
 MAGIC = b"DGM1"
 SCHEMA_VERSION = 1
@@ -29,7 +37,7 @@ MAX_MESSAGE_BYTES = 64 * 1024 * 1024  # a 1280x960 RGB-D frame is ~6 MB
 MAX_HEADER_BYTES = 1024 * 1024
 MAX_ARRAYS = 64
 MAX_NDIM = 32  # numpy's own limit is 64
-_INT_MIN, _INT_MAX = -2**63, 2**63 - 1  # integers in a header: signed 64-bit, as any JSON peer can hold
+_INT_MIN, _INT_MAX = -(2**63), 2**63 - 1  # integers in a header: signed 64-bit, as any JSON peer can hold
 _DTYPES = {"uint8", "uint16", "int32", "int64", "float32", "float64", "bool"}
 
 
@@ -42,12 +50,14 @@ def encode(msg_type: str, fields: dict, arrays: dict[str, np.ndarray] | None = N
             raise TypeError(f"array {name!r}: dtype {a.dtype} is not allowed on the wire")
         a = a.astype(a.dtype.newbyteorder("<"), copy=False)
         raw = a.tobytes()
-        descs.append({"name": name, "dtype": a.dtype.name, "shape": list(a.shape), "offset": offset,
-                      "nbytes": len(raw)})
+        descs.append(
+            {"name": name, "dtype": a.dtype.name, "shape": list(a.shape), "offset": offset, "nbytes": len(raw)}
+        )
         blobs.append(raw)
         offset += len(raw)
-    header = json.dumps({"schema": SCHEMA_VERSION, "type": msg_type, "fields": fields, "arrays": descs},
-                        separators=(",", ":")).encode()
+    header = json.dumps(
+        {"schema": SCHEMA_VERSION, "type": msg_type, "fields": fields, "arrays": descs}, separators=(",", ":")
+    ).encode()
     return b"".join([MAGIC, struct.pack("<I", len(header)), header, *blobs])
 
 
@@ -75,8 +85,9 @@ def _parse_header(raw: bytes) -> dict:
         raise FormatError("message header must be a JSON object")
     schema = header.get("schema")
     if type(schema) is not int or schema != SCHEMA_VERSION:  # not True, not 1.0
-        raise FormatError(f"message schema version {_short(schema)} is not supported "
-                          f"(this build speaks {SCHEMA_VERSION})")
+        raise FormatError(
+            f"message schema version {_short(schema)} is not supported (this build speaks {SCHEMA_VERSION})"
+        )
     return header
 
 
@@ -121,8 +132,9 @@ def _descriptor(d, body_len: int) -> tuple[str, np.dtype, tuple[int, ...], int, 
     return name, dt, dims, offset, nbytes
 
 
-def decode(data: bytes, expect_type: str | None = None,
-           max_bytes: int = MAX_MESSAGE_BYTES) -> tuple[str, dict, dict[str, np.ndarray]]:
+def decode(
+    data: bytes, expect_type: str | None = None, max_bytes: int = MAX_MESSAGE_BYTES
+) -> tuple[str, dict, dict[str, np.ndarray]]:
     """Parse a message; raises FormatError saying what is wrong with it (and nothing else, whatever the bytes).
 
     Returns ``(type, fields, arrays)``. Arrays are read-only views into ``data``.
@@ -135,7 +147,7 @@ def decode(data: bytes, expect_type: str | None = None,
     (hlen,) = struct.unpack("<I", bytes(data[4:8]))
     if hlen > MAX_HEADER_BYTES or 8 + hlen > len(data):
         raise FormatError(f"message header length {hlen} is out of bounds for a {len(data)}-byte message")
-    header = _parse_header(bytes(data[8:8 + hlen]))
+    header = _parse_header(bytes(data[8 : 8 + hlen]))
     msg_type, fields, descs = header.get("type"), header.get("fields"), header.get("arrays", [])
     if not isinstance(msg_type, str) or not isinstance(fields, dict) or not isinstance(descs, list):
         raise FormatError("message header needs 'type' (string), 'fields' (object) and 'arrays' (list)")
@@ -143,14 +155,14 @@ def decode(data: bytes, expect_type: str | None = None,
         raise FormatError(f"expected a {expect_type!r} message, got {_short(msg_type)}")
     if len(descs) > MAX_ARRAYS:
         raise FormatError(f"message has {len(descs)} arrays; at most {MAX_ARRAYS} are allowed")
-    body = memoryview(data)[8 + hlen:]
+    body = memoryview(data)[8 + hlen :]
     arrays = {}
     for d in descs:
         name, dt, dims, offset, nbytes = _descriptor(d, len(body))
         if name in arrays:
             raise FormatError(f"array {name!r} is described twice")
         try:
-            arrays[name] = np.frombuffer(body[offset:offset + nbytes], dtype=dt).reshape(dims)
+            arrays[name] = np.frombuffer(body[offset : offset + nbytes], dtype=dt).reshape(dims)
         except ValueError as exc:  # unreachable after the checks above; a peer must still get a FormatError
             raise FormatError(f"array {name!r}: {exc}") from None
     return msg_type, fields, arrays

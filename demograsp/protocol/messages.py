@@ -15,8 +15,16 @@ from demograsp.camera import CameraIntrinsics
 from demograsp.errors import DemoGraspError, FormatError, InputError, NotBuiltError, NotFoundError, UnreachableError
 from demograsp.protocol.codec import decode, encode
 
-__all__ = ["SceneFrame", "FoundObject", "GraspResult", "GraspCommand", "GraspOutcome", "ErrorReport", "ERROR_KINDS",
-           "kind_of"]
+__all__ = [
+    "SceneFrame",
+    "FoundObject",
+    "GraspResult",
+    "GraspCommand",
+    "GraspOutcome",
+    "ErrorReport",
+    "ERROR_KINDS",
+    "kind_of",
+]
 
 MAX_IMAGE_PIXELS = 4096 * 4096
 
@@ -81,14 +89,23 @@ class SceneFrame:
 
     def to_bytes(self) -> bytes:
         k = self.intrinsics
-        fields = {"frame_id": int(self.frame_id), "camera_id": self.camera_id, "timestamp": float(self.timestamp),
-                  "fx": float(k.fx), "fy": float(k.fy), "cx": float(k.cx), "cy": float(k.cy),
-                  "width": self.width, "height": self.height, "depth_unit": self.depth_unit,
-                  "T_base_camera": np.asarray(self.T_base_camera, dtype=float).reshape(-1).tolist()}
+        fields = {
+            "frame_id": int(self.frame_id),
+            "camera_id": self.camera_id,
+            "timestamp": float(self.timestamp),
+            "fx": float(k.fx),
+            "fy": float(k.fy),
+            "cx": float(k.cx),
+            "cy": float(k.cy),
+            "width": self.width,
+            "height": self.height,
+            "depth_unit": self.depth_unit,
+            "T_base_camera": np.asarray(self.T_base_camera, dtype=float).reshape(-1).tolist(),
+        }
         return encode(self.TYPE, fields, {"rgb": self.rgb, "depth": self.depth})
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "SceneFrame":
+    def from_bytes(cls, data: bytes) -> SceneFrame:
         _, f, arrays = decode(data, cls.TYPE)
         m = "scene frame"
         width, height = _get(f, "width", int, m), _get(f, "height", int, m)
@@ -107,9 +124,16 @@ class SceneFrame:
         if not all(np.isfinite([fx, fy, cx, cy])) or fx <= 0 or fy <= 0:
             raise FormatError(f"{m}: intrinsics must be finite with positive focal lengths, got fx={fx} fy={fy}")
         intrinsics = CameraIntrinsics(width, height, fx, fy, cx, cy)
-        return cls(_get(f, "frame_id", int, m), _get(f, "camera_id", str, m), rgb, depth, intrinsics,
-                   T_base_camera=_pose(_get(f, "T_base_camera", list, m), "T_base_camera"),
-                   depth_unit=unit, timestamp=_get(f, "timestamp", float, m))
+        return cls(
+            _get(f, "frame_id", int, m),
+            _get(f, "camera_id", str, m),
+            rgb,
+            depth,
+            intrinsics,
+            T_base_camera=_pose(_get(f, "T_base_camera", list, m), "T_base_camera"),
+            depth_unit=unit,
+            timestamp=_get(f, "timestamp", float, m),
+        )
 
 
 @dataclass
@@ -133,14 +157,21 @@ class FoundObject:
         return d
 
     @classmethod
-    def from_json(cls, d: dict) -> "FoundObject":
+    def from_json(cls, d: dict) -> FoundObject:
         m = "found object"
         if not isinstance(d, dict):
             raise FormatError(f"{m}: expected an object")
-        return cls(_get(d, "name", str, m), _get(d, "record_id", str, m), _get(d, "score", float, m),
-                   *[_pose(_get(d, k, list, m), k) for k in ("T_base_object", "T_camera_object",
-                                                           "T_base_palm", "T_base_pregrasp")],
-                   opening_m=_get(d, "opening_m", float, m), grasp_source=_get(d, "grasp_source", str, m))
+        return cls(
+            _get(d, "name", str, m),
+            _get(d, "record_id", str, m),
+            _get(d, "score", float, m),
+            *[
+                _pose(_get(d, k, list, m), k)
+                for k in ("T_base_object", "T_camera_object", "T_base_palm", "T_base_pregrasp")
+            ],
+            opening_m=_get(d, "opening_m", float, m),
+            grasp_source=_get(d, "grasp_source", str, m),
+        )
 
 
 @dataclass
@@ -156,18 +187,28 @@ class GraspResult:
     TYPE = "grasp_result"
 
     def to_bytes(self) -> bytes:
-        return encode(self.TYPE, {"frame_id": self.frame_id, "library_version": self.library_version,
-                                  "processing_time_s": self.processing_time_s, "camera_id": self.camera_id,
-                                  "objects": [o.to_json() for o in self.objects]})
+        return encode(
+            self.TYPE,
+            {
+                "frame_id": self.frame_id,
+                "library_version": self.library_version,
+                "processing_time_s": self.processing_time_s,
+                "camera_id": self.camera_id,
+                "objects": [o.to_json() for o in self.objects],
+            },
+        )
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "GraspResult":
+    def from_bytes(cls, data: bytes) -> GraspResult:
         _, f, _ = decode(data, cls.TYPE)
         m = "grasp result"
-        return cls(_get(f, "frame_id", int, m), _get(f, "library_version", int, m),
-                   _get(f, "processing_time_s", float, m),
-                   [FoundObject.from_json(o) for o in _get(f, "objects", list, m)],
-                   _get(f, "camera_id", str, m))
+        return cls(
+            _get(f, "frame_id", int, m),
+            _get(f, "library_version", int, m),
+            _get(f, "processing_time_s", float, m),
+            [FoundObject.from_json(o) for o in _get(f, "objects", list, m)],
+            _get(f, "camera_id", str, m),
+        )
 
 
 @dataclass
@@ -184,11 +225,14 @@ class GraspCommand:
 
     def to_bytes(self) -> bytes:
         poses = np.asarray(self.T_base_palm, dtype=np.float64).reshape(-1, 4, 4)
-        return encode(self.TYPE, {"target": self.target, "command_id": self.command_id,
-                                  "opening_m": [float(o) for o in self.opening_m]}, {"T_base_palm": poses})
+        return encode(
+            self.TYPE,
+            {"target": self.target, "command_id": self.command_id, "opening_m": [float(o) for o in self.opening_m]},
+            {"T_base_palm": poses},
+        )
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "GraspCommand":
+    def from_bytes(cls, data: bytes) -> GraspCommand:
         _, f, arrays = decode(data, cls.TYPE)
         m = "grasp command"
         poses = arrays.get("T_base_palm")
@@ -201,8 +245,9 @@ class GraspCommand:
             openings = [float(o) for o in openings]
         except (TypeError, ValueError):
             raise FormatError(f"{m}: opening_m must be numbers") from None
-        return cls(_get(f, "target", str, m), [_pose(T, "T_base_palm") for T in poses], openings,
-                   _get(f, "command_id", int, m))
+        return cls(
+            _get(f, "target", str, m), [_pose(T, "T_base_palm") for T in poses], openings, _get(f, "command_id", int, m)
+        )
 
 
 @dataclass
@@ -222,24 +267,43 @@ class GraspOutcome:
     TYPE = "grasp_outcome"
 
     def to_bytes(self) -> bytes:
-        return encode(self.TYPE, {"command_id": self.command_id, "success": self.success, "reason": self.reason,
-                                  "planning_attempts": self.planning_attempts, "timings_s": self.timings_s,
-                                  "detail": self.detail})
+        return encode(
+            self.TYPE,
+            {
+                "command_id": self.command_id,
+                "success": self.success,
+                "reason": self.reason,
+                "planning_attempts": self.planning_attempts,
+                "timings_s": self.timings_s,
+                "detail": self.detail,
+            },
+        )
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "GraspOutcome":
+    def from_bytes(cls, data: bytes) -> GraspOutcome:
         _, f, _ = decode(data, cls.TYPE)
         m = "grasp outcome"
         detail = _get(f, "detail", str, m) if "detail" in f else ""
-        return cls(_get(f, "command_id", int, m), _get(f, "success", bool, m), _get(f, "reason", str, m),
-                   _get(f, "planning_attempts", int, m), _get(f, "timings_s", dict, m), detail)
+        return cls(
+            _get(f, "command_id", int, m),
+            _get(f, "success", bool, m),
+            _get(f, "reason", str, m),
+            _get(f, "planning_attempts", int, m),
+            _get(f, "timings_s", dict, m),
+            detail,
+        )
 
 
 # What went wrong, for a machine: the receiver picks its exception (or a retry) from it, not from the text.
 ERROR_KINDS = ("input", "not_found", "format", "busy", "internal")
 _KIND_BY_CLASS = {  # first match along the exception's MRO wins
-    InputError: "input", UnreachableError: "input", NotFoundError: "not_found", NotBuiltError: "not_found",
-    FormatError: "format", TimeoutError: "busy", DemoGraspError: "input",
+    InputError: "input",
+    UnreachableError: "input",
+    NotFoundError: "not_found",
+    NotBuiltError: "not_found",
+    FormatError: "format",
+    TimeoutError: "busy",
+    DemoGraspError: "input",
 }
 
 
@@ -284,22 +348,35 @@ class ErrorReport:
             raise ValueError(f"error kind {self.kind!r} is not one of {', '.join(ERROR_KINDS)}")
 
     @classmethod
-    def from_exception(cls, process: str, what: str, exc: BaseException) -> "ErrorReport":
+    def from_exception(cls, process: str, what: str, exc: BaseException) -> ErrorReport:
         """The report of ``exc``: its kind from :func:`kind_of`, its message as ``why``."""
         kind = kind_of(exc)
         why = f"internal error ({type(exc).__name__}): {exc}" if kind == "internal" else str(exc) or type(exc).__name__
         return cls(process, what, why, kind=kind)
 
     def to_bytes(self) -> bytes:
-        return encode(self.TYPE, {"process": self.process, "what": self.what, "why": self.why,
-                                  "timestamp": self.timestamp, "kind": self.kind})
+        return encode(
+            self.TYPE,
+            {
+                "process": self.process,
+                "what": self.what,
+                "why": self.why,
+                "timestamp": self.timestamp,
+                "kind": self.kind,
+            },
+        )
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "ErrorReport":
+    def from_bytes(cls, data: bytes) -> ErrorReport:
         _, f, _ = decode(data, cls.TYPE)
         m = "error report"
         kind = f.get("kind", cls.MISSING_KIND)
         if not isinstance(kind, str):
             raise FormatError(f"{m}: field 'kind' must be str, got {type(kind).__name__}")
-        return cls(_get(f, "process", str, m), _get(f, "what", str, m), _get(f, "why", str, m),
-                   _get(f, "timestamp", float, m), kind if kind in ERROR_KINDS else cls.MISSING_KIND)
+        return cls(
+            _get(f, "process", str, m),
+            _get(f, "what", str, m),
+            _get(f, "why", str, m),
+            _get(f, "timestamp", float, m),
+            kind if kind in ERROR_KINDS else cls.MISSING_KIND,
+        )

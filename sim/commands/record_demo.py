@@ -16,9 +16,17 @@ def _run(args: argparse.Namespace) -> int:
     from sim.demonstrator.recorder import DemoConfig, record_demo
 
     config = DemoConfig(
-        object_name=args.object, object_dirs=list(args.object_dir), grasp=args.grasp, frames=args.frames,
-        fraction=args.fraction, seed=args.seed, clutter=args.clutter, depth_noise=not args.no_noise,
-        write_masks=args.write_masks, image_scale=args.image_scale, notes=args.notes,
+        object_name=args.object,
+        object_dirs=list(args.object_dir),
+        grasp=args.grasp,
+        frames=args.frames,
+        fraction=args.fraction,
+        seed=args.seed,
+        clutter=args.clutter,
+        depth_noise=not args.no_noise,
+        write_masks=args.write_masks,
+        image_scale=args.image_scale,
+        notes=args.notes,
     )
     for d in config.object_dirs:
         if not d.is_dir():
@@ -27,18 +35,21 @@ def _run(args: argparse.Namespace) -> int:
             raise InputError(f"--object-dir {d}: no such folder")
     for warning in config.validate():
         print(f"record-demo: warning: {warning}", file=sys.stderr)
-    progress = progress_bar(config.frames_kept(), "record-demo", unit="frame",
-                            enabled=not (args.json or args.quiet), leave=True)
+    progress = progress_bar(
+        config.frames_kept(), "record-demo", unit="frame", enabled=not (args.json or args.quiet), leave=True
+    )
     summary = record_demo(config, args.out, overwrite=args.overwrite, progress=progress)
     if args.json:
         print(json.dumps(summary.to_dict(), indent=2))
     else:
         w, h = summary.image_size
-        print(f"record-demo: wrote {summary.frames_written} of {summary.frames_total} frames ({w}x{h}) of "
-              f"{summary.object_name!r} held in a {summary.grasp} grasp to {summary.out_dir}\n"
-              f"  fingers in contact: {', '.join(summary.fingers_in_contact)}; closest hand-object distance "
-              f"{summary.min_hand_object_distance_m * 1000:.2f} mm\n"
-              f"  {summary.seconds:.1f} s ({summary.seconds_per_frame * 1000:.0f} ms per frame), seed {summary.seed}")
+        print(
+            f"record-demo: wrote {summary.frames_written} of {summary.frames_total} frames ({w}x{h}) of "
+            f"{summary.object_name!r} held in a {summary.grasp} grasp to {summary.out_dir}\n"
+            f"  fingers in contact: {', '.join(summary.fingers_in_contact)}; closest hand-object distance "
+            f"{summary.min_hand_object_distance_m * 1000:.2f} mm\n"
+            f"  {summary.seconds:.1f} s ({summary.seconds_per_frame * 1000:.0f} ms per frame), seed {summary.seed}"
+        )
     return 0
 
 
@@ -48,27 +59,46 @@ def add_record_demo_command(sub: argparse._SubParsersAction) -> None:
 
     kinds = "; ".join(f"{name}: {text}" for name, text in GRASP_KIND_HELP.items())
     p = sub.add_parser(
-        "record-demo", help="record a simulated human demonstration (hand turns the object before a camera)",
+        "record-demo",
+        help="record a simulated human demonstration (hand turns the object before a camera)",
         description="A human hand holds the object in a grasp of the named kind and turns it once around "
-                    "about 0.5 m in front of a static RGB-D camera. Writes a demonstration folder: color/, "
-                    "depth/ (uint16 mm), intrinsic.json, meta.json, and gt/ (ground truth, evaluation only).",
+        "about 0.5 m in front of a static RGB-D camera. Writes a demonstration folder: color/, "
+        "depth/ (uint16 mm), intrinsic.json, meta.json, and gt/ (ground truth, evaluation only).",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="demonstration folder to write")
     p.add_argument("--object", default="mug", help="object name (built-in or from --object-dir; default: %(default)s)")
-    p.add_argument("--object-dir", type=Path, action="append", default=[], metavar="DIR",
-                   help="folder of <Name>/model.urdf objects, e.g. ../shared/objects/ycb (repeatable)")
+    p.add_argument(
+        "--object-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder of <Name>/model.urdf objects, e.g. ../shared/objects/ycb (repeatable)",
+    )
     p.add_argument("--grasp", default="side", metavar="KIND", help=f"grasp kind ({kinds}; default: %(default)s)")
-    p.add_argument("--frames", type=int, default=120,
-                   help="frames of the whole turn (the paper: 100-400; accepted 2-2000; default: %(default)s)")
-    p.add_argument("--fraction", type=float, default=1.0,
-                   help="keep only the first F of the sequence, 0 < F <= 1 (default: %(default)s)")
+    p.add_argument(
+        "--frames",
+        type=int,
+        default=120,
+        help="frames of the whole turn (the paper: 100-400; accepted 2-2000; default: %(default)s)",
+    )
+    p.add_argument(
+        "--fraction",
+        type=float,
+        default=1.0,
+        help="keep only the first F of the sequence, 0 < F <= 1 (default: %(default)s)",
+    )
     p.add_argument("--seed", type=int, default=0, help="start angle, wobble, clutter and noise seed (default: 0)")
     p.add_argument("--clutter", action="store_true", help="a few random boxes 1.0-1.5 m behind the object")
     p.add_argument("--no-noise", action="store_true", help="exact depth (no sensor noise model)")
-    p.add_argument("--write-masks", action="store_true",
-                   help="also write the optional top-level mask/ (0 background, 1 hand, 2 object)")
-    p.add_argument("--image-scale", type=float, default=1.0,
-                   help="render at this fraction of 640x480 (default: %(default)s)")
+    p.add_argument(
+        "--write-masks",
+        action="store_true",
+        help="also write the optional top-level mask/ (0 background, 1 hand, 2 object)",
+    )
+    p.add_argument(
+        "--image-scale", type=float, default=1.0, help="render at this fraction of 640x480 (default: %(default)s)"
+    )
     p.add_argument("--notes", default="", help="free text stored in meta.json")
     p.add_argument("--overwrite", action="store_true", help="replace an existing demonstration folder at --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

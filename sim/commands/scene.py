@@ -25,15 +25,30 @@ def add_scene_command(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--objects", required=True, help="comma-separated object names (e.g. mug,duck)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default: %(default)s)")
-    parser.add_argument("--area", type=int, default=None, metavar="K",
-                        help="keep objects in table area 0, 1 or 2 (thirds of the front half along y); "
-                        "default: the whole front half")
-    parser.add_argument("--object-dir", type=Path, action="append", default=[], metavar="DIR",
-                        help="folder of <Name>/model.urdf objects (repeatable; default: built-ins plus "
-                        "../shared/objects/ycb when present)")
+    parser.add_argument(
+        "--area",
+        type=int,
+        default=None,
+        metavar="K",
+        help="keep objects in table area 0, 1 or 2 (thirds of the front half along y); default: the whole front half",
+    )
+    parser.add_argument(
+        "--object-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder of <Name>/model.urdf objects (repeatable; default: built-ins plus "
+        "../shared/objects/ycb when present)",
+    )
     parser.add_argument("--settle-s", type=float, default=1.0, help="simulated settling time (default: %(default)s)")
-    parser.add_argument("--out", type=Path, default=None, metavar="PNG",
-                        help="also render the scene from a camera above the robot and save it as PNG")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="also render the scene from a camera above the robot and save it as PNG",
+    )
     add_config_flag(parser)
     add_json_flag(parser)
     parser.set_defaults(func=_run)
@@ -81,13 +96,15 @@ def _run(args: argparse.Namespace) -> int:
         rows = []
         for placed in world.scene.objects:
             T = placed.T_world_object
-            rows.append({
-                "name": placed.name,
-                "source": placed.spec.source,
-                "position_m": [round(float(v), 4) for v in T[:3, 3]],
-                "yaw_rad": round(math.atan2(T[1, 0], T[0, 0]), 4),
-                "T_world_object": [[round(float(v), 6) for v in row] for row in T],
-            })
+            rows.append(
+                {
+                    "name": placed.name,
+                    "source": placed.spec.source,
+                    "position_m": [round(float(v), 4) for v in T[:3, 3]],
+                    "yaw_rad": round(math.atan2(T[1, 0], T[0, 0]), 4),
+                    "T_world_object": [[round(float(v), 6) for v in row] for row in T],
+                }
+            )
         if args.out is not None:
             _render_png(world, args.out)
     if args.json:

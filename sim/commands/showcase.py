@@ -39,8 +39,10 @@ def _overlay_png(rgb, labels, path: Path) -> None:
     import numpy as np
     from PIL import Image
 
-    palette = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
-                        [145, 30, 180], [70, 240, 240]], dtype=np.float64)
+    palette = np.array(
+        [[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240]],
+        dtype=np.float64,
+    )
     out = rgb.astype(np.float64).copy()
     for i, lab in enumerate(sorted(set(np.unique(labels).tolist()) - {-1})):
         m = labels == lab
@@ -72,8 +74,10 @@ def _scene_step(out: Path, objects, seed: int) -> dict:
         from sim.world.render import render
 
         truth = render(world.client, world.robot.T_world_camera(), HSR_HEAD_INTRINSICS)  # labels for the overlay
-        placed = [{"name": o.name, "xyz_m": [round(float(v), 4) for v in world.scene.pose(o.name)[:3, 3]]}
-                  for o in world.scene.objects]
+        placed = [
+            {"name": o.name, "xyz_m": [round(float(v), 4) for v in world.scene.pose(o.name)[:3, 3]]}
+            for o in world.scene.objects
+        ]
         object_ids = {o.body_id for o in world.scene.objects}
         labels = truth.segmentation.copy()
         labels[[[v not in object_ids for v in row] for row in labels]] = -1
@@ -84,8 +88,12 @@ def _scene_step(out: Path, objects, seed: int) -> dict:
     Image.fromarray(frame.rgb).save(out / "scene_rgb.png")
     _depth_png(frame.depth_m(), out / "scene_depth.png")
     _overlay_png(frame.rgb, labels, out / "scene_overlay.png")
-    return {"objects": placed, "seed": seed, "T_base_camera": frame.T_base_camera.round(4).tolist(),
-            "depth_valid_fraction": float((frame.depth_m() > 0).mean())}
+    return {
+        "objects": placed,
+        "seed": seed,
+        "T_base_camera": frame.T_base_camera.round(4).tolist(),
+        "depth_valid_fraction": float((frame.depth_m() > 0).mean()),
+    }
 
 
 def _demo_step(out: Path, obj: str, frames: int, quiet: bool) -> dict:
@@ -118,27 +126,27 @@ def _html(report: dict) -> str:
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}img{{max-width:100%}}
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}</style></head><body>
 <h1>DemoGrasp demo report</h1>
-<p>{html.escape(report['note'])}</p>
+<p>{html.escape(report["note"])}</p>
 <h2>1. Scene seen by the HSR head camera</h2>
-<p>Seed {report['scene']['seed']}; objects: {html.escape(', '.join(o['name'] for o in report['scene']['objects']))}.</p>
+<p>Seed {report["scene"]["seed"]}; objects: {html.escape(", ".join(o["name"] for o in report["scene"]["objects"]))}.</p>
 <img src="scene_rgb.png" width="32%"> <img src="scene_depth.png" width="32%"> <img src="scene_overlay.png" width="32%">
 <h2>2. Simulated human demonstration</h2>
-<p>{demo.get('frames_written', '')} frames of '{html.escape(str(demo.get('object_name', '')))}' held in a
-{html.escape(str(demo.get('grasp', '')))} grasp, written to <code>{html.escape(str(demo.get('out_dir', '')))}</code>.</p>
+<p>{demo.get("frames_written", "")} frames of '{html.escape(str(demo.get("object_name", "")))}' held in a
+{html.escape(str(demo.get("grasp", "")))} grasp, written to
+<code>{html.escape(str(demo.get("out_dir", "")))}</code>.</p>
 <img src="demo_contact_sheet.png">
 <h2>3. Oracle grasps (true object pose; the ceiling, not perception)</h2>
-{summary_table_html(report['oracle_summary'])}
-<p>Machine: {html.escape(json.dumps(report['machine']))}. Total {report['elapsed_s']:.0f} s.</p>
+{summary_table_html(report["oracle_summary"])}
+<p>Machine: {html.escape(json.dumps(report["machine"]))}. Total {report["elapsed_s"]:.0f} s.</p>
 </body></html>"""
 
 
 def _run(args: argparse.Namespace) -> int:
     from demograsp.errors import InputError
-    from sim.evaluation.harness import format_table
     from sim.commands.evaluate import machine_info
-    from sim.world.objects import builtin_objects
-
     from sim.config import SimConfig
+    from sim.evaluation.harness import format_table
+    from sim.world.objects import builtin_objects
 
     if not 1 <= args.trials <= 100:
         raise InputError(f"--trials {args.trials}: must be 1 to 100")
@@ -156,10 +164,16 @@ def _run(args: argparse.Namespace) -> int:
     demo = _demo_step(out, "mug", args.frames, args.json)
     say(f"demo: 3/3 oracle grasp trials, {args.trials} per object")
     summary, trials = _trials_step(objects, args.trials, args.json)
-    report = {"note": "This build has the simulated world, the demonstrator and the library; the teacher and grasper "
-                      "are not built yet, so grasps here come from the true object pose (oracle).",
-              "scene": scene, "demonstration": demo, "oracle_summary": summary, "oracle_trials": trials,
-              "machine": machine_info(), "elapsed_s": time.perf_counter() - t0}
+    report = {
+        "note": "This build has the simulated world, the demonstrator and the library; the teacher and grasper "
+        "are not built yet, so grasps here come from the true object pose (oracle).",
+        "scene": scene,
+        "demonstration": demo,
+        "oracle_summary": summary,
+        "oracle_trials": trials,
+        "machine": machine_info(),
+        "elapsed_s": time.perf_counter() - t0,
+    }
     (out / "report.json").write_text(json.dumps(report, indent=2, default=str))
     (out / "report.html").write_text(_html(report))
     if args.json:
@@ -171,8 +185,11 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the demonstration job (make demo) and write an HTML report",
-                       description=__doc__.split("\n\n")[0])
+    p = sub.add_parser(
+        "demo",
+        help="run the demonstration job (make demo) and write an HTML report",
+        description=__doc__.split("\n\n")[0],
+    )
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default: %(default)s)")
     p.add_argument("--seed", type=int, default=4, help="scene seed (default: %(default)s)")
     p.add_argument("--frames", type=int, default=120, help="demonstration frames (default: %(default)s)")

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from demograsp.geometry import pose_matrix, quaternion_xyzw
-from demograsp.hand import ADULT_HAND, SKIN_RGBA, HandGeometry, hand_urdf, keypoint_links
+from demograsp.hand import ADULT_HAND, HandGeometry, hand_urdf, keypoint_links
 
 __all__ = ["HandBody"]
 
@@ -46,7 +46,7 @@ class HandBody:
         self._keypoint_link_ids = [self._link_index[name] for name in keypoint_links()]
 
     @classmethod
-    def load(cls, client: int, geometry: HandGeometry = ADULT_HAND, T_world_hand: np.ndarray | None = None) -> "HandBody":
+    def load(cls, client: int, geometry: HandGeometry = ADULT_HAND, T_world_hand: np.ndarray | None = None) -> HandBody:
         """Generate the URDF, load it with a fixed base and return the hand."""
         import pybullet as p
 
@@ -95,8 +95,9 @@ class HandBody:
 
         for name, value in q.items():
             lower, upper = self._limits[name]
-            p.resetJointState(self.body_id, self._joint_index[name], float(np.clip(value, lower, upper)),
-                              physicsClientId=self.client)
+            p.resetJointState(
+                self.body_id, self._joint_index[name], float(np.clip(value, lower, upper)), physicsClientId=self.client
+            )
 
     def joint_positions(self) -> dict[str, float]:
         import pybullet as p
@@ -125,7 +126,7 @@ class HandBody:
             if index < 0:
                 points[k] = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[0]
             else:
-                points[k] = p.getLinkState(self.body_id, index, computeForwardKinematics=True,
-                                           physicsClientId=self.client)[4]
+                points[k] = p.getLinkState(
+                    self.body_id, index, computeForwardKinematics=True, physicsClientId=self.client
+                )[4]
         return points
-

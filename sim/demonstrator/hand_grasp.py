@@ -13,8 +13,8 @@ bisection to within ``contact_tol_m`` using ``p.getClosestPoints``. The best pla
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -51,8 +51,15 @@ _THUMB_PHASES = (
     {"thumb_cmc_flex": 0.5, "thumb_mcp": 0.8, "thumb_ip": 1.0},
 )
 # The first segment of the thumb is moved by both CMC joints.
-_DRIVEN_SEGMENT = {"thumb_cmc_abd": 0, "thumb_cmc_flex": 0, "thumb_mcp": 1, "thumb_ip": 2,
-                   "mcp_flex": 0, "pip": 1, "dip": 2}
+_DRIVEN_SEGMENT = {
+    "thumb_cmc_abd": 0,
+    "thumb_cmc_flex": 0,
+    "thumb_mcp": 1,
+    "thumb_ip": 2,
+    "mcp_flex": 0,
+    "pip": 1,
+    "dip": 2,
+}
 
 
 @dataclass
@@ -258,7 +265,7 @@ def _close_finger(hand: HandBody, object_id: int, finger: str, config: GraspConf
         q = np.array([current[j] for j in joints])
         active = np.array([j not in stopped for j in joints])
 
-        def apply(values):
+        def apply(values, joints=joints):
             hand.reset_joints(dict(zip(joints, values)))
             return finger_distances(hand, object_id, links)
 
@@ -323,8 +330,11 @@ def _try_placement(hand, object_id, kind, R, centre_object, palm_point, axes, co
 
     all_links = [-1] + list(range(p.getNumJoints(hand.body_id, physicsClientId=hand.client)))
     min_d = float(finger_distances(hand, object_id, all_links).min())
-    touching = [f for f in FINGER_NAMES
-                if finger_distances(hand, object_id, hand.finger_links(f)).min() <= config.contact_tol_m + 1e-4]
+    touching = [
+        f
+        for f in FINGER_NAMES
+        if finger_distances(hand, object_id, hand.finger_links(f)).min() <= config.contact_tol_m + 1e-4
+    ]
     normals = {f: _contact_normal(hand, object_id, f, config.contact_tol_m + 1e-4) for f in touching}
     others = [normals[f] for f in touching if f != "thumb"]
     grip = -1.0
@@ -339,8 +349,9 @@ def _try_placement(hand, object_id, kind, R, centre_object, palm_point, axes, co
     return HandGrasp(kind.name, T_object_hand.copy(), hand.joint_positions(), touching, min_d, opposition, grip)
 
 
-def pose_grasp(hand: HandBody, object_id: int, vertices_object: np.ndarray, kind_name: str,
-               config: GraspConfig = GraspConfig()) -> HandGrasp:
+def pose_grasp(
+    hand: HandBody, object_id: int, vertices_object: np.ndarray, kind_name: str, config: GraspConfig = GraspConfig()
+) -> HandGrasp:
     """Find a grasp of the named kind on an object placed at the world origin.
 
     Args:

@@ -79,8 +79,10 @@ class DemoConfig:
         lo, hi = limits.frames_allowed
         typical = limits.frames_typical
         if not isinstance(self.frames, int) or not lo <= self.frames <= hi:
-            raise InputError(f"--frames {self.frames}: must be an integer from {lo} to {hi} "
-                             f"(the paper's demonstrations have {typical[0]}-{typical[1]})")
+            raise InputError(
+                f"--frames {self.frames}: must be an integer from {lo} to {hi} "
+                f"(the paper's demonstrations have {typical[0]}-{typical[1]})"
+            )
         if not 0.0 < self.fraction <= 1.0:
             raise InputError(f"--fraction {self.fraction}: must be in (0, 1], the share of the turn to keep")
         sim.camera.check_image_scale(self.image_scale)
@@ -90,8 +92,9 @@ class DemoConfig:
         grasp_kind(self.grasp)
         warnings = []
         if not typical[0] <= self.frames <= typical[1]:
-            warnings.append(f"--frames {self.frames} is outside the paper's {typical[0]}-"
-                            f"{typical[1]} frames per demonstration")
+            warnings.append(
+                f"--frames {self.frames} is outside the paper's {typical[0]}-{typical[1]} frames per demonstration"
+            )
         return warnings
 
     def frames_kept(self) -> int:
@@ -140,10 +143,16 @@ def _trajectory(config: DemoConfig, centre_object: np.ndarray, rng: np.random.Ge
     for k in range(config.frames):
         t = k / config.frames
         theta = yaw0 + 2.0 * math.pi * t
-        tremor = 0.004 * np.array([math.sin(2 * math.pi * 3 * t + phase[2]), math.sin(2 * math.pi * 2 * t + phase[3]),
-                                   math.sin(2 * math.pi * 5 * t + phase[0])])
-        tilt = (rotation_about("x", wobble * math.sin(2 * math.pi * 2 * t + phase[0]))
-                @ rotation_about("y", 0.6 * wobble * math.sin(2 * math.pi * 3 * t + phase[1])))
+        tremor = 0.004 * np.array(
+            [
+                math.sin(2 * math.pi * 3 * t + phase[2]),
+                math.sin(2 * math.pi * 2 * t + phase[3]),
+                math.sin(2 * math.pi * 5 * t + phase[0]),
+            ]
+        )
+        tilt = rotation_about("x", wobble * math.sin(2 * math.pi * 2 * t + phase[0])) @ rotation_about(
+            "y", 0.6 * wobble * math.sin(2 * math.pi * 3 * t + phase[1])
+        )
         poses.append(translation(pivot + tremor) @ tilt @ rotation_about("z", theta) @ translation(-centre_object))
     return poses
 
@@ -165,8 +174,13 @@ def _add_clutter(client: int, config: DemoConfig, rng: np.random.Generator) -> l
     return bodies
 
 
-def record_demo(config: DemoConfig, out_dir: Path, overwrite: bool = False,
-                progress: Progress | None = None, sim: SimConfig = SimConfig()) -> DemoSummary:
+def record_demo(
+    config: DemoConfig,
+    out_dir: Path,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+    sim: SimConfig = SimConfig(),
+) -> DemoSummary:
     """Pose a grasp, turn hand and object once before the camera, write the demonstration folder.
 
     Raises:
@@ -179,12 +193,12 @@ def record_demo(config: DemoConfig, out_dir: Path, overwrite: bool = False,
 
     import demograsp
     from demograsp.camera import HSR_HEAD_INTRINSICS
-    from sim.world.render import render
     from demograsp.demo_folder import MASK_HAND, MASK_OBJECT, DemoFolderWriter
     from demograsp.hand import KEYPOINT_NAMES
     from sim.demonstrator.hand_body import HandBody
     from sim.demonstrator.hand_grasp import pose_grasp
     from sim.world.objects import load_object, object_mesh, resolve_object, set_object_pose
+    from sim.world.render import render
 
     warnings = config.validate(sim)
     spec = resolve_object(config.object_name, config.object_dirs)
@@ -212,8 +226,17 @@ def record_demo(config: DemoConfig, out_dir: Path, overwrite: bool = False,
             keypoints_object = hand.keypoints_world()  # object frame == world frame at this point
             joint_names = hand.joint_names
             q = np.array([grasp.joint_positions[name] for name in joint_names])
-            gt = {name: [] for name in ("T_world_object", "T_camera_object", "T_world_hand", "T_camera_hand",
-                                        "keypoints_camera", "keypoints_px")}
+            gt = {
+                name: []
+                for name in (
+                    "T_world_object",
+                    "T_camera_object",
+                    "T_world_hand",
+                    "T_camera_hand",
+                    "keypoints_camera",
+                    "keypoints_px",
+                )
+            }
             for T_world_object in poses:
                 T_world_hand = T_world_object @ grasp.T_object_hand
                 set_object_pose(client, object_id, T_world_object)
@@ -229,49 +252,72 @@ def record_demo(config: DemoConfig, out_dir: Path, overwrite: bool = False,
                 gt["T_world_hand"].append(T_world_hand)
                 gt["T_camera_hand"].append(T_camera_world @ T_world_hand)
                 gt["keypoints_camera"].append(kp_camera)
-                gt["keypoints_px"].append(np.stack([intrinsics.fx * kp_camera[:, 0] / kp_camera[:, 2] + intrinsics.cx,
-                                                    intrinsics.fy * kp_camera[:, 1] / kp_camera[:, 2] + intrinsics.cy],
-                                                   axis=1))
+                gt["keypoints_px"].append(
+                    np.stack(
+                        [
+                            intrinsics.fx * kp_camera[:, 0] / kp_camera[:, 2] + intrinsics.cx,
+                            intrinsics.fy * kp_camera[:, 1] / kp_camera[:, 2] + intrinsics.cy,
+                        ],
+                        axis=1,
+                    )
+                )
                 progress.update(1)
             arrays = {k: np.asarray(v, dtype=np.float64) for k, v in gt.items()}
             arrays["hand_joint_angles"] = np.tile(q, (len(poses), 1))
             arrays["T_world_camera"] = T_world_camera
             arrays["T_object_hand"] = grasp.T_object_hand
             arrays["keypoints_object"] = keypoints_object
-            writer.write_gt(arrays, {
-                "object_name": spec.name,
-                "grasp": config.grasp,
-                "joint_names": joint_names,
-                "keypoint_names": list(KEYPOINT_NAMES),
-                "fingers_in_contact": grasp.fingers_in_contact,
-                "min_hand_object_distance_m": grasp.min_distance_m,
-                "mask_values": {"background": 0, "hand": MASK_HAND, "object": MASK_OBJECT},
-                "units": "metres, radians, pixels (u = column, v = row); poses 4x4 T_<to>_<from>",
-                "note": "simulation ground truth: for evaluation only, never read by the teacher",
-            })
+            writer.write_gt(
+                arrays,
+                {
+                    "object_name": spec.name,
+                    "grasp": config.grasp,
+                    "joint_names": joint_names,
+                    "keypoint_names": list(KEYPOINT_NAMES),
+                    "fingers_in_contact": grasp.fingers_in_contact,
+                    "min_hand_object_distance_m": grasp.min_distance_m,
+                    "mask_values": {"background": 0, "hand": MASK_HAND, "object": MASK_OBJECT},
+                    "units": "metres, radians, pixels (u = column, v = row); poses 4x4 T_<to>_<from>",
+                    "note": "simulation ground truth: for evaluation only, never read by the teacher",
+                },
+            )
             seconds = time.perf_counter() - started
-            writer.commit({
-                "object_name": spec.name,
-                "object_source": spec.source,
-                "grasp": config.grasp,
-                "camera": {"name": "simulated HSR head RGB-D camera (Xtion class), TinyRenderer",
-                           "width": intrinsics.width, "height": intrinsics.height,
-                           "distance_m": config.camera_distance_m, "depth_noise": config.depth_noise,
-                           "depth_unit": "millimetre (uint16 PNG), 0 = no reading"},
-                "frames_total": config.frames,
-                "fraction": config.fraction,
-                "seed": config.seed,
-                "clutter": config.clutter,
-                "masks": config.write_masks,
-                "software": f"demograsp {demograsp.__version__}",
-                "notes": config.notes or f"simulated human demonstration: {config.grasp} grasp, one turn",
-            })
+            writer.commit(
+                {
+                    "object_name": spec.name,
+                    "object_source": spec.source,
+                    "grasp": config.grasp,
+                    "camera": {
+                        "name": "simulated HSR head RGB-D camera (Xtion class), TinyRenderer",
+                        "width": intrinsics.width,
+                        "height": intrinsics.height,
+                        "distance_m": config.camera_distance_m,
+                        "depth_noise": config.depth_noise,
+                        "depth_unit": "millimetre (uint16 PNG), 0 = no reading",
+                    },
+                    "frames_total": config.frames,
+                    "fraction": config.fraction,
+                    "seed": config.seed,
+                    "clutter": config.clutter,
+                    "masks": config.write_masks,
+                    "software": f"demograsp {demograsp.__version__}",
+                    "notes": config.notes or f"simulated human demonstration: {config.grasp} grasp, one turn",
+                }
+            )
     finally:
         progress.close()
         p.disconnect(client)
     return DemoSummary(
-        out_dir=str(out_dir), object_name=spec.name, grasp=config.grasp, frames_total=config.frames,
-        frames_written=kept, image_size=(intrinsics.width, intrinsics.height),
-        fingers_in_contact=list(grasp.fingers_in_contact), min_hand_object_distance_m=grasp.min_distance_m,
-        seconds=round(seconds, 3), seconds_per_frame=round(seconds / kept, 4), seed=config.seed, warnings=warnings,
+        out_dir=str(out_dir),
+        object_name=spec.name,
+        grasp=config.grasp,
+        frames_total=config.frames,
+        frames_written=kept,
+        image_size=(intrinsics.width, intrinsics.height),
+        fingers_in_contact=list(grasp.fingers_in_contact),
+        min_hand_object_distance_m=grasp.min_distance_m,
+        seconds=round(seconds, 3),
+        seconds_per_frame=round(seconds / kept, 4),
+        seed=config.seed,
+        warnings=warnings,
     )

@@ -1,2 +1,3 @@
 """Grasp trials after the paper's protocol: one harness (:mod:`.harness`), grasp sources as
-plug-ins (:mod:`.sources`, the oracle in :mod:`.oracle`), reports (:mod:`.report`)."""
+plug-ins (:mod:`.sources`, the oracle in :mod:`.oracle`), reports (:mod:`.report`).
+"""

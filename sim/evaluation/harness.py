@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Sequence
 
 __all__ = ["TrialResult", "run_trial", "run_trials", "summarize", "format_table"]
 
@@ -54,14 +54,33 @@ def run_trial(world, source, target: str, seed: int, area: int | None, objects: 
     timings = dict(outcome.timings_s)
     timings["perception"] = t_perception
     timings["trial"] = time.perf_counter() - t0
-    return TrialResult(target, list(objects), seed, area, bool(outcome.success), outcome.reason,
-                       int(outcome.planning_attempts), timings, outcome.detail, lifted_m)
+    return TrialResult(
+        target,
+        list(objects),
+        seed,
+        area,
+        bool(outcome.success),
+        outcome.reason,
+        int(outcome.planning_attempts),
+        timings,
+        outcome.detail,
+        lifted_m,
+    )
 
 
-def run_trials(names: Sequence[str], trials: int, seed0: int = 0, object_dirs=(), others: int = 0,
-               source: str = "oracle", progress=None, sim_config=None) -> list[TrialResult]:
+def run_trials(
+    names: Sequence[str],
+    trials: int,
+    seed0: int = 0,
+    object_dirs=(),
+    others: int = 0,
+    source: str = "oracle",
+    progress=None,
+    sim_config=None,
+) -> list[TrialResult]:
     """``trials`` trials per object; with ``others`` > 0, each scene also holds that many
-    other objects from ``names`` (multi-object scenes; the trial's target is named)."""
+    other objects from ``names`` (multi-object scenes; the trial's target is named).
+    """
     from demograsp.errors import InputError
     from sim.config import SimConfig
     from sim.evaluation.sources import make_source
@@ -73,8 +92,10 @@ def run_trials(names: Sequence[str], trials: int, seed0: int = 0, object_dirs=()
     if trials < 1:
         raise InputError(f"trials per object must be >= 1, got {trials}")
     if others < 0 or others and others + 1 > min(most, len(names)):
-        raise InputError(f"--others {others}: a scene holds at most {most} objects and needs that many distinct "
-                         f"names ({len(names)} given)")
+        raise InputError(
+            f"--others {others}: a scene holds at most {most} objects and needs that many distinct "
+            f"names ({len(names)} given)"
+        )
     results = []
     with SimWorld(WorldConfig(objects=list(names), object_dirs=list(object_dirs), seed=seed0), sim_config) as world:
         grasps = make_source(source, world, sim_config)
@@ -96,16 +117,29 @@ def summarize(results: Sequence[TrialResult]) -> list[dict]:
         mine = [r for r in results if r.target == name]
         ok = sum(r.success for r in mine)
         fails = Counter(r.reason for r in mine if not r.success)
-        rows.append({"object": name, "trials": len(mine), "successes": ok,
-                     "success_rate_pct": 100.0 * ok / len(mine),
-                     "mean_planning_attempts": sum(r.planning_attempts for r in mine) / len(mine),
-                     "seeds": [r.seed for r in mine], "failures": dict(fails)})
+        rows.append(
+            {
+                "object": name,
+                "trials": len(mine),
+                "successes": ok,
+                "success_rate_pct": 100.0 * ok / len(mine),
+                "mean_planning_attempts": sum(r.planning_attempts for r in mine) / len(mine),
+                "seeds": [r.seed for r in mine],
+                "failures": dict(fails),
+            }
+        )
     if rows:
-        rows.append({"object": "mean", "trials": sum(r["trials"] for r in rows),
-                     "successes": sum(r["successes"] for r in rows),
-                     "success_rate_pct": sum(r["success_rate_pct"] for r in rows) / len(rows),
-                     "mean_planning_attempts": sum(r["mean_planning_attempts"] for r in rows) / len(rows),
-                     "seeds": [], "failures": dict(sum((Counter(r["failures"]) for r in rows), Counter()))})
+        rows.append(
+            {
+                "object": "mean",
+                "trials": sum(r["trials"] for r in rows),
+                "successes": sum(r["successes"] for r in rows),
+                "success_rate_pct": sum(r["success_rate_pct"] for r in rows) / len(rows),
+                "mean_planning_attempts": sum(r["mean_planning_attempts"] for r in rows) / len(rows),
+                "seeds": [],
+                "failures": dict(sum((Counter(r["failures"]) for r in rows), Counter())),
+            }
+        )
     return rows
 
 
@@ -113,6 +147,8 @@ def format_table(rows: Sequence[dict]) -> str:
     lines = [f"{'object':<20} {'success':>9} {'rate %':>7} {'attempts':>9}  failures"]
     for r in rows:
         fails = ", ".join(f"{k} {v}" for k, v in sorted(r["failures"].items())) or "-"
-        lines.append(f"{r['object']:<20} {r['successes']:>4}/{r['trials']:<4} {r['success_rate_pct']:7.1f} "
-                     f"{r['mean_planning_attempts']:9.2f}  {fails}")
+        lines.append(
+            f"{r['object']:<20} {r['successes']:>4}/{r['trials']:<4} {r['success_rate_pct']:7.1f} "
+            f"{r['mean_planning_attempts']:9.2f}  {fails}"
+        )
     return "\n".join(lines)

@@ -15,11 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from demograsp.geometry import axis_angle_matrix, frame_from_axes
-from demograsp.hsr.gripper import PAD_CONTACT_FROM_TIP_M
-from sim.robot.grasping import GraspCandidate
-from demograsp.hsr.gripper import approach_opening, palm_to_pad_depth
+from demograsp.hsr.gripper import PAD_CONTACT_FROM_TIP_M, approach_opening, palm_to_pad_depth
 from demograsp.hsr.ik import posture_distance
 from sim.config import OracleConfig
+from sim.robot.grasping import GraspCandidate
 
 __all__ = ["oracle_grasps"]
 
@@ -78,13 +77,17 @@ def _top_down(points, z_lo, z_hi, closing_name, axes, com, top_z, cfg: OracleCon
     depth = palm_to_pad_depth(width_guess.width_along[closing_name])
     # Pinch as deep as the palm allows, but keep the fingertips off the table ...
     z_floor = max(z_lo, top_z)
-    z_low = max(z_hi + cfg.palm_object_clearance_m - depth, z_floor + PAD_CONTACT_FROM_TIP_M + cfg.tip_table_clearance_m)
+    z_low = max(
+        z_hi + cfg.palm_object_clearance_m - depth, z_floor + PAD_CONTACT_FROM_TIP_M + cfg.tip_table_clearance_m
+    )
     # ... and, within the lowest 2 cm of that, where the object is widest (the equator of a
     # rounded object): pads squeezing above it would push the object down and slip off.
     best = None
     for z in np.arange(z_low, max(z_low, min(z_low + 0.02, z_hi - 0.01)) + 1e-9, 0.004):
         section = _section(points, float(z), axes, closing_name, com, cfg)
-        if section is not None and (best is None or section.width_along[closing_name] > best.width_along[closing_name] + 1e-3):
+        if section is not None and (
+            best is None or section.width_along[closing_name] > best.width_along[closing_name] + 1e-3
+        ):
             best = section
     section = best
     if section is None:
@@ -121,7 +124,9 @@ def _side(points, z_lo, z_hi, closing_name, axes, com, robot_xy, cfg: OracleConf
     return GraspCandidate(T, opening, f"side_{closing_name}", width_m=width)
 
 
-def _tilted(candidate: GraspCandidate, robot_xy: np.ndarray, tilt_deg: float, cfg: OracleConfig) -> GraspCandidate | None:
+def _tilted(
+    candidate: GraspCandidate, robot_xy: np.ndarray, tilt_deg: float, cfg: OracleConfig
+) -> GraspCandidate | None:
     """A top-down candidate turned about its closing axis through its pinch line, leaning away from the robot.
 
     The pinch (its fingertip contact line) stays where it is, so the fingers close on the
@@ -145,10 +150,14 @@ def _tilted(candidate: GraspCandidate, robot_xy: np.ndarray, tilt_deg: float, cf
         if out[:2, 2] @ away[:2] > 0:
             break
     out[:3, 3] = pinch - out[:3, 2] * depth
-    return GraspCandidate(out, candidate.opening_m, f"{candidate.label}_tilted{tilt_deg:.0f}", width_m=candidate.width_m)
+    return GraspCandidate(
+        out, candidate.opening_m, f"{candidate.label}_tilted{tilt_deg:.0f}", width_m=candidate.width_m
+    )
 
 
-def oracle_grasps(scene, target_name: str, robot_xy=(0.0, 0.0), config: OracleConfig = OracleConfig()) -> list[GraspCandidate]:
+def oracle_grasps(
+    scene, target_name: str, robot_xy=(0.0, 0.0), config: OracleConfig = OracleConfig()
+) -> list[GraspCandidate]:
     """Grasp candidates for one object of a scene, from its true pose and collision mesh.
 
     Args:
@@ -192,8 +201,12 @@ def oracle_grasps(scene, target_name: str, robot_xy=(0.0, 0.0), config: OracleCo
         if candidate is None:
             continue
         # The gripper is symmetric: the same grasp turned half a turn about the approach axis.
-        twin = GraspCandidate(candidate.T_world_palm @ _HALF_TURN_Z, candidate.opening_m, candidate.label + "_turned",
-                              width_m=candidate.width_m)
+        twin = GraspCandidate(
+            candidate.T_world_palm @ _HALF_TURN_Z,
+            candidate.opening_m,
+            candidate.label + "_turned",
+            width_m=candidate.width_m,
+        )
         pair = sorted((candidate, twin), key=lambda c: posture_distance(c.T_world_palm, robot_xy))
         firsts.append(pair[0])
         twins.append(pair[1])

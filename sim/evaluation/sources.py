@@ -12,8 +12,9 @@ Every other source must work from the frame alone.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -63,8 +64,10 @@ class OracleSource:
 
         T_base_world = np.linalg.inv(self.world.T_world_base)
         base_xy = self.world.T_world_base[:2, 3]
-        return [Proposal(T_base_world @ c.T_world_palm, c.opening_m, c.label)
-                for c in oracle_grasps(self.world.scene, target, base_xy, self.config)]
+        return [
+            Proposal(T_base_world @ c.T_world_palm, c.opening_m, c.label)
+            for c in oracle_grasps(self.world.scene, target, base_xy, self.config)
+        ]
 
 
 # name -> factory(world, sim_config) -> GraspSource

@@ -7,7 +7,7 @@ PyBullet for collisions of the whole robot with the obstacles and with itself.
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -18,8 +18,15 @@ __all__ = ["solve_whole_body_ik", "robot_collisions", "current_whole_body", "obs
 
 # Links checked against the robot's own base and torso (the arm can fold onto them).
 _SELF_CHECK_LINKS = (
-    "arm_roll_link", "wrist_flex_link", "wrist_ft_sensor_mount_link", "wrist_roll_link", "hand_palm_link",
-    "hand_l_proximal_link", "hand_l_distal_link", "hand_r_proximal_link", "hand_r_distal_link",
+    "arm_roll_link",
+    "wrist_flex_link",
+    "wrist_ft_sensor_mount_link",
+    "wrist_roll_link",
+    "hand_palm_link",
+    "hand_l_proximal_link",
+    "hand_l_distal_link",
+    "hand_r_proximal_link",
+    "hand_r_distal_link",
 )
 _SELF_CHECK_AGAINST = ("base_link", "torso_lift_link", "head_tilt_link")
 
@@ -63,7 +70,9 @@ def robot_collisions(
                     found.append(f"{names.get(c[3], c[3])} with body {obstacle}")
         for a in _SELF_CHECK_LINKS:
             for b in _SELF_CHECK_AGAINST:
-                pts = p.getClosestPoints(body, body, 0.0, robot.link_index[a], robot.link_index[b], physicsClientId=client)
+                pts = p.getClosestPoints(
+                    body, body, 0.0, robot.link_index[a], robot.link_index[b], physicsClientId=client
+                )
                 if any(c[8] < 0.0 for c in pts):
                     found.append(f"{a} with {b}")
     finally:
@@ -76,8 +85,6 @@ def current_whole_body(robot) -> dict[str, float]:
     """The robot's current base and arm joint positions."""
     q = robot.joint_positions()
     return {n: q[n] for n in WHOLE_BODY_JOINTS}
-
-
 
 
 def solve_whole_body_ik(
@@ -104,5 +111,10 @@ def solve_whole_body_ik(
     def collisions(q: dict[str, float]) -> list[str]:
         return robot_collisions(robot, {**q, **(extra_joints or {})}, obstacles, clearance_m)
 
-    return whole_body_ik(T_world_palm_target, base_xy=(base["odom_x"], base["odom_y"]),
-                         footprints=obstacle_footprints(robot.client, obstacles), collisions=collisions, config=config)
+    return whole_body_ik(
+        T_world_palm_target,
+        base_xy=(base["odom_x"], base["odom_y"]),
+        footprints=obstacle_footprints(robot.client, obstacles),
+        collisions=collisions,
+        config=config,
+    )

@@ -15,19 +15,18 @@ top plus a margin, no contact with the table), touched by both fingers, after th
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
 from demograsp.hsr.gripper import opening_to_motor
-from sim.robot.collisions import robot_collisions, solve_whole_body_ik
 from demograsp.hsr.ik import IKConfig, IKResult
 from demograsp.hsr.kinematics import JOINTS_BY_NAME
 from sim.config import GraspingConfig
+from sim.robot.collisions import robot_collisions, solve_whole_body_ik
 
 __all__ = ["GraspCandidate", "GraspPlan", "GraspExecution", "plan_grasp", "execute_grasp"]
-
 
 
 @dataclass
@@ -90,8 +89,14 @@ def _shifted(q: dict[str, float], offset_world: np.ndarray) -> dict[str, float] 
     return out
 
 
-def plan_grasp(scene, robot, target_name: str, candidate: GraspCandidate, config: GraspingConfig = GraspingConfig(),
-               ik: IKConfig = IKConfig()) -> GraspPlan | IKResult:
+def plan_grasp(
+    scene,
+    robot,
+    target_name: str,
+    candidate: GraspCandidate,
+    config: GraspingConfig = GraspingConfig(),
+    ik: IKConfig = IKConfig(),
+) -> GraspPlan | IKResult:
     """One planning attempt: IK for the grasp, then the pre-grasp and the approach path checks.
 
     Returns:
@@ -175,9 +180,15 @@ def _T_palm_object(scene, robot, target_name: str) -> np.ndarray:
     return np.linalg.inv(robot.T_world_link("hand_palm_link")) @ scene.pose(target_name)
 
 
-def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCandidate],
-                  config: GraspingConfig = GraspingConfig(), ik: IKConfig = IKConfig(),
-                  between_attempts: Callable[[], None] | None = None) -> GraspExecution:
+def execute_grasp(
+    scene,
+    robot,
+    target_name: str,
+    candidates: Sequence[GraspCandidate],
+    config: GraspingConfig = GraspingConfig(),
+    ik: IKConfig = IKConfig(),
+    between_attempts: Callable[[], None] | None = None,
+) -> GraspExecution:
     """Plan the candidates in order and execute the first that plans; success by physics only.
 
     Args:
@@ -224,10 +235,13 @@ def execute_grasp(scene, robot, target_name: str, candidates: Sequence[GraspCand
         reason = last.reason if last is not None else "unreachable"
         detail = "no candidates given" if last is None else f"no candidate could be planned; last: {last.detail}"
         if out_of_time:
-            detail = (f"planning budget of {c.max_planning_s:.0f} s spent after {attempts} of {len(candidates)} "
-                      f"candidates; last: {last.detail if last is not None else '-'}")
-        return GraspExecution(False, reason, attempts, {"planning": t_plan, "execution": 0.0, "sim_time": 0.0},
-                              None, "", detail, reasons)
+            detail = (
+                f"planning budget of {c.max_planning_s:.0f} s spent after {attempts} of {len(candidates)} "
+                f"candidates; last: {last.detail if last is not None else '-'}"
+            )
+        return GraspExecution(
+            False, reason, attempts, {"planning": t_plan, "execution": 0.0, "sim_time": 0.0}, None, "", detail, reasons
+        )
 
     t1 = time.perf_counter()
     fingers = {"hand_motor_joint": opening_to_motor(plan.candidate.opening_m)}

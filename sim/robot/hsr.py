@@ -11,15 +11,13 @@ distal joints counter-rotating.
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from demograsp.errors import InputError
 from demograsp.geometry import pose_matrix
 from demograsp.hsr.gripper import finger_joint_positions, opening_to_motor
-from sim.config import RobotConfig
-from sim.robot.hsr_urdf import urdf_path
 from demograsp.hsr.kinematics import (
     CAMERA_LINK,
     DISTAL_OFFSET_RAD,
@@ -28,6 +26,8 @@ from demograsp.hsr.kinematics import (
     TORSO_PER_ARM_LIFT,
     forward_kinematics,
 )
+from sim.config import RobotConfig
+from sim.robot.hsr_urdf import urdf_path
 
 __all__ = ["HSR"]
 
@@ -65,22 +65,36 @@ class HSR:
         }
         for side in ("l", "r"):
             p.changeDynamics(
-                body_id, self.link_index[f"hand_{side}_distal_link"], lateralFriction=config.pad_lateral_friction,
-                spinningFriction=config.pad_spinning_friction, frictionAnchor=True, physicsClientId=client,
+                body_id,
+                self.link_index[f"hand_{side}_distal_link"],
+                lateralFriction=config.pad_lateral_friction,
+                spinningFriction=config.pad_spinning_friction,
+                frictionAnchor=True,
+                physicsClientId=client,
             )
         self._grip_torque = None
         # One motor drives both fingers on the real hand: a gear constraint keeps the two
         # proximal joints equal, so a pinched object is centred, not left to drift.
         self.finger_gear = p.createConstraint(
-            body_id, self.joint_index["hand_l_proximal_joint"], body_id, self.joint_index["hand_r_proximal_joint"],
-            p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=client,
+            body_id,
+            self.joint_index["hand_l_proximal_joint"],
+            body_id,
+            self.joint_index["hand_r_proximal_joint"],
+            p.JOINT_GEAR,
+            [1, 0, 0],
+            [0, 0, 0],
+            [0, 0, 0],
+            physicsClientId=client,
         )
-        p.changeConstraint(self.finger_gear, gearRatio=-1, maxForce=config.gear_force_n, erp=0.2, physicsClientId=client)
+        p.changeConstraint(
+            self.finger_gear, gearRatio=-1, maxForce=config.gear_force_n, erp=0.2, physicsClientId=client
+        )
         self.command()
 
     @classmethod
-    def load(cls, client: int, base_pose: Sequence[float] = (0.0, 0.0, 0.0),
-             config: RobotConfig = RobotConfig()) -> "HSR":
+    def load(
+        cls, client: int, base_pose: Sequence[float] = (0.0, 0.0, 0.0), config: RobotConfig = RobotConfig()
+    ) -> HSR:
         """Load the robot with its base_footprint at ``(x, y, yaw)`` in the world, arm stowed.
 
         The world's solver iterations are set where it is made
@@ -163,8 +177,14 @@ class HSR:
             spec = JOINTS_BY_NAME[name]
             force = self._grip_torque if name in squeezing else spec.effort
             p.setJointMotorControl2(
-                self.body_id, self.joint_index[name], p.POSITION_CONTROL, targetPosition=self.targets[name],
-                force=force, maxVelocity=spec.velocity, positionGain=self.config.position_gain, velocityGain=1.0,
+                self.body_id,
+                self.joint_index[name],
+                p.POSITION_CONTROL,
+                targetPosition=self.targets[name],
+                force=force,
+                maxVelocity=spec.velocity,
+                positionGain=self.config.position_gain,
+                velocityGain=1.0,
                 physicsClientId=self.client,
             )
 
@@ -179,13 +199,20 @@ class HSR:
         spec = JOINTS_BY_NAME["hand_l_distal_joint"]
         for _ in range(steps):
             for side in ("l", "r"):
-                proximal = p.getJointState(self.body_id, self.joint_index[f"hand_{side}_proximal_joint"],
-                                           physicsClientId=self.client)[0]
+                proximal = p.getJointState(
+                    self.body_id, self.joint_index[f"hand_{side}_proximal_joint"], physicsClientId=self.client
+                )[0]
                 name = f"hand_{side}_distal_joint"
                 self.targets[name] = float(np.clip(-proximal + DISTAL_OFFSET_RAD, spec.lower, spec.upper))
                 p.setJointMotorControl2(
-                    self.body_id, self.joint_index[name], p.POSITION_CONTROL, targetPosition=self.targets[name],
-                    force=spec.effort, maxVelocity=spec.velocity * 4, positionGain=self.config.position_gain, velocityGain=1.0,
+                    self.body_id,
+                    self.joint_index[name],
+                    p.POSITION_CONTROL,
+                    targetPosition=self.targets[name],
+                    force=spec.effort,
+                    maxVelocity=spec.velocity * 4,
+                    positionGain=self.config.position_gain,
+                    velocityGain=1.0,
                     physicsClientId=self.client,
                 )
             p.stepSimulation(physicsClientId=self.client)

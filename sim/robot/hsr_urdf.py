@@ -140,7 +140,9 @@ def _link(name: str) -> str:
             f'<material name="{name}_{i}"><color rgba="{_fmt(shape.rgba)}"/></material></visual>'
         )
         if shape.collide:
-            parts.append(f'    <collision><origin xyz="{_fmt(shape.xyz)}"/><geometry>{_geometry(shape)}</geometry></collision>')
+            parts.append(
+                f'    <collision><origin xyz="{_fmt(shape.xyz)}"/><geometry>{_geometry(shape)}</geometry></collision>'
+            )
     parts.append("  </link>")
     return "\n".join(parts)
 
@@ -157,7 +159,8 @@ def urdf_text() -> str:
         if j.kind != "fixed":
             parts.append(f'    <axis xyz="{_fmt(j.axis)}"/>')
             parts.append(
-                f'    <limit lower="{j.lower:.6g}" upper="{j.upper:.6g}" effort="{j.effort:.6g}" velocity="{j.velocity:.6g}"/>'
+                f'    <limit lower="{j.lower:.6g}" upper="{j.upper:.6g}" effort="{j.effort:.6g}" '
+                f'velocity="{j.velocity:.6g}"/>'
             )
         parts.append("  </joint>")
     parts.append("</robot>")

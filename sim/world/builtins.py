@@ -71,7 +71,6 @@ def _fmt(values) -> str:
 
 def _derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
     """URDF text for one built-in: upright, frame at bottom centre, hand-size, real inertia."""
-
     visual = data_dir / recipe.visual_mesh
     R = rpy_matrix(recipe.rpy_upright)
     vertices = np.asarray(load_mesh_file(visual).vertices) * recipe.scale @ R.T
@@ -83,8 +82,7 @@ def _derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
     scale = _fmt([recipe.scale] * 3)
     if recipe.collision_mesh is None:
         collision = (
-            f'<origin xyz="0 0 {extents[2] / 2:.6g}" rpy="0 0 0"/>'
-            f'<geometry><box size="{_fmt(extents)}"/></geometry>'
+            f'<origin xyz="0 0 {extents[2] / 2:.6g}" rpy="0 0 0"/><geometry><box size="{_fmt(extents)}"/></geometry>'
         )
     else:
         mesh = data_dir / recipe.collision_mesh
@@ -109,7 +107,7 @@ def _derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
 """
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _write_all(target: Path) -> tuple[tuple[str, Path], ...]:
     import pybullet_data
 

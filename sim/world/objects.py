@@ -12,8 +12,8 @@ from __future__ import annotations
 import colorsys
 import difflib
 import zlib
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -35,6 +35,7 @@ __all__ = [
     "object_colour",
     "MODEL_FILENAME",
 ]
+
 
 def builtin_objects() -> dict[str, ObjectSpec]:
     """The built-in objects (from ``pybullet_data``, scaled to hand size), by name."""

@@ -8,8 +8,8 @@ footprint lies on the table and clears every footprint already placed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -9,15 +9,15 @@ dropped from just above the table and left to settle.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
 from demograsp.errors import InputError, NotFoundError
 from demograsp.geometry import yaw_pose
-from sim.world.objects import ObjectSpec, load_object, object_mesh, object_pose, set_object_pose
 from sim.config import PhysicsConfig, SceneConfig, TableConfig
+from sim.world.objects import ObjectSpec, load_object, object_mesh, object_pose, set_object_pose
 from sim.world.placement import Footprint, sample_placements
 
 __all__ = [
@@ -34,7 +34,6 @@ __all__ = [
 ]
 
 
-
 def table_area(area: int | None, table: TableConfig = TableConfig()) -> tuple[float, float, float, float]:
     """(xmin, xmax, ymin, ymax) allowed for object centres in an area of the front half.
 
@@ -47,8 +46,10 @@ def table_area(area: int | None, table: TableConfig = TableConfig()) -> tuple[fl
     """
     count = table.area_count
     if area is not None and (isinstance(area, bool) or area not in range(count)):
-        raise InputError(f"area {area!r} is not one of {', '.join(map(str, range(count)))} "
-                         "(the parts of the table's front half along y)")
+        raise InputError(
+            f"area {area!r} is not one of {', '.join(map(str, range(count)))} "
+            "(the parts of the table's front half along y)"
+        )
     (x0, x1), (y0, y1) = table.x_m, table.y_m
     width = (y1 - y0) / count
     y_lo, y_hi = (y0, y1) if area is None else (y0 + area * width, y0 + (area + 1) * width)
@@ -174,8 +175,13 @@ def _settle(client: int, bodies: Sequence[int], config: SceneConfig) -> int:
 
 
 def _scene_problem(
-    client: int, table_id: int, names: Sequence[str], bodies: Sequence[int], vertices: Sequence[np.ndarray],
-    table: TableConfig, limit_m: float,
+    client: int,
+    table_id: int,
+    names: Sequence[str],
+    bodies: Sequence[int],
+    vertices: Sequence[np.ndarray],
+    table: TableConfig,
+    limit_m: float,
 ) -> str | None:
     """Why a settled scene is unusable (interpenetration, object off the table), or None.
 
@@ -203,8 +209,12 @@ def _scene_problem(
 
 
 def build_scene(
-    client: int, specs: Sequence[ObjectSpec], seed: int, area: int | None = None,
-    config: SceneConfig = SceneConfig(), table: TableConfig = TableConfig(),
+    client: int,
+    specs: Sequence[ObjectSpec],
+    seed: int,
+    area: int | None = None,
+    config: SceneConfig = SceneConfig(),
+    table: TableConfig = TableConfig(),
 ) -> Scene:
     """Add the table and 1 to ``config.max_objects`` objects, placed at random and settled.
 
@@ -268,8 +278,13 @@ class SceneKind:
     max_objects: int | None  # None: as many as the scene config allows
 
     def build(
-        self, client: int, specs: Sequence[ObjectSpec], seed: int, area: int | None = None,
-        config: SceneConfig = SceneConfig(), table: TableConfig = TableConfig(),
+        self,
+        client: int,
+        specs: Sequence[ObjectSpec],
+        seed: int,
+        area: int | None = None,
+        config: SceneConfig = SceneConfig(),
+        table: TableConfig = TableConfig(),
     ) -> Scene:
         """Check the object count for this kind, then :func:`build_scene`."""
         most = config.max_objects if self.max_objects is None else self.max_objects

@@ -8,8 +8,8 @@ the base frame. :mod:`sim.service` wraps it in zenoh.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -23,8 +23,13 @@ __all__ = ["WorldConfig", "SimWorld", "GO_POSE"]
 # The HSR's travel ("go") pose: arm down beside the torso, hand turned away, so the head
 # camera sees the table unobstructed (with all arm joints at 0 the raised arm hides ~17%
 # of the image).
-GO_POSE = {"arm_lift_joint": 0.0, "arm_flex_joint": 0.0, "arm_roll_joint": -1.5708,
-           "wrist_flex_joint": -1.5708, "wrist_roll_joint": 0.0}
+GO_POSE = {
+    "arm_lift_joint": 0.0,
+    "arm_flex_joint": 0.0,
+    "arm_roll_joint": -1.5708,
+    "wrist_flex_joint": -1.5708,
+    "wrist_roll_joint": 0.0,
+}
 
 
 @dataclass
@@ -84,7 +89,7 @@ class SimWorld:
         self._rng = np.random.default_rng(config.seed)
 
     @classmethod
-    def create(cls, config: WorldConfig, sim: SimConfig = SimConfig()) -> "SimWorld":
+    def create(cls, config: WorldConfig, sim: SimConfig = SimConfig()) -> SimWorld:
         """A world with its first scene built (seed ``config.seed``)."""
         world = cls(config, sim)
         world.reset()
@@ -114,9 +119,14 @@ class SimWorld:
         self.close()
         self.client = create_world(physics=self.sim.physics)
         try:
-            self.scene = build_scene(self.client, [self.specs[n] for n in names], seed=seed,
-                                     area=area if len(names) == 1 else None, config=self.sim.scene,
-                                     table=self.sim.table)
+            self.scene = build_scene(
+                self.client,
+                [self.specs[n] for n in names],
+                seed=seed,
+                area=area if len(names) == 1 else None,
+                config=self.sim.scene,
+                table=self.sim.table,
+            )
             self.robot = HSR.load(self.client, config=self.sim.robot)
         except BaseException:
             self.close()
@@ -135,7 +145,7 @@ class SimWorld:
             p.disconnect(self.client)
             self.client = -1
 
-    def __enter__(self) -> "SimWorld":
+    def __enter__(self) -> SimWorld:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -158,12 +168,26 @@ class SimWorld:
         k = self.intrinsics()
         noise = camera.noise.model_copy(update={"enabled": camera.noise.enabled and self.config.depth_noise})
         T_world_camera = self.robot.T_world_camera()
-        frame = render(self.client, T_world_camera, k, noise=noise, rng=self._rng, near_m=camera.near_m,
-                       far_m=camera.far_m, light_direction=camera.light_direction)
+        frame = render(
+            self.client,
+            T_world_camera,
+            k,
+            noise=noise,
+            rng=self._rng,
+            near_m=camera.near_m,
+            far_m=camera.far_m,
+            light_direction=camera.light_direction,
+        )
         self.frames += 1
-        return SceneFrame(frame_id=self.frames, camera_id=self.config.camera_id, rgb=frame.rgb,
-                          depth=frame.depth_m, intrinsics=k,
-                          T_base_camera=np.linalg.inv(self.T_world_base) @ T_world_camera, depth_unit="m")
+        return SceneFrame(
+            frame_id=self.frames,
+            camera_id=self.config.camera_id,
+            rgb=frame.rgb,
+            depth=frame.depth_m,
+            intrinsics=k,
+            T_base_camera=np.linalg.inv(self.T_world_base) @ T_world_camera,
+            depth_unit="m",
+        )
 
     def execute(self, command: GraspCommand, between_attempts=None) -> GraspOutcome:
         """Execute a :class:`~demograsp.protocol.GraspCommand` (poses in the base frame).
@@ -177,12 +201,27 @@ class SimWorld:
         if command.target not in names:
             raise InputError(f"grasp command: target {command.target!r} is not in the scene (objects: {names})")
         T_world_base = self.T_world_base
-        candidates = [GraspCandidate(T_world_base @ T, float(w), label=f"candidate {i}")
-                      for i, (T, w) in enumerate(zip(command.T_base_palm, command.opening_m))]
+        candidates = [
+            GraspCandidate(T_world_base @ T, float(w), label=f"candidate {i}")
+            for i, (T, w) in enumerate(zip(command.T_base_palm, command.opening_m))
+        ]
         t0 = time.perf_counter()
-        result = execute_grasp(self.scene, self.robot, command.target, candidates, self.sim.grasping, self.sim.ik,
-                               between_attempts=between_attempts)
+        result = execute_grasp(
+            self.scene,
+            self.robot,
+            command.target,
+            candidates,
+            self.sim.grasping,
+            self.sim.ik,
+            between_attempts=between_attempts,
+        )
         timings = {k: float(v) for k, v in dict(result.timings_s).items()}
         timings.setdefault("total", time.perf_counter() - t0)
-        return GraspOutcome(command.command_id, bool(result.success), str(result.reason),
-                            int(result.planning_attempts), timings, result.detail)
+        return GraspOutcome(
+            command.command_id,
+            bool(result.success),
+            str(result.reason),
+            int(result.planning_attempts),
+            timings,
+            result.detail,
+        )

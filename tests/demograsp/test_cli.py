@@ -22,8 +22,10 @@ def _all_commands(parser: argparse.ArgumentParser, prefix=()):
 
 
 def test_parser_builds_without_heavy_imports():
-    code = ("import sys; from demograsp.cli import build_parser; build_parser(); "
-            f"print([m for m in {HEAVY!r} if m in sys.modules])")
+    code = (
+        "import sys; from demograsp.cli import build_parser; build_parser(); "
+        f"print([m for m in {HEAVY!r} if m in sys.modules])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
@@ -45,8 +47,9 @@ def test_console_script_help_runs():
 
 
 def test_user_mistake_exits_2_without_traceback():
-    out = subprocess.run([sys.executable, "-m", "demograsp.cli", "sim", "serve", "--rate", "-1"],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "demograsp.cli", "sim", "serve", "--rate", "-1"], capture_output=True, text=True
+    )
     assert out.returncode == 2
     assert "--rate" in out.stderr and "Traceback" not in out.stderr
 

@@ -11,8 +11,12 @@ from PIL import Image
 
 def test_demo_writes_report_images_and_demonstration(tmp_path):
     out = tmp_path / "demo"
-    run = subprocess.run([sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--trials", "1",
-                          "--frames", "4"], capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--trials", "1", "--frames", "4"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     assert "mean" in run.stdout and "report.html" in run.stdout
     report = json.loads((out / "report.json").read_text())
@@ -27,7 +31,11 @@ def test_demo_writes_report_images_and_demonstration(tmp_path):
 
 def test_demo_refuses_bad_counts_before_doing_anything(tmp_path):
     for flag in ("--trials", "--frames"):
-        run = subprocess.run([sys.executable, "-m", "demograsp.cli", "demo", "--out", str(tmp_path / "d"), flag, "0"],
-                             capture_output=True, text=True, timeout=60)
+        run = subprocess.run(
+            [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(tmp_path / "d"), flag, "0"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert run.returncode == 2 and flag in run.stderr and "Traceback" not in run.stderr
         assert not (tmp_path / "d").exists()

@@ -14,8 +14,12 @@ import pytest
 import zenoh
 
 from demograsp.protocol.codec import MAX_MESSAGE_BYTES
-from demograsp.protocol.limits import (MAX_RX_MESSAGE_BYTES, ZENOH_FRAMING_BYTES, apply_payload_limits,
-                                       payload_limits_json5)
+from demograsp.protocol.limits import (
+    MAX_RX_MESSAGE_BYTES,
+    ZENOH_FRAMING_BYTES,
+    apply_payload_limits,
+    payload_limits_json5,
+)
 from demograsp.transport import make_zenoh_config
 
 KEY = "demograsp/limitstest/echo"
@@ -78,16 +82,20 @@ def test_oversized_payload_is_dropped_and_the_server_keeps_answering(free_port, 
 def test_without_the_small_bound_the_same_payload_arrives(free_port):
     """Control: the default bound (the protocol's 64 MiB) lets the 8 MiB payload through."""
     endpoint = f"tcp/127.0.0.1:{free_port}"
-    answered, seen = _exchange(make_zenoh_config(listen=[endpoint], multicast=False),
-                               make_zenoh_config(connect=[endpoint], multicast=False), [OVERSIZED])
+    answered, seen = _exchange(
+        make_zenoh_config(listen=[endpoint], multicast=False),
+        make_zenoh_config(connect=[endpoint], multicast=False),
+        [OVERSIZED],
+    )
     assert answered == [True] and seen == [OVERSIZED]
 
 
 def test_shared_memory_bypasses_the_bound(free_port):
     """Why the limits turn shared memory off: with it on, a local peer's large pool carries any size."""
     endpoint = f"tcp/127.0.0.1:{free_port}"
-    server = apply_payload_limits(make_zenoh_config(listen=[endpoint], multicast=False), max_message_bytes=BOUND,
-                                  shared_memory=True)
+    server = apply_payload_limits(
+        make_zenoh_config(listen=[endpoint], multicast=False), max_message_bytes=BOUND, shared_memory=True
+    )
     server.insert_json5("transport/shared_memory/enabled", "true")  # make_zenoh_config turned it off
     client = make_zenoh_config(connect=[endpoint], multicast=False)
     client.insert_json5("transport/shared_memory/enabled", "true")

@@ -26,12 +26,22 @@ from demograsp.protocol.messages import kind_of
 def _frame(depth_unit="m") -> SceneFrame:
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 255, (6, 8, 3), dtype=np.uint8)
-    depth = rng.uniform(0.5, 2, (6, 8)).astype(np.float32) if depth_unit == "m" else \
-        rng.integers(500, 2000, (6, 8)).astype(np.uint16)
+    depth = (
+        rng.uniform(0.5, 2, (6, 8)).astype(np.float32)
+        if depth_unit == "m"
+        else rng.integers(500, 2000, (6, 8)).astype(np.uint16)
+    )
     T = np.eye(4)
     T[:3, 3] = [0.1, 0.02, 1.1]
-    return SceneFrame(7, "head", rgb, depth, CameraIntrinsics(rgb.shape[1], rgb.shape[0], 520.0, 521.0, 3.5, 2.5), T,
-                      depth_unit=depth_unit)
+    return SceneFrame(
+        7,
+        "head",
+        rgb,
+        depth,
+        CameraIntrinsics(rgb.shape[1], rgb.shape[0], 520.0, 521.0, 3.5, 2.5),
+        T,
+        depth_unit=depth_unit,
+    )
 
 
 @pytest.mark.parametrize("unit", ["m", "mm"])
@@ -71,12 +81,29 @@ def _with_header(header: dict, body: bytes = b"") -> bytes:
         (b"DGM1" + struct.pack("<I", 10**9), "header length"),
         (b"DGM1" + struct.pack("<I", 3) + b"{{{", "not valid JSON"),
         (_with_header({"schema": 99, "type": "scene_frame", "fields": {}}), "schema version 99"),
-        (_with_header({"schema": 1, "type": "scene_frame", "fields": {},
-                       "arrays": [{"name": "rgb", "dtype": "object", "shape": [1], "offset": 0, "nbytes": 8}]}),
-         "not allowed"),
-        (_with_header({"schema": 1, "type": "scene_frame", "fields": {},
-                       "arrays": [{"name": "rgb", "dtype": "uint8", "shape": [100], "offset": 0, "nbytes": 100}]},
-                      b"x" * 10), "out of bounds"),
+        (
+            _with_header(
+                {
+                    "schema": 1,
+                    "type": "scene_frame",
+                    "fields": {},
+                    "arrays": [{"name": "rgb", "dtype": "object", "shape": [1], "offset": 0, "nbytes": 8}],
+                }
+            ),
+            "not allowed",
+        ),
+        (
+            _with_header(
+                {
+                    "schema": 1,
+                    "type": "scene_frame",
+                    "fields": {},
+                    "arrays": [{"name": "rgb", "dtype": "uint8", "shape": [100], "offset": 0, "nbytes": 100}],
+                },
+                b"x" * 10,
+            ),
+            "out of bounds",
+        ),
         (_with_header({"schema": 1, "type": "grasp_result", "fields": {}}), "expected a 'scene_frame'"),
         (b"DGM1" + struct.pack("<I", 200000) + b"[" * 100000 + b"]" * 100000, "nested too deeply"),
     ],
@@ -88,8 +115,16 @@ def test_malformed_bytes_are_refused(data, match):
 
 def test_well_formed_edge_cases_still_decode():
     """The checks of docs/protocol.md refuse nothing legal: empty arrays, 64-bit integers, big floats."""
-    _, _, arrays = decode(_with_header({"schema": 1, "type": "t", "fields": {}, "arrays": [
-        {"name": "a", "dtype": "float64", "shape": [0, 7], "offset": 0, "nbytes": 0}]}))
+    _, _, arrays = decode(
+        _with_header(
+            {
+                "schema": 1,
+                "type": "t",
+                "fields": {},
+                "arrays": [{"name": "a", "dtype": "float64", "shape": [0, 7], "offset": 0, "nbytes": 0}],
+            }
+        )
+    )
     assert arrays["a"].shape == (0, 7)
     _, fields, arrays = decode(_with_header({"schema": 1, "type": "t", "fields": {"big": 2**63 - 1, "x": 1e300}}))
     assert fields == {"big": 2**63 - 1, "x": 1e300} and arrays == {}
@@ -120,11 +155,19 @@ def test_grasp_command_limits():
         GraspCommand.from_bytes(GraspCommand("mug", [np.eye(4)], [0.05, 0.06]).to_bytes())
 
 
-@pytest.mark.parametrize("exc, kind", [
-    (InputError("bad flag"), "input"), (NotFoundError("no mug"), "not_found"), (FormatError("damaged"), "format"),
-    (UnreachableError("too far"), "input"), (NotBuiltError("later"), "not_found"), (TimeoutError("locked"), "busy"),
-    (KeyError("x"), "internal"), (ZeroDivisionError(), "internal"),
-])
+@pytest.mark.parametrize(
+    "exc, kind",
+    [
+        (InputError("bad flag"), "input"),
+        (NotFoundError("no mug"), "not_found"),
+        (FormatError("damaged"), "format"),
+        (UnreachableError("too far"), "input"),
+        (NotBuiltError("later"), "not_found"),
+        (TimeoutError("locked"), "busy"),
+        (KeyError("x"), "internal"),
+        (ZeroDivisionError(), "internal"),
+    ],
+)
 def test_error_reports_carry_a_kind_derived_from_the_exception(exc, kind):
     assert kind_of(exc) == kind
     report = ErrorReport.from_bytes(ErrorReport.from_exception("library", "records/mug", exc).to_bytes())
@@ -145,8 +188,7 @@ def test_error_report_kind_decoding_is_backward_and_forward_compatible():
     newer = encode("error", {"process": "sim", "what": "x", "why": "y", "timestamp": 1.0, "kind": "quota"})
     assert ErrorReport.from_bytes(newer).kind == "internal"  # a kind added later
     with pytest.raises(FormatError, match="'kind' must be str"):
-        ErrorReport.from_bytes(encode("error", {"process": "s", "what": "x", "why": "y", "timestamp": 1.0,
-                                                "kind": 3}))
+        ErrorReport.from_bytes(encode("error", {"process": "s", "what": "x", "why": "y", "timestamp": 1.0, "kind": 3}))
     assert ErrorReport("sim", "x", "y").kind == "input"  # built directly: a rejected input
     with pytest.raises(ValueError, match="not one of"):
         ErrorReport("sim", "x", "y", kind="oops")

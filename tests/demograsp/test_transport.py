@@ -37,11 +37,14 @@ def test_two_sessions_talk_over_tcp_loopback(free_port):
         b.close()
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["--connect", "127.0.0.1:7447"], "expected PROTO/ADDRESS"),
-    (["--namespace", "a/b"], "zenoh key token"),
-    (["--zenoh-config", "/nonexistent.json5"], "no such file"),
-])
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--connect", "127.0.0.1:7447"], "expected PROTO/ADDRESS"),
+        (["--namespace", "a/b"], "zenoh key token"),
+        (["--zenoh-config", "/nonexistent.json5"], "no such file"),
+    ],
+)
 def test_bad_transport_flags(argv, match):
     with pytest.raises(InputError, match=match):
         zenoh_config_from_args(_args(argv))

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from library.synthetic import synthetic_grasp, synthetic_record
 from library.store import Library
+from library.synthetic import synthetic_grasp, synthetic_record
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -56,5 +56,6 @@ def zenoh_config(listen=(), connect=()):
 def run_python(*args, timeout=60, **kw) -> subprocess.CompletedProcess:
     """Run ``python ARGS`` in the repo with the test's interpreter."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    return subprocess.run([sys.executable, *args], cwd=REPO, env=env, capture_output=True, text=True,
-                          timeout=timeout, **kw)
+    return subprocess.run(
+        [sys.executable, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout, **kw
+    )

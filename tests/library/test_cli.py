@@ -56,9 +56,13 @@ def test_user_errors_exit_2_with_a_message(tmp_path, make_record, capsys):
     assert code == 2 and "no library at" in err
     write_record_dir(make_record("mug", 1), tmp_path / "rec")
     _run(capsys, "add", str(tmp_path / "rec"), *lib)
-    for argv, match in [(["show", "../../x"], "object name"), (["show", "nope"], "no object named 'nope'"),
-                        (["checkout", "9"], "version 9 does not exist"), (["add", str(tmp_path)], "no record.json"),
-                        (["diff", "0", "5"], "version 5 does not exist")]:
+    for argv, match in [
+        (["show", "../../x"], "object name"),
+        (["show", "nope"], "no object named 'nope'"),
+        (["checkout", "9"], "version 9 does not exist"),
+        (["add", str(tmp_path)], "no record.json"),
+        (["diff", "0", "5"], "version 5 does not exist"),
+    ]:
         code, _, err = _run(capsys, *argv, *lib)
         assert code == 2 and match in err and "Traceback" not in err
 
@@ -67,9 +71,17 @@ def test_version_arguments_are_strict_digits(tmp_path, make_record, capsys):
     lib = ["--library", str(tmp_path / "lib")]
     write_record_dir(make_record("mug", 1), tmp_path / "rec")
     _run(capsys, "add", str(tmp_path / "rec"), *lib)
-    for argv in (["checkout", "+1"], ["checkout", "01"], ["checkout", "1_0"], ["checkout", "\u0661"],
-                 ["checkout", " 1"], ["rollback", "99999999999999999999"], ["list", "--version", "-1"],
-                 ["diff", "0", "0x1"], ["show", "mug", "--version", "1.0"]):
+    for argv in (
+        ["checkout", "+1"],
+        ["checkout", "01"],
+        ["checkout", "1_0"],
+        ["checkout", "\u0661"],
+        ["checkout", " 1"],
+        ["rollback", "99999999999999999999"],
+        ["list", "--version", "-1"],
+        ["diff", "0", "0x1"],
+        ["show", "mug", "--version", "1.0"],
+    ):
         with pytest.raises(SystemExit) as exit_:
             _run(capsys, *argv, *lib)
         err = capsys.readouterr().err
@@ -99,9 +111,19 @@ def test_export_glb_and_ply_load_in_trimesh(tmp_path, make_record, capsys):
 def test_real_command_subprocess(tmp_path, make_record):
     write_record_dir(make_record("mug", 1), tmp_path / "rec")
     cmd = [sys.executable, "-m", "demograsp.cli", "library"]
-    add = subprocess.run(cmd + ["add", str(tmp_path / "rec"), "--library", str(tmp_path / "lib"), "--json"],
-                         capture_output=True, text=True, cwd=REPO, timeout=60)
+    add = subprocess.run(
+        cmd + ["add", str(tmp_path / "rec"), "--library", str(tmp_path / "lib"), "--json"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=60,
+    )
     assert add.returncode == 0, add.stderr
-    listed = subprocess.run(cmd + ["list", "--library", str(tmp_path / "lib"), "--json"],
-                            capture_output=True, text=True, cwd=REPO, timeout=60)
+    listed = subprocess.run(
+        cmd + ["list", "--library", str(tmp_path / "lib"), "--json"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=60,
+    )
     assert json.loads(listed.stdout)["records"][0]["name"] == "mug"

@@ -21,8 +21,14 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _writer(root: Path, tag: str, count: int, seed: int, shared: str = "shared") -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    return subprocess.Popen([sys.executable, str(WRITER), str(root), tag, str(count), str(seed), shared],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    return subprocess.Popen(
+        [sys.executable, str(WRITER), str(root), tag, str(count), str(seed), shared],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=REPO,
+    )
 
 
 def _check_whole(root: Path) -> dict[int, str]:
@@ -125,7 +131,7 @@ def test_two_concurrent_writers_both_land_without_lost_updates(tmp_path):
     n = 9  # per writer: 6 new objects + 3 grasps merged into "shared"
     procs = [_writer(root, tag, n, seed) for tag, seed in (("a", 11), ("b", 22))]
     outs = [p.communicate(timeout=120) for p in procs]
-    for p, (out, err) in zip(procs, outs):
+    for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err
     numbers = [int(line.split()[1]) for out, _ in outs for line in out.splitlines() if line.startswith("committed")]
     versions = _check_whole(root)

@@ -14,8 +14,16 @@ from demograsp.protocol.codec import encode
 from demograsp.transport import make_zenoh_config
 from library.keys import LibraryKeys
 from library.manifest import VersionInfo
-from library.messages import (BUNDLE_TYPE, LOG_TYPE, VERSION_TYPE, decode_bundle, decode_log, decode_version,
-                              encode_log, encode_version)
+from library.messages import (
+    BUNDLE_TYPE,
+    LOG_TYPE,
+    VERSION_TYPE,
+    decode_bundle,
+    decode_log,
+    decode_version,
+    encode_log,
+    encode_version,
+)
 from library.remote import RemoteLibrary
 
 
@@ -33,22 +41,38 @@ def test_log_and_version_round_trip():
     assert decode_version(encode(VERSION_TYPE, {**GOOD.to_json(), "added_later": 1})) == GOOD  # newer peer
 
 
-@pytest.mark.parametrize("versions", [
-    "not a list", [1], [None], [{"number": 1}],
-    [{**GOOD.to_json(), "number": "3"}], [{**GOOD.to_json(), "number": True}],
-    [{**GOOD.to_json(), "number": 3.0}], [{**GOOD.to_json(), "change": [["names", []]]}],
-    [{**GOOD.to_json(), "created_unix": "yesterday"}], [{**GOOD.to_json(), "n_records": -1}],
-    [{**GOOD.to_json(), "hash": H + "\n"}], [{**GOOD.to_json(), "op": 7}],
-])
+@pytest.mark.parametrize(
+    "versions",
+    [
+        "not a list",
+        [1],
+        [None],
+        [{"number": 1}],
+        [{**GOOD.to_json(), "number": "3"}],
+        [{**GOOD.to_json(), "number": True}],
+        [{**GOOD.to_json(), "number": 3.0}],
+        [{**GOOD.to_json(), "change": [["names", []]]}],
+        [{**GOOD.to_json(), "created_unix": "yesterday"}],
+        [{**GOOD.to_json(), "n_records": -1}],
+        [{**GOOD.to_json(), "hash": H + "\n"}],
+        [{**GOOD.to_json(), "op": 7}],
+    ],
+)
 def test_malformed_log_is_a_format_error(versions):
     with pytest.raises(FormatError, match="library_log"):
         decode_log(encode(LOG_TYPE, {"versions": versions}))
 
 
-@pytest.mark.parametrize("fields", [
-    {}, {**GOOD.to_json(), "number": "3"}, {**GOOD.to_json(), "number": 2**53},
-    {**GOOD.to_json(), "created_unix": float("inf")}, {**GOOD.to_json(), "parent_hash": 5},
-])
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {},
+        {**GOOD.to_json(), "number": "3"},
+        {**GOOD.to_json(), "number": 2**53},
+        {**GOOD.to_json(), "created_unix": float("inf")},
+        {**GOOD.to_json(), "parent_hash": 5},
+    ],
+)
 def test_malformed_version_is_a_format_error(fields):
     with pytest.raises(FormatError, match="library_version"):
         decode_version(encode(VERSION_TYPE, fields))
@@ -63,8 +87,7 @@ def test_remote_log_from_a_hostile_peer_is_a_format_error(tmp_path, free_port):
             query.reply(str(query.key_expr), encode(LOG_TYPE, {"versions": [{"number": 1}]}))
 
     endpoint = f"tcp/127.0.0.1:{free_port}"
-    with zenoh.open(zenoh_config(listen=[endpoint])) as server, \
-            zenoh.open(zenoh_config(connect=[endpoint])) as client:
+    with zenoh.open(zenoh_config(listen=[endpoint])) as server, zenoh.open(zenoh_config(connect=[endpoint])) as client:
         queryable = server.declare_queryable(keys.log, hostile)
         remote = RemoteLibrary(client, tmp_path / "cache", "msgtest", timeout_s=5)
         with pytest.raises(FormatError, match="library_log"):
@@ -76,12 +99,25 @@ def test_remote_log_from_a_hostile_peer_is_a_format_error(tmp_path, free_port):
         queryable.undeclare()
 
 
-@pytest.mark.parametrize("index", [
-    [{"0": "x"}], [[H, 0]], [[H, "0", 1]], [[H, 0.0, 1]], [[H, True, 1]], [[H, 0, -1]], [[H, 0, 2**40]],
-    [["nothash", 0, 1]], "x",
-])
+@pytest.mark.parametrize(
+    "index",
+    [
+        [{"0": "x"}],
+        [[H, 0]],
+        [[H, "0", 1]],
+        [[H, 0.0, 1]],
+        [[H, True, 1]],
+        [[H, 0, -1]],
+        [[H, 0, 2**40]],
+        [["nothash", 0, 1]],
+        "x",
+    ],
+)
 def test_malformed_bundle_index_is_a_format_error(index):
-    data = encode(BUNDLE_TYPE, {"message": "", "index": index},
-                  {"document": np.frombuffer(b"{}", np.uint8), "blobs": np.frombuffer(b"x", np.uint8)})
+    data = encode(
+        BUNDLE_TYPE,
+        {"message": "", "index": index},
+        {"document": np.frombuffer(b"{}", np.uint8), "blobs": np.frombuffer(b"x", np.uint8)},
+    )
     with pytest.raises(FormatError, match="record bundle"):
         decode_bundle(data)

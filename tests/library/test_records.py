@@ -35,17 +35,23 @@ def test_record_folder_round_trip(tmp_path, make_record):
     assert encode_record(read_record_dir(folder)).record_id == encode_record(rec).record_id
 
 
-@pytest.mark.parametrize("damage, match", [
-    (lambda d, doc: (d / "record.json").write_text("{not json"), "not valid UTF-8 JSON"),
-    (lambda d, doc: (d / doc["geometry"]["mesh"]["file"]).unlink(), "missing or not a regular file"),
-    (lambda d, doc: _set(d, doc, lambda x: x["geometry"]["mesh"].update(file="../../etc/passwd")), "plain file name"),
-    (lambda d, doc: _set(d, doc, lambda x: x.update(name="../evil")), "object name"),
-    (lambda d, doc: _set(d, doc, lambda x: x["grasps"][0].update(kind="pinch")), "grasp kind"),
-    (lambda d, doc: _set(d, doc, lambda x: x["grasps"][0].update(T_object_palm=[1] * 16)), "rigid"),
-    (lambda d, doc: _set(d, doc, lambda x: x.update(format_version=7)), "newer than this software"),
-    (lambda d, doc: _set(d, doc, lambda x: x.pop("geometry")), "missing or malformed field"),
-    (lambda d, doc: (d / doc["geometry"]["cloud"]["file"]).write_bytes(b"PK\x03\x04garbage"), "sha256"),
-])
+@pytest.mark.parametrize(
+    "damage, match",
+    [
+        (lambda d, doc: (d / "record.json").write_text("{not json"), "not valid UTF-8 JSON"),
+        (lambda d, doc: (d / doc["geometry"]["mesh"]["file"]).unlink(), "missing or not a regular file"),
+        (
+            lambda d, doc: _set(d, doc, lambda x: x["geometry"]["mesh"].update(file="../../etc/passwd")),
+            "plain file name",
+        ),
+        (lambda d, doc: _set(d, doc, lambda x: x.update(name="../evil")), "object name"),
+        (lambda d, doc: _set(d, doc, lambda x: x["grasps"][0].update(kind="pinch")), "grasp kind"),
+        (lambda d, doc: _set(d, doc, lambda x: x["grasps"][0].update(T_object_palm=[1] * 16)), "rigid"),
+        (lambda d, doc: _set(d, doc, lambda x: x.update(format_version=7)), "newer than this software"),
+        (lambda d, doc: _set(d, doc, lambda x: x.pop("geometry")), "missing or malformed field"),
+        (lambda d, doc: (d / doc["geometry"]["cloud"]["file"]).write_bytes(b"PK\x03\x04garbage"), "sha256"),
+    ],
+)
 def test_malformed_record_folder_refused_and_nothing_written(tmp_path, make_record, lib, damage, match):
     folder = write_record_dir(make_record("mug", 1), tmp_path / "mug")
     doc = json.loads((folder / "record.json").read_text())
@@ -143,9 +149,11 @@ def test_ply_reads_binary_and_ascii(make_record):
     v, f = decode_ply(encode_ply(g.vertices_m, g.faces), "t")
     np.testing.assert_allclose(v, g.vertices_m, atol=1e-7)
     np.testing.assert_array_equal(f, g.faces)
-    ascii_ply = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\n"
-                 "property double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
-                 "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n").encode()
+    ascii_ply = (
+        b"ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\n"
+        b"property double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
+    )
     v, f = decode_ply(ascii_ply, "ascii")
     assert v.shape == (3, 3) and f.tolist() == [[0, 1, 2]]
     with pytest.raises(FormatError, match="out of range"):
@@ -219,7 +227,8 @@ def test_npz_declaring_a_huge_array_is_refused_before_allocating():
 
 @pytest.mark.parametrize("fmt, body", [("ascii", b"0 0 0 1 1 1 2 2 2\n"), ("binary_little_endian", bytes(24))])
 def test_ply_with_a_negative_element_count_is_refused(fmt, body):
-    data = (f"ply\nformat {fmt} 1.0\nelement vertex -1\nproperty float x\nproperty float y\nproperty float z\n"
-            "end_header\n").encode() + body
+    data = (
+        f"ply\nformat {fmt} 1.0\nelement vertex -1\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+    ).encode() + body
     with pytest.raises(FormatError, match="negative count"):
         decode_ply(data, "hostile mesh")

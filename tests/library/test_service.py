@@ -40,6 +40,7 @@ def zenoh_config(listen=(), connect=()):
     """Peer config on loopback with multicast scouting off (as zenoh-python's own tests do)."""
     return make_zenoh_config(connect=list(connect), listen=list(listen), multicast=False)
 
+
 NS = "libtest"
 
 
@@ -47,9 +48,26 @@ def _start_service(root: Path, port: int) -> subprocess.Popen:
     """``demograsp library serve`` on tcp/127.0.0.1:<port>, once it says it is serving."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "demograsp.cli", "library", "serve", "--library", str(root), "--namespace", NS,
-         "--listen", f"tcp/127.0.0.1:{port}", "--no-multicast"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "library",
+            "serve",
+            "--library",
+            str(root),
+            "--namespace",
+            NS,
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--no-multicast",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=REPO,
+    )
     line = proc.stdout.readline()
     assert "serving version" in line, proc.stderr.read() if proc.poll() is not None else line
     return proc
@@ -94,8 +112,9 @@ def _remote(session, tmp_path, name="cache"):
             time.sleep(0.2)
 
 
-def test_remote_reader_follows_events_and_fetches_only_new_blobs(served, reader_session, tmp_path,
-                                                                make_record, make_grasp):
+def test_remote_reader_follows_events_and_fetches_only_new_blobs(
+    served, reader_session, tmp_path, make_record, make_grasp
+):
     root, _ = served
     remote = _remote(reader_session, tmp_path)
     assert remote.number == 1 and remote.view().names() == ["mug"]
@@ -160,18 +179,20 @@ def test_reader_never_sees_a_partial_version(served, reader_session, tmp_path, m
     assert all(ok for _, _, ok in seen)
 
 
-def test_malformed_queries_get_error_replies_and_service_keeps_running(served, reader_session, tmp_path,
-                                                                      make_record):
+def test_malformed_queries_get_error_replies_and_service_keeps_running(served, reader_session, tmp_path, make_record):
     errors = []
-    sub = reader_session.declare_subscriber(f"demograsp/{NS}/errors/library",
-                                            lambda s: errors.append(ErrorReport.from_bytes(s.payload.to_bytes())))
+    sub = reader_session.declare_subscriber(
+        f"demograsp/{NS}/errors/library", lambda s: errors.append(ErrorReport.from_bytes(s.payload.to_bytes()))
+    )
     remote = _remote(reader_session, tmp_path)
     base = f"demograsp/{NS}/library"
-    bad = {f"{base}/blobs/not-a-hash": ("input", "expected 64 lowercase hex"),
-           f"{base}/blobs/{'0' * 64}": ("not_found", "is missing"),
-           f"{base}/records/..": ("input", "object name"),
-           f"{base}/records/mug?version=x": ("input", "version="),
-           f"{base}/manifests/77": ("not_found", "does not exist")}
+    bad = {
+        f"{base}/blobs/not-a-hash": ("input", "expected 64 lowercase hex"),
+        f"{base}/blobs/{'0' * 64}": ("not_found", "is missing"),
+        f"{base}/records/..": ("input", "object name"),
+        f"{base}/records/mug?version=x": ("input", "version="),
+        f"{base}/manifests/77": ("not_found", "does not exist"),
+    }
     for selector, (kind, match) in bad.items():
         report = _refusal(reader_session, selector)
         assert report.kind == kind and match in report.why, (selector, report)
@@ -194,7 +215,9 @@ def test_malformed_queries_get_error_replies_and_service_keeps_running(served, r
         remote.sync(77)
     # Still serving, nothing was written.
     assert remote.head().number == 1
-    data, fields = decode_blob(list(reader_session.get(f"{base}/records/mug?version=1", timeout=10))[0].ok.payload.to_bytes())
+    data, fields = decode_blob(
+        list(reader_session.get(f"{base}/records/mug?version=1", timeout=10))[0].ok.payload.to_bytes()
+    )
     assert fields["name"] == "mug" and fields["version"] == 1
     deadline = time.time() + 5
     while len(errors) < len(bad) + 5 and time.time() < deadline:
@@ -211,9 +234,20 @@ def _refusal(session, selector, payload=None) -> ErrorReport:
 
 
 BAD_VERSION_SELECTORS = [
-    "manifests/ 1", "manifests/+1", "manifests/0001", "manifests/1_0", "manifests/\u0661", "manifests/-1",
-    "manifests/99999999999999999999999", "manifests/1e3", "records/mug?version=+1", "records/mug?version=01",
-    "records/mug?version=\u0661", "records/mug?version=99999999999999999999999", "log?since=+1", "log?since=",
+    "manifests/ 1",
+    "manifests/+1",
+    "manifests/0001",
+    "manifests/1_0",
+    "manifests/\u0661",
+    "manifests/-1",
+    "manifests/99999999999999999999999",
+    "manifests/1e3",
+    "records/mug?version=+1",
+    "records/mug?version=01",
+    "records/mug?version=\u0661",
+    "records/mug?version=99999999999999999999999",
+    "log?since=+1",
+    "log?since=",
     "log?since=99999999999999999999999",
 ]
 
@@ -225,8 +259,10 @@ def test_version_numbers_in_selectors_are_strict_ascii_digits(served, reader_ses
         report = _refusal(reader_session, f"{base}/{selector}")
         assert report.kind == "input" and "expected a version number" in report.why, (selector, report)
     assert _refusal(reader_session, f"{base}/manifests/2").kind == "not_found"  # plain digits: read
-    assert decode_blob(list(reader_session.get(f"{base}/manifests/1", timeout=10))[0].ok.payload.to_bytes())[1][
-        "number"] == 1
+    assert (
+        decode_blob(list(reader_session.get(f"{base}/manifests/1", timeout=10))[0].ok.payload.to_bytes())[1]["number"]
+        == 1
+    )
 
 
 def _envelope(header_text: str, body: bytes = b"") -> bytes:
@@ -236,8 +272,9 @@ def _envelope(header_text: str, body: bytes = b"") -> bytes:
 
 def _bundle_header(**array) -> str:
     desc = {"name": "document", "dtype": "uint8", "shape": [4], "offset": 0, "nbytes": 4, **array}
-    return json.dumps({"schema": 1, "type": "library_record_bundle", "fields": {"message": "", "index": []},
-                       "arrays": [desc]})
+    return json.dumps(
+        {"schema": 1, "type": "library_record_bundle", "fields": {"message": "", "index": []}, "arrays": [desc]}
+    )
 
 
 # The crafted headers that used to escape decode() (tests/demograsp/test_codec_fuzz.py has the full set).
@@ -266,7 +303,7 @@ def test_crafted_and_mutated_payloads_never_take_the_service_down(served, reader
     for _ in range(300):
         data = bytearray(good)
         if rng.random() < 0.5:
-            del data[int(rng.integers(8, len(data))):]  # truncated
+            del data[int(rng.integers(8, len(data))) :]  # truncated
         else:
             for i in rng.integers(0, min(len(data), 4096), int(rng.integers(1, 6))):  # mostly in the header
                 data[i] ^= int(rng.integers(1, 256))
@@ -284,16 +321,20 @@ def test_crafted_and_mutated_payloads_never_take_the_service_down(served, reader
 def test_reader_picks_the_error_class_from_the_kind_not_the_text(tmp_path, free_port):
     """A peer whose text says one thing and whose kind another: the kind decides, the text is shown."""
     keys = LibraryKeys(NS)
-    answers = {"head": ErrorReport("library", "head", "InputError: looks like input", kind="not_found"),
-               "log": ErrorReport("library", "log", "disk on fire", kind="internal"),
-               "manifests/head": ErrorReport("library", "m", "NotFoundError: x", kind="format")}
+    answers = {
+        "head": ErrorReport("library", "head", "InputError: looks like input", kind="not_found"),
+        "log": ErrorReport("library", "log", "disk on fire", kind="internal"),
+        "manifests/head": ErrorReport("library", "m", "NotFoundError: x", kind="format"),
+    }
 
     def fake(query):
         with query:
             query.reply_err(answers[str(query.key_expr).removeprefix(keys.base + "/")].to_bytes())
 
-    with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
-            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+    with (
+        zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server,
+        zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client,
+    ):
         queryables = [server.declare_queryable(k, fake) for k in (keys.head, keys.log, keys.manifests)]
         remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=5)
         deadline = time.time() + 10
@@ -316,8 +357,10 @@ def test_reader_picks_the_error_class_from_the_kind_not_the_text(tmp_path, free_
 def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
     with Library(tmp_path / "lib", threadsafe=True) as lib:
         lib.add(make_record("mug", 1))
-        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
-                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+        with (
+            zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server,
+            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client,
+        ):
             service = LibraryService(lib, server, NS)
             stop = threading.Event()
             runner = threading.Thread(target=service.run, args=(stop,))
@@ -342,8 +385,7 @@ def test_in_process_service_with_two_sessions(tmp_path, free_port, make_record):
         decode_blob(b"DGM1" + b"\xff\xff\xff\xff")
 
 
-def test_follower_catches_up_with_a_version_committed_while_the_service_was_down(tmp_path, free_port,
-                                                                               make_record):
+def test_follower_catches_up_with_a_version_committed_while_the_service_was_down(tmp_path, free_port, make_record):
     """No event announces a version committed while no service ran: the follower must re-sync anyway."""
     root = tmp_path / "served"
     with Library(root) as lib:
@@ -370,8 +412,10 @@ def test_service_announces_its_head_to_a_follower_that_appears(tmp_path, free_po
 
     with Library(tmp_path / "lib", threadsafe=True) as lib:
         head = lib.add(make_record("mug", 1))
-        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
-                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+        with (
+            zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server,
+            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client,
+        ):
             service = LibraryService(lib, server, NS)
             stop = threading.Event()
             runner = threading.Thread(target=service.run, args=(stop,))
@@ -398,8 +442,10 @@ def test_follower_checks_the_head_when_no_event_comes(tmp_path, free_port, make_
     """A service that publishes no events at all (its run loop is not started): following still catches up."""
     with Library(tmp_path / "lib", threadsafe=True) as lib:
         lib.add(make_record("mug", 1))
-        with zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
-                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+        with (
+            zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server,
+            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client,
+        ):
             service = LibraryService(lib, server, NS)  # queryables only: no run(), so no events
             remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=5, resync_s=0.5)
             try:
@@ -420,8 +466,10 @@ def test_a_100_mib_add_payload_is_dropped_by_a_limited_session(tmp_path, free_po
     with Library(tmp_path / "lib", threadsafe=True) as lib:
         lib.add(make_record("mug", 1))
         server_conf = apply_payload_limits(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"]))
-        with zenoh.open(server_conf) as server, \
-                zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+        with (
+            zenoh.open(server_conf) as server,
+            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client,
+        ):
             service = LibraryService(lib, server, NS)
             try:
                 remote = _remote(client, tmp_path)
@@ -436,8 +484,21 @@ def test_pull_command_mirrors_then_fetches_nothing_new(served, tmp_path):
     """`demograsp library pull` (another process) fetches the blobs once; a second pull reuses the cache."""
     _, port = served
     cache = tmp_path / "pulled"
-    argv = [sys.executable, "-m", "demograsp.cli", "library", "pull", "--cache", str(cache), "--namespace", NS,
-            "--connect", f"tcp/127.0.0.1:{port}", "--no-multicast", "--json"]
+    argv = [
+        sys.executable,
+        "-m",
+        "demograsp.cli",
+        "library",
+        "pull",
+        "--cache",
+        str(cache),
+        "--namespace",
+        NS,
+        "--connect",
+        f"tcp/127.0.0.1:{port}",
+        "--no-multicast",
+        "--json",
+    ]
     first = subprocess.run(argv, capture_output=True, text=True, timeout=60, cwd=REPO)
     assert first.returncode == 0, first.stderr
     report = json.loads(first.stdout.splitlines()[-1])
@@ -448,14 +509,30 @@ def test_pull_command_mirrors_then_fetches_nothing_new(served, tmp_path):
 
 
 def test_pull_without_a_service_says_so(tmp_path, free_port):
-    out = subprocess.run([sys.executable, "-m", "demograsp.cli", "library", "pull", "--cache", str(tmp_path / "c"),
-                          "--connect", f"tcp/127.0.0.1:{free_port}", "--no-multicast", "--timeout", "1"],
-                         capture_output=True, text=True, timeout=60, cwd=REPO)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "library",
+            "pull",
+            "--cache",
+            str(tmp_path / "c"),
+            "--connect",
+            f"tcp/127.0.0.1:{free_port}",
+            "--no-multicast",
+            "--timeout",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+    )
     assert out.returncode == 2 and "demograsp library serve" in out.stderr and "Traceback" not in out.stderr
 
 
-def test_sync_of_one_new_version_fetches_its_shard_root_and_record_only(served, reader_session, tmp_path,
-                                                                         make_record):
+def test_sync_of_one_new_version_fetches_its_shard_root_and_record_only(served, reader_session, tmp_path, make_record):
     root, _ = served
     with Library(root) as lib:
         for i in range(40):  # enough objects that most shards are filled
@@ -495,9 +572,11 @@ def test_follower_survives_a_malformed_manifest_reply_and_keeps_following(tmp_pa
         with query:
             query.reply(str(query.key_expr), encode_blob(fake_hash, fake, number="x"))
 
-    with Library(tmp_path / "lib", threadsafe=True) as lib, \
-            zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server, \
-            zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client:
+    with (
+        Library(tmp_path / "lib", threadsafe=True) as lib,
+        zenoh.open(zenoh_config(listen=[f"tcp/127.0.0.1:{free_port}"])) as server,
+        zenoh.open(zenoh_config(connect=[f"tcp/127.0.0.1:{free_port}"])) as client,
+    ):
         queryable = server.declare_queryable(keys.manifests, hostile)
         remote = RemoteLibrary(client, tmp_path / "cache", NS, timeout_s=2)
         deadline = time.time() + 10

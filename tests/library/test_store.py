@@ -88,9 +88,14 @@ def test_checkout_reads_exactly_what_each_version_held(library_dir, make_record,
         lib.add(dataclasses.replace(make_record("mug", 1), grasps=(make_grasp(5),)))
         lib.remove("drill")
         lib.rollback(1)
-        snapshots = {v.number: (lib.checkout(v.number).manifest.records, v.hash,
-                                {n: encode_record(lib.get(n, v.number)).record_id for n in lib.checkout(v.number).names()})
-                     for v in lib.log()}
+        snapshots = {
+            v.number: (
+                lib.checkout(v.number).manifest.records,
+                v.hash,
+                {n: encode_record(lib.get(n, v.number)).record_id for n in lib.checkout(v.number).names()},
+            )
+            for v in lib.log()
+        }
     with Library(library_dir) as lib:  # reopened: same answers
         for number, (records, vhash, rids) in snapshots.items():
             view = lib.checkout(number)

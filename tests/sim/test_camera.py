@@ -6,8 +6,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from demograsp.camera import HSR_HEAD_INTRINSICS, CameraIntrinsics, backproject, look_at, project
 from demograsp.errors import FormatError
-from demograsp.camera import CameraIntrinsics, HSR_HEAD_INTRINSICS, backproject, look_at, project
 from sim.world.render import DepthNoise, render
 
 
@@ -18,8 +18,9 @@ def _sphere(client, center, radius=0.01, rgba=(1, 0, 0, 1)):
 
 def _box(client, center, half_extents, orientation=(0, 0, 0, 1)):
     vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(half_extents), physicsClientId=client)
-    return p.createMultiBody(0, -1, vis, basePosition=list(center), baseOrientation=list(orientation),
-                             physicsClientId=client)
+    return p.createMultiBody(
+        0, -1, vis, basePosition=list(center), baseOrientation=list(orientation), physicsClientId=client
+    )
 
 
 def test_hsr_head_intrinsics_match_the_xtion():

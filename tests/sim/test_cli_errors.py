@@ -38,7 +38,22 @@ def test_unreadable_mesh_is_a_clear_error(tmp_path):
     (obj / "model.urdf").write_text(
         '<robot name="b"><link name="base"><inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" '
         'ixy="0" ixz="0" iyz="0"/></inertial><visual><geometry><mesh filename="mesh.obj"/></geometry></visual>'
-        '<collision><geometry><mesh filename="mesh.obj"/></geometry></collision></link></robot>')
-    out = subprocess.run([sys.executable, "-m", "demograsp.cli", "sim", "scene", "--objects", "Broken",
-                          "--object-dir", str(tmp_path / "objs")], capture_output=True, text=True, timeout=120)
+        '<collision><geometry><mesh filename="mesh.obj"/></geometry></collision></link></robot>'
+    )
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "sim",
+            "scene",
+            "--objects",
+            "Broken",
+            "--object-dir",
+            str(tmp_path / "objs"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2 and "mesh.obj" in out.stderr and "Traceback" not in out.stderr

@@ -6,17 +6,16 @@ import argparse
 import json
 
 import numpy as np
+import pybullet
 import pytest
 
-pybullet = pytest.importorskip("pybullet")
-
-from demograsp.errors import InputError, NotFoundError, UnreachableError  # noqa: E402
-from demograsp.demo_folder import GT_MASK_PATH, MASK_HAND, MASK_OBJECT, read_demo_folder  # noqa: E402
-from sim.demonstrator.recorder import DemoConfig, record_demo  # noqa: E402
+from demograsp.demo_folder import GT_MASK_PATH, MASK_HAND, MASK_OBJECT, read_demo_folder
+from demograsp.errors import InputError, NotFoundError, UnreachableError
 from demograsp.hand import FINGER_NAMES, KEYPOINT_NAMES
-from sim.demonstrator.hand_body import HandBody  # noqa: E402
-from sim.demonstrator.hand_grasp import grasp_kind, pose_grasp  # noqa: E402
-from sim.world.objects import load_object, object_mesh, resolve_object  # noqa: E402
+from sim.demonstrator.hand_body import HandBody
+from sim.demonstrator.hand_grasp import grasp_kind, pose_grasp
+from sim.demonstrator.recorder import DemoConfig, record_demo
+from sim.world.objects import load_object, object_mesh, resolve_object
 
 SMALL = dict(frames=6, image_scale=0.5, depth_noise=False)
 
@@ -40,14 +39,18 @@ def test_grasp_touches_with_thumb_and_fingers_without_penetration(name, kind):
         assert "thumb" in grasp.fingers_in_contact and len(grasp.fingers_in_contact) >= 3
         # Check independently of the grasp search: every link, signed distances.
         links = [-1] + list(range(pybullet.getNumJoints(hand.body_id, physicsClientId=client)))
-        distances = [pt[8] for link in links
-                     for pt in pybullet.getClosestPoints(hand.body_id, body, 0.01, linkIndexA=link,
-                                                         physicsClientId=client)]
+        distances = [
+            pt[8]
+            for link in links
+            for pt in pybullet.getClosestPoints(hand.body_id, body, 0.01, linkIndexA=link, physicsClientId=client)
+        ]
         assert min(distances) >= -0.002
         for finger in grasp.fingers_in_contact:
-            near = [pt[8] for link in hand.finger_links(finger)
-                    for pt in pybullet.getClosestPoints(hand.body_id, body, 0.01, linkIndexA=link,
-                                                        physicsClientId=client)]
+            near = [
+                pt[8]
+                for link in hand.finger_links(finger)
+                for pt in pybullet.getClosestPoints(hand.body_id, body, 0.01, linkIndexA=link, physicsClientId=client)
+            ]
             assert near and min(near) <= 0.0015, finger
         # Thumb and index close across the object, not side by side; thumb and fingers squeeze.
         assert grasp.opposition > 0.4 and grasp.grip >= 0.3
@@ -83,7 +86,8 @@ def test_folder_reads_back_with_open3d(demo_dir):
         mask = np.asarray(o3d.io.read_image(str(demo_dir / GT_MASK_PATH.format(index=index))))
         object_depth = o3d.geometry.Image(np.where(mask == MASK_OBJECT, depth, 0).astype(np.uint16))
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            color, object_depth, depth_scale=1000.0, depth_trunc=3.0, convert_rgb_to_intensity=False)
+            color, object_depth, depth_scale=1000.0, depth_trunc=3.0, convert_rgb_to_intensity=False
+        )
         cloud = o3d.geometry.PointCloud.create_from_rgbd_image(rgbd, o3d_intrinsic)
         points_camera = np.asarray(cloud.points)
         assert len(points_camera) > 200
@@ -126,8 +130,9 @@ def test_gt_keypoints_lie_on_the_rendered_hand(demo_dir):
 
 def test_fraction_keeps_the_first_frames(tmp_path):
     full = record_demo(DemoConfig(frames=10, seed=5, image_scale=0.25, depth_noise=False), tmp_path / "full")
-    part = record_demo(DemoConfig(frames=10, seed=5, fraction=0.3, image_scale=0.25, depth_noise=False),
-                       tmp_path / "part")
+    part = record_demo(
+        DemoConfig(frames=10, seed=5, fraction=0.3, image_scale=0.25, depth_noise=False), tmp_path / "part"
+    )
     assert (full.frames_written, part.frames_written) == (10, 3)
     _, gt_full = read_demo_folder(tmp_path / "full").gt()
     folder = read_demo_folder(tmp_path / "part")
@@ -140,13 +145,16 @@ def test_fraction_keeps_the_first_frames(tmp_path):
     assert min(abs(yaw - 324), abs(yaw - 36)) < 6
 
 
-@pytest.mark.parametrize("changes,match", [
-    (dict(frames=1), "--frames 1"),
-    (dict(frames=5000), "--frames 5000"),
-    (dict(fraction=0.0), "--fraction 0.0"),
-    (dict(fraction=1.5), "--fraction 1.5"),
-    (dict(grasp="sideways"), "unknown grasp kind"),
-])
+@pytest.mark.parametrize(
+    "changes,match",
+    [
+        (dict(frames=1), "--frames 1"),
+        (dict(frames=5000), "--frames 5000"),
+        (dict(fraction=0.0), "--fraction 0.0"),
+        (dict(fraction=1.5), "--fraction 1.5"),
+        (dict(grasp="sideways"), "unknown grasp kind"),
+    ],
+)
 def test_impossible_settings_are_refused(tmp_path, changes, match):
     with pytest.raises(InputError, match=match):
         record_demo(DemoConfig(**{**SMALL, **changes}), tmp_path / "out")
@@ -207,8 +215,23 @@ def test_record_demo_command(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     add_record_demo_command(parser.add_subparsers())
     out = tmp_path / "demo"
-    args = parser.parse_args(["record-demo", "--out", str(out), "--object", "block", "--grasp", "top",
-                              "--frames", "4", "--image-scale", "0.25", "--write-masks", "--json"])
+    args = parser.parse_args(
+        [
+            "record-demo",
+            "--out",
+            str(out),
+            "--object",
+            "block",
+            "--grasp",
+            "top",
+            "--frames",
+            "4",
+            "--image-scale",
+            "0.25",
+            "--write-masks",
+            "--json",
+        ]
+    )
     assert args.func(args) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["frames_written"] == 4 and summary["grasp"] == "top"

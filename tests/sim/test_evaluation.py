@@ -19,7 +19,12 @@ def _result(target, success, attempts, reason="success"):
 def test_summary_counts_rates_attempts_and_reasons():
     rows = summarize([_result("mug", True, 1), _result("mug", False, 3, "missed"), _result("duck", True, 2)])
     mug, duck, mean = rows
-    assert (mug["successes"], mug["trials"], mug["success_rate_pct"], mug["mean_planning_attempts"]) == (1, 2, 50.0, 2.0)
+    assert (mug["successes"], mug["trials"], mug["success_rate_pct"], mug["mean_planning_attempts"]) == (
+        1,
+        2,
+        50.0,
+        2.0,
+    )
     assert mug["failures"] == {"missed": 1} and duck["success_rate_pct"] == 100.0
     assert mean["object"] == "mean" and mean["success_rate_pct"] == 75.0 and mean["failures"] == {"missed": 1}
     assert "missed 1" in format_table(rows)
@@ -45,9 +50,25 @@ def test_bad_trial_requests():
 
 def test_evaluate_command_prints_json_with_seeds_and_machine(tmp_path):
     report = tmp_path / "eval.json"
-    out = subprocess.run([sys.executable, "-m", "demograsp.cli", "sim", "evaluate", "--objects", "block",
-                          "--trials", "2", "--json", "--report", str(report)],
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "sim",
+            "evaluate",
+            "--objects",
+            "block",
+            "--trials",
+            "2",
+            "--json",
+            "--report",
+            str(report),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert data["summary"][0]["seeds"] == [0, 1] and data["machine"]["cpus"] >= 1

@@ -52,8 +52,8 @@ def test_unreachable_candidate_is_reported_not_raised(scene_and_robot):
 
 
 def test_grasp_that_closes_on_air_is_missed(scene_and_robot):
-    from sim.robot.grasping import GraspCandidate, execute_grasp
     from sim.evaluation.oracle import oracle_grasps
+    from sim.robot.grasping import GraspCandidate, execute_grasp
 
     scene, robot = scene_and_robot
     good = oracle_grasps(scene, "block")[0]
@@ -85,7 +85,59 @@ def test_gripper_holds_a_one_kilogram_object(tmp_path):
         '<inertia ixx="0.0012" iyy="0.0012" izz="0.0006" ixy="0" ixz="0" iyz="0"/></inertial>'
         '<visual><origin xyz="0 0 0.05"/><geometry><box size="0.06 0.06 0.10"/></geometry></visual>'
         '<collision><origin xyz="0 0 0.05"/><geometry><box size="0.06 0.06 0.10"/></geometry></collision>'
-        '<contact><lateral_friction value="0.8"/></contact></link></robot>')
+        '<contact><lateral_friction value="0.8"/></contact></link></robot>'
+    )
     results = run_trials(["HeavyBox"], 3, object_dirs=[tmp_path / "objects"])
     assert sum(r.success for r in results) >= 2, [(r.reason, r.detail) for r in results]
     assert all(r.lifted_m > 0.05 for r in results if r.success)
+
+
+def test_changing_the_physics_step_keeps_every_duration():
+    """The hold, close and lift durations are simulated seconds, not a count of 1/240 s steps."""
+    from sim.config import PhysicsConfig, SimConfig
+    from sim.evaluation.harness import run_trials
+
+    default = run_trials(["block"], 1, seed0=1)[0]
+    coarse = run_trials(["block"], 1, seed0=1, sim_config=SimConfig(physics=PhysicsConfig(time_step_s=1 / 120)))[0]
+    assert default.success and coarse.success, [(r.reason, r.detail) for r in (default, coarse)]
+    assert coarse.timings_s["sim_time"] == pytest.approx(default.timings_s["sim_time"], abs=0.02)
+    assert default.timings_s["sim_time"] > 3.0
+
+
+def test_tilted_candidates_of_a_wide_object_pinch_where_the_upright_one_does(tmp_path):
+    """For a width whose opening is capped at the gripper's range, the tilted fallbacks once
+    recovered the width from the opening and pinched several mm off."""
+    import pybullet as p
+
+    from demograsp.hsr.gripper import OPENING_MARGIN_M, approach_opening, palm_to_pad_depth
+    from demograsp.hsr.kinematics import MAX_OPENING_M
+    from sim.evaluation.oracle import oracle_grasps
+    from sim.world.objects import folder_objects
+    from sim.world.scene import build_scene, create_world
+
+    folder = tmp_path / "objects" / "WideBox"
+    folder.mkdir(parents=True)
+    box = '<geometry><box size="0.06 0.115 0.08"/></geometry>'
+    (folder / "model.urdf").write_text(
+        '<robot name="wide"><link name="base"><inertial><origin xyz="0 0 0.04"/><mass value="0.2"/>'
+        '<inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>'
+        f'<visual><origin xyz="0 0 0.04"/>{box}</visual><collision><origin xyz="0 0 0.04"/>{box}</collision>'
+        "</link></robot>"
+    )
+    assert approach_opening(0.115) == MAX_OPENING_M < 0.115 + OPENING_MARGIN_M  # the capped case
+    client = create_world()
+    try:
+        scene = build_scene(client, [folder_objects(tmp_path / "objects")["WideBox"]], seed=0, area=1)
+        candidates = {c.label: c for c in oracle_grasps(scene, "WideBox")}
+    finally:
+        p.disconnect(client)
+
+    def pinch(c):
+        return c.T_world_palm[:3, 3] + c.T_world_palm[:3, 2] * palm_to_pad_depth(c.width_m)
+
+    tilted = [c for label, c in candidates.items() if label.startswith("top_major") and "_tilted" in label]
+    assert tilted, sorted(candidates)
+    for c in tilted:
+        upright = candidates[c.label.split("_tilted")[0]]
+        assert c.width_m == pytest.approx(0.115, abs=0.004)
+        assert np.allclose(pinch(c), pinch(upright), atol=1e-3), c.label

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pybullet
 import pytest
 
-pybullet = pytest.importorskip("pybullet")
-
 from demograsp.hand import ADULT_HAND, FINGER_NAMES, KEYPOINT_NAMES, SKIN_RGBA, hand_urdf
-from sim.demonstrator.hand_body import HandBody  # noqa: E402
+from sim.demonstrator.hand_body import HandBody
 
 
 @pytest.fixture
@@ -82,7 +81,7 @@ def test_flexion_curls_towards_the_palm_about_the_joint(hand):
     after = hand.keypoints_world()
     pip, dip, tip = (names.index(f"index_{k}") for k in ("pip", "dip", "tip"))
     # Points proximal to the PIP do not move; distal ones rotate about it rigidly.
-    assert np.allclose(after[:pip + 1], before[:pip + 1], atol=1e-9)
+    assert np.allclose(after[: pip + 1], before[: pip + 1], atol=1e-9)
     assert np.isclose(np.linalg.norm(after[dip] - after[pip]), np.linalg.norm(before[dip] - before[pip]))
     v_before, v_after = before[tip] - before[pip], after[tip] - after[pip]
     angle = np.arccos(v_before @ v_after / np.linalg.norm(v_before) / np.linalg.norm(v_after))
@@ -92,8 +91,17 @@ def test_flexion_curls_towards_the_palm_about_the_joint(hand):
 
 def test_thumb_opposes_the_index_finger(hand):
     names = list(KEYPOINT_NAMES)
-    hand.reset_joints({"thumb_cmc_abd": 0.5, "thumb_cmc_flex": 0.6, "thumb_mcp": 0.5, "thumb_ip": 0.5,
-                       "index_mcp_flex": 0.8, "index_pip": 0.8, "index_dip": 0.5})
+    hand.reset_joints(
+        {
+            "thumb_cmc_abd": 0.5,
+            "thumb_cmc_flex": 0.6,
+            "thumb_mcp": 0.5,
+            "thumb_ip": 0.5,
+            "index_mcp_flex": 0.8,
+            "index_pip": 0.8,
+            "index_dip": 0.5,
+        }
+    )
     kp = hand.keypoints_world()
     assert np.linalg.norm(kp[names.index("thumb_tip")] - kp[names.index("index_tip")]) < 0.02
 

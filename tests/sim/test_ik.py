@@ -25,16 +25,19 @@ def world():
 def _reachable_poses(robot, table, count: int, rng) -> list[np.ndarray]:
     """Palm poses over the table made by a random collision-free configuration (so one exists)."""
     from demograsp.hsr.ik import palm_pose
-    from sim.robot.collisions import robot_collisions
     from sim.config import TableConfig
+    from sim.robot.collisions import robot_collisions
 
     TABLE_TOP_Z, TABLE_X, TABLE_Y = TableConfig().top_z_m, TableConfig().x_m, TableConfig().y_m
 
     poses = []
     while len(poses) < count:
         q = {n: float(rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper)) for n in WHOLE_BODY_JOINTS[3:]}
-        q.update(odom_x=float(rng.uniform(0.0, 0.45)), odom_y=float(rng.uniform(-0.5, 0.5)),
-                 odom_t=float(rng.uniform(-0.8, 0.8)))
+        q.update(
+            odom_x=float(rng.uniform(0.0, 0.45)),
+            odom_y=float(rng.uniform(-0.5, 0.5)),
+            odom_t=float(rng.uniform(-0.8, 0.8)),
+        )
         T = palm_pose(q)
         x, y, z = T[:3, 3]
         over_table = TABLE_X[0] + 0.05 < x < TABLE_X[1] and TABLE_Y[0] < y < TABLE_Y[1] and TABLE_TOP_Z + 0.1 < z < 1.0
@@ -100,8 +103,8 @@ def test_base_keeps_clear_of_the_table_beyond_contact_distance(world):
     a zero-force base-table contact that starves the finger motors (missed grasps)."""
     import pybullet as p
 
-    from sim.robot.collisions import solve_whole_body_ik
     from sim.config import TableConfig
+    from sim.robot.collisions import solve_whole_body_ik
 
     TABLE_TOP_Z = TableConfig().top_z_m
 
@@ -118,8 +121,11 @@ def test_base_keeps_clear_of_the_table_beyond_contact_distance(world):
             if not result.success:
                 continue
             robot.reset_joints(result.q)
-            gaps.append(min(c[8] for c in p.getClosestPoints(robot.body_id, table, 0.2, linkIndexA=base,
-                                                             physicsClientId=client)))
+            gaps.append(
+                min(
+                    c[8] for c in p.getClosestPoints(robot.body_id, table, 0.2, linkIndexA=base, physicsClientId=client)
+                )
+            )
             robot.reset_joints({k: saved[k] for k in result.q})
     assert len(gaps) >= 3
     assert min(gaps) > 0.02, gaps

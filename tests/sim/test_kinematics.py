@@ -46,8 +46,17 @@ def _markdown_joints(shared) -> dict[str, dict]:
 
 def test_arm_joints_match_kinematics_md(shared):
     rows = _markdown_joints(shared)
-    for name in ("arm_lift_joint", "arm_flex_joint", "arm_roll_joint", "wrist_flex_joint", "wrist_roll_joint",
-                 "hand_motor_joint", "hand_l_proximal_joint", "hand_r_proximal_joint", "hand_palm_joint"):
+    for name in (
+        "arm_lift_joint",
+        "arm_flex_joint",
+        "arm_roll_joint",
+        "wrist_flex_joint",
+        "wrist_roll_joint",
+        "hand_motor_joint",
+        "hand_l_proximal_joint",
+        "hand_r_proximal_joint",
+        "hand_palm_joint",
+    ):
         row, spec = rows[name], JOINTS_BY_NAME[name]
         if row["kind"].startswith("fixed"):
             assert spec.kind == "fixed"
@@ -106,9 +115,18 @@ def test_pybullet_joint_limits_and_velocities(world):
 def test_pybullet_link_frames_follow_the_chain(world):
     client, robot = world
     rng = np.random.default_rng(3)
-    q = {n: float(rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper))
-         for n in ("arm_lift_joint", "arm_flex_joint", "arm_roll_joint", "wrist_flex_joint", "wrist_roll_joint",
-                   "head_pan_joint", "head_tilt_joint")}
+    q = {
+        n: float(rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper))
+        for n in (
+            "arm_lift_joint",
+            "arm_flex_joint",
+            "arm_roll_joint",
+            "wrist_flex_joint",
+            "wrist_roll_joint",
+            "head_pan_joint",
+            "head_tilt_joint",
+        )
+    }
     q["hand_motor_joint"] = 0.4
     robot.reset_joints(q)
     state = robot.joint_positions()

@@ -10,8 +10,9 @@ import pybullet as p
 import pytest
 
 from demograsp.errors import InputError, NotFoundError
-from sim.world.objects import builtin_objects, folder_objects, object_mesh, set_object_pose
+from sim.commands.scene import add_scene_command
 from sim.config import TableConfig
+from sim.world.objects import builtin_objects, folder_objects, object_mesh, set_object_pose
 from sim.world.scene import (
     SCENES,
     build_scene,
@@ -20,7 +21,6 @@ from sim.world.scene import (
     table_area,
     trial_area,
 )
-from sim.commands.scene import add_scene_command
 
 TABLE = TableConfig()
 TABLE_TOP_Z, TABLE_X, TABLE_Y, AREA_MARGIN_M = TABLE.top_z_m, TABLE.x_m, TABLE.y_m, TABLE.area_margin_m
@@ -44,7 +44,7 @@ def _assert_settled_apart_on_table(scene):
     client, table = scene.client, scene.table_id
     bodies = [o.body_id for o in scene.objects]
     for i, a in enumerate(bodies):
-        for b in bodies[i + 1:]:
+        for b in bodies[i + 1 :]:
             depths = [pt[8] for pt in p.getClosestPoints(a, b, 0.0, physicsClientId=client)]
             assert min(depths, default=0.0) > -0.002, (scene.objects[i].name, "interpenetrates")
         assert p.getContactPoints(a, table, physicsClientId=client), f"{scene.objects[i].name} not touching the table"
