@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from demograsp.errors import InputError
+from demograsp.grasp_kinds import GRASP_KINDS
 from library.format import LIMITS, validate_name
 
-__all__ = ["Geometry", "Hand", "Grasp", "Record", "GRASP_KINDS"]
+__all__ = ["Geometry", "Hand", "Grasp", "Record", "GRASP_KINDS"]  # GRASP_KINDS re-exported from demograsp
 
-GRASP_KINDS = ("side", "top")
 HAND_KEYPOINTS = 21
 
 

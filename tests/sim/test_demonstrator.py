@@ -242,3 +242,11 @@ def test_record_demo_command(tmp_path, capsys):
     args = parser.parse_args(["record-demo", "--out", str(out), "--frames", "4"])
     with pytest.raises(InputError, match="--overwrite"):
         args.func(args)
+
+
+def test_grasp_kinds_are_the_shared_ones():
+    from demograsp.grasp_kinds import GRASP_KINDS as NAMES
+    from library.record import GRASP_KINDS as STORED
+    from sim.demonstrator.hand_grasp import GRASP_KINDS
+
+    assert tuple(GRASP_KINDS) == NAMES == STORED

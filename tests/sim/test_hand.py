@@ -112,3 +112,31 @@ def test_joint_limits_are_respected(hand):
     limits = hand.joint_limits
     assert q["index_pip"] == pytest.approx(limits["index_pip"][1])
     assert q["thumb_ip"] == pytest.approx(limits["thumb_ip"][0])
+
+
+def test_the_shared_model_and_the_pybullet_body_agree(hand):
+    """Forward kinematics of demograsp.hand (what the teacher fits) equals PyBullet's (what is rendered)."""
+    from demograsp.hand import forward_kinematics, joint_limits, link_poses
+
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = {n: float(rng.uniform(lo, hi)) for n, (lo, hi) in joint_limits(ADULT_HAND).items()}
+        T = _rotation_z(float(rng.uniform(-3, 3)))
+        hand.set_pose(T)
+        hand.reset_joints(q)
+        assert np.allclose(forward_kinematics(ADULT_HAND, q, T), hand.keypoints_world(), atol=1e-6)
+        poses = link_poses(ADULT_HAND, q, T)
+        assert np.allclose(poses["forearm"], hand.T_world_link("forearm"), atol=1e-6)
+
+
+def test_other_hands_scale_and_keep_their_limits():
+    from demograsp.hand import hand_length_m, joint_limits
+
+    small = ADULT_HAND.scaled(0.16 / hand_length_m(), {"index": 1.1})
+    assert hand_length_m(small) == pytest.approx(0.16)
+    assert small.finger("index").lengths_m[0] == pytest.approx(
+        ADULT_HAND.finger("index").lengths_m[0] * 0.16 / 0.195 * 1.1
+    )
+    assert joint_limits(small) == joint_limits(ADULT_HAND)
+    with pytest.raises(ValueError, match="unknown finger"):
+        ADULT_HAND.scaled(1.0, {"pinky": 1.0})
