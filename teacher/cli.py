@@ -1,25 +1,28 @@
-"""``demograsp teach`` and ``demograsp teacher serve``.
+"""``demograsp teach`` and ``demograsp teacher ...``.
 
-The teaching pipeline (hand/object segmentation, TSDF fusion with joint hand-object
-tracking, shape completion, hand-model fit) is not part of this build yet: the commands
-exist with their final flags and say so plainly instead of pretending to work.
+Subcommands of ``demograsp teacher`` come from a registry of ``(module, function)``
+pairs; each function adds one subparser. The modules stay light at import time (heavy
+imports inside the handlers) so ``--help`` is instant.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 from pathlib import Path
 
 from demograsp.cligroup import add_group, add_json_flag
 from demograsp.transport import add_transport_args
 
-__all__ = ["register"]
+__all__ = ["register", "TEACHER_COMMANDS"]
 
 _MISSING = (
     "the teaching pipeline (segmentation, TSDF fusion with hand-object tracking, shape completion, "
-    "hand fit) is not built yet; a demonstration folder can already be recorded with "
-    "`demograsp sim record-demo` and stored records added with `demograsp library add`"
+    "hand fit, HSR grasp) is not built yet"
 )
+
+# name -> (module, function adding the subcommand to ``demograsp teacher``)
+TEACHER_COMMANDS: dict[str, tuple[str, str]] = {}
 
 
 def _not_built(args: argparse.Namespace) -> int:
@@ -40,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_json_flag(teach)
     teach.set_defaults(func=_not_built)
 
-    _, group = add_group(sub, "teacher", "the teacher service (not built yet)")
+    _, group = add_group(sub, "teacher", "the teacher service and the training of its learned parts")
     serve = group.add_parser(
         "serve",
         help="answer teach requests over zenoh (not built yet)",
@@ -48,3 +51,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_transport_args(serve)
     serve.set_defaults(func=_not_built)
+    for module, func in TEACHER_COMMANDS.values():
+        getattr(importlib.import_module(module), func)(group)

@@ -15,6 +15,7 @@ from demograsp.hand.model import (
     keypoint_links,
     link_poses,
 )
+from demograsp.hand.shapes import HandShape, hand_shapes
 from demograsp.hand.urdf import hand_urdf
 
 __all__ = [
@@ -28,6 +29,8 @@ __all__ = [
     "forward_kinematics",
     "hand_length_m",
     "hand_urdf",
+    "HandShape",
+    "hand_shapes",
     "joint_limits",
     "joint_names",
     "keypoint_links",
