@@ -1,0 +1,489 @@
+"""Stage 3: joint hand-object tracking into a TSDF, then separate object and hand volumes.
+
+After the paper (KinectFusion with the hand steadying the tracking): the camera is
+static and the hand holds the object rigidly, so hand and object move as one body. Each
+frame's hand+object surface (masks from the segmentation stage; the arm beyond the wrist
+and the background left out) is registered frame-to-model by Open3D's point-to-plane ICP
+against the surface of a joint TSDF (Open3D's tensor ``VoxelBlockGrid``) seen from the
+predicted pose, then integrated into it. A frame whose registration fails is re-localised
+against the whole model (FPFH features + RANSAC, then ICP). After a full turn the last
+frames are registered to the first ones and a pose graph spreads the drift (loop
+closure). Finally object and hand are fused into separate volumes with the corrected poses.
+
+Frames: the MODEL frame is the camera frame of the first frame; ``T_camera_model[t]``
+maps model points into camera frame t (the TSDF's extrinsic). Depth in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import Field
+
+from demograsp.camera import CameraIntrinsics
+from demograsp.config import Section
+from demograsp.errors import InputError
+from demograsp.progress import NullProgress
+
+__all__ = ["FusionConfig", "Track", "Fusion", "track_and_fuse", "MASK_HAND", "MASK_OBJECT"]
+
+MASK_HAND, MASK_OBJECT = 1, 2
+
+
+class FusionConfig(Section):
+    """Tracking and fusion settings (metres unless named otherwise).
+
+    Attributes:
+        voxel_size_m: TSDF voxel edge of the tracking, object and hand volumes.
+        trunc_voxels: TSDF truncation, in voxels.
+        block_count: voxel blocks (8^3 voxels each) allocated per volume: 8,000 cover about
+            4 m^2 of surface at 3 mm voxels, far more than a hand and a held object.
+        depth_min_m, depth_max_m: depth readings used.
+        forearm_cut_m: hand points farther than this from the object's centre are the arm
+            beyond the wrist: left out of tracking and fusion.
+        min_object_pixels: fewer object pixels than this and a frame is not used.
+        icp_voxels_m, icp_distances_m, icp_iterations: the multi-scale ICP, coarse to fine.
+        model_refresh_frames: the model surface is re-extracted from the TSDF this often.
+        icp_max_source_points, icp_max_model_points: caps on the points per ICP level (an
+            even spread is kept), so large objects cost no more than small ones.
+        lost_fitness, lost_rmse_m: a registration below this fitness or above this RMSE has
+            lost track; the frame is re-localised against the whole model.
+        relocalise_voxel_m: voxel of the FPFH features used to re-localise.
+        loop_fraction: after a full turn, this share of the sequence at each end is
+            registered across (loop closure).
+        loop_min_turn_deg: loop closure only when the tracked turn reaches this angle.
+        model_weight_threshold: TSDF weight a voxel must exceed to be part of the tracking model.
+        surface_weight_threshold: TSDF weight a voxel must exceed to be part of the fused surfaces.
+    """
+
+    voxel_size_m: float = Field(0.003, gt=0.0005, le=0.02)
+    trunc_voxels: float = Field(4.0, gt=1)
+    block_count: int = Field(8000, ge=500)
+    depth_min_m: float = 0.15
+    depth_max_m: float = 1.5
+    forearm_cut_m: float = Field(0.14, gt=0.02)
+    min_object_pixels: int = Field(50, ge=1)
+    icp_voxels_m: tuple[float, ...] = (0.008, 0.004, 0.0025)
+    icp_distances_m: tuple[float, ...] = (0.02, 0.008, 0.005)
+    icp_iterations: tuple[int, ...] = (20, 15, 10)
+    model_refresh_frames: int = Field(5, ge=1)
+    icp_max_source_points: int = Field(3000, ge=100)
+    icp_max_model_points: int = Field(20000, ge=500)
+    lost_fitness: float = 0.5
+    lost_rmse_m: float = 0.005
+    relocalise_voxel_m: float = 0.008
+    loop_fraction: float = Field(0.12, ge=0, le=0.5)
+    loop_min_turn_deg: float = 300.0
+    model_weight_threshold: float = 0.5
+    surface_weight_threshold: float = 1.5
+
+
+@dataclass
+class Track:
+    """The tracked trajectory.
+
+    Attributes:
+        T_camera_model: (N, 4, 4) pose of every frame (identity for frame 0).
+        status: per frame "first", "tracked", "relocalised", "lost" (not fused) or "skipped"
+            (too few object pixels).
+        fitness, rmse_m: of each frame's final registration (NaN where none).
+        loop_edges: loop-closure registrations that were added to the pose graph.
+    """
+
+    T_camera_model: np.ndarray
+    status: list[str]
+    fitness: np.ndarray
+    rmse_m: np.ndarray
+    loop_edges: int = 0
+
+    @property
+    def used(self) -> np.ndarray:
+        return np.array([s in ("first", "tracked", "relocalised") for s in self.status])
+
+    @property
+    def residual_m(self) -> float:
+        """RMS of the per-frame ICP residuals over the frames used."""
+        r = self.rmse_m[self.used & np.isfinite(self.rmse_m)]
+        return float(np.sqrt(np.mean(r**2))) if len(r) else float("nan")
+
+
+@dataclass
+class Fusion:
+    """Stage output: the trajectory and the separate object and hand volumes."""
+
+    track: Track
+    object_volume: object  # open3d.t.geometry.VoxelBlockGrid
+    hand_volume: object
+    config: FusionConfig
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    def object_cloud(self):
+        """The object's fused surface (model frame): an Open3D tensor point cloud with normals and colours."""
+        return self.object_volume.extract_point_cloud(self.config.surface_weight_threshold)
+
+    def hand_cloud(self):
+        return self.hand_volume.extract_point_cloud(self.config.surface_weight_threshold)
+
+    def object_mesh(self):
+        """Marching cubes of the object volume (model frame), an Open3D tensor triangle mesh."""
+        return self.object_volume.extract_triangle_mesh(self.config.surface_weight_threshold)
+
+
+def _o3c():
+    import open3d.core as o3c
+
+    return o3c
+
+
+def _new_volume(config: FusionConfig):
+    import open3d as o3d
+
+    o3c = _o3c()
+    return o3d.t.geometry.VoxelBlockGrid(
+        attr_names=("tsdf", "weight", "color"),
+        attr_dtypes=(o3c.float32, o3c.float32, o3c.float32),
+        attr_channels=((1), (1), (3)),
+        voxel_size=config.voxel_size_m,
+        block_resolution=8,
+        block_count=config.block_count,
+        device=o3c.Device("CPU:0"),
+    )
+
+
+class _Frame:
+    """One frame's masked depth images (uint16 mm) and the foreground points for tracking."""
+
+    def __init__(self, color, depth_mm, labels, intrinsics: CameraIntrinsics, config: FusionConfig):
+        self.color = color
+        lo, hi = int(config.depth_min_m * 1000), int(config.depth_max_m * 1000)
+        rows, cols = np.nonzero((labels > 0) & (depth_mm >= lo) & (depth_mm <= hi))
+        z = depth_mm[rows, cols].astype(np.float32) / 1000.0
+        x = (cols - intrinsics.cx) / intrinsics.fx * z
+        y = (rows - intrinsics.cy) / intrinsics.fy * z
+        is_object = labels[rows, cols] == MASK_OBJECT
+        self.object_pixels = int(is_object.sum())
+        self.usable = self.object_pixels >= config.min_object_pixels
+        keep = is_object.copy()
+        if self.usable:
+            centre = np.median(np.stack([x[is_object], y[is_object], z[is_object]], axis=1), axis=0)
+            near = (x - centre[0]) ** 2 + (y - centre[1]) ** 2 + (z - centre[2]) ** 2 <= config.forearm_cut_m**2
+            keep |= ~is_object & near  # the hand; the arm beyond the wrist is left out
+        self.points = np.stack([x[keep], y[keep], z[keep]], axis=1).astype(np.float32)
+        self.shape = depth_mm.shape
+        self._pixels = (rows[keep], cols[keep], depth_mm[rows[keep], cols[keep]], is_object[keep])
+
+    def depth(self, which: str) -> np.ndarray:
+        """Depth (uint16 mm) of "object", "hand" or "joint" pixels, 0 elsewhere."""
+        rows, cols, mm, is_object = self._pixels
+        pick = {"object": is_object, "hand": ~is_object, "joint": np.ones_like(is_object)}[which]
+        out = np.zeros(self.shape, np.uint16)
+        out[rows[pick], cols[pick]] = mm[pick]
+        return out
+
+
+def _integrate(volume, depth_mm: np.ndarray, color: np.ndarray, K, T_camera_model: np.ndarray, config: FusionConfig):
+    import open3d as o3d
+
+    o3c = _o3c()
+    depth = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth_mm)))
+    colour = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(color)))
+    extrinsic = o3c.Tensor(np.ascontiguousarray(T_camera_model), o3c.float64)
+    blocks = volume.compute_unique_block_coordinates(
+        depth, K, extrinsic, 1000.0, config.depth_max_m, config.trunc_voxels
+    )
+    volume.integrate(blocks, depth, colour, K, extrinsic, 1000.0, config.depth_max_m, config.trunc_voxels)
+
+
+def _cloud(points: np.ndarray, normals: np.ndarray | None = None):
+    import open3d as o3d
+
+    o3c = _o3c()
+    pc = o3d.t.geometry.PointCloud(o3c.Tensor(np.ascontiguousarray(points, dtype=np.float32)))
+    if normals is not None:
+        pc.point.normals = o3c.Tensor(np.ascontiguousarray(normals, dtype=np.float32))
+    return pc
+
+
+class _Model:
+    """The joint TSDF's surface in the model frame, re-extracted every few frames and kept
+    downsampled at each ICP scale.
+    """
+
+    def __init__(self, volume, config: FusionConfig):
+        self.volume = volume
+        self.config = config
+        self.points = np.zeros((0, 3), np.float32)
+        self.normals = np.zeros((0, 3), np.float32)
+        self.levels: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def refresh(self) -> None:
+        pc = self.volume.extract_point_cloud(self.config.model_weight_threshold)
+        if "positions" not in pc.point or len(pc.point.positions) == 0:
+            return
+        self.points = pc.point.positions.numpy()
+        self.normals = pc.point.normals.numpy()
+        self.levels = []
+        for voxel in self.config.icp_voxels_m:
+            down = pc.voxel_down_sample(voxel)
+            points, normals = down.point.positions.numpy(), down.point.normals.numpy()
+            keep = _spread(len(points), self.config.icp_max_model_points)
+            self.levels.append((points[keep], normals[keep]))
+
+    def seen_from(self, T_camera_model: np.ndarray, level: int | None = None):
+        """The surface points facing a camera at ``T_camera_model`` (a point cloud with normals)."""
+        points, normals = (self.points, self.normals) if level is None else self.levels[level]
+        eye = np.linalg.inv(T_camera_model)[:3, 3]
+        facing = np.einsum("ij,ij->i", normals, eye - points) > 0
+        return _cloud(points[facing], normals[facing])
+
+
+def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One point per occupied voxel (the first), a fast stand-in for a centroid grid."""
+    cells = np.floor(points / voxel).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, first = np.unique(keys, return_index=True)
+    return points[np.sort(first)]
+
+
+def _spread(count: int, most: int) -> np.ndarray:
+    """Indices of at most ``most`` of ``count`` items, evenly spread (deterministic)."""
+    return np.arange(count) if count <= most else np.linspace(0, count - 1, most).astype(np.int64)
+
+
+def _cap(points: np.ndarray, most: int) -> np.ndarray:
+    """At most ``most`` of the points, evenly spread."""
+    return points[_spread(len(points), most)]
+
+
+def _icp(points_camera: np.ndarray, model: _Model, init_model_camera: np.ndarray, config: FusionConfig):
+    """Coarse-to-fine point-to-plane ICP of a frame's points (camera frame) onto the model surface."""
+    import open3d as o3d
+
+    o3c = _o3c()
+    reg = o3d.t.pipelines.registration
+    T = np.asarray(init_model_camera, dtype=np.float64)
+    result = None
+    finest = _downsample(points_camera, min(config.icp_voxels_m))  # coarser levels start from it
+    for level, (voxel, distance, iterations) in enumerate(
+        zip(config.icp_voxels_m, config.icp_distances_m, config.icp_iterations)
+    ):
+        source = _cloud(_cap(_downsample(finest, voxel), config.icp_max_source_points))
+        target = model.seen_from(np.linalg.inv(T), level)
+        result = reg.icp(
+            source,
+            target,
+            distance,
+            o3c.Tensor(T, o3c.float64),
+            reg.TransformationEstimationPointToPlane(),
+            reg.ICPConvergenceCriteria(1e-6, 1e-6, int(iterations)),
+        )
+        T = result.transformation.numpy()
+    return result
+
+
+def _relocalise(source_points: np.ndarray, model: _Model, config: FusionConfig) -> np.ndarray | None:
+    """T_model_camera of a frame against the whole model by FPFH + RANSAC, or None."""
+    import open3d as o3d
+
+    if len(model.points) < 50 or len(source_points) < 50:
+        return None
+    reg = o3d.pipelines.registration
+    voxel = config.relocalise_voxel_m
+    src = _cloud(_downsample(source_points, voxel)).to_legacy()
+    tgt = _cloud(model.points, model.normals).voxel_down_sample(voxel).to_legacy()
+    for pc in (src, tgt):
+        pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=30))
+    feature = o3d.geometry.KDTreeSearchParamHybrid(radius=6 * voxel, max_nn=100)
+    f_src = reg.compute_fpfh_feature(src, feature)
+    f_tgt = reg.compute_fpfh_feature(tgt, feature)
+    result = reg.registration_ransac_based_on_feature_matching(
+        src,
+        tgt,
+        f_src,
+        f_tgt,
+        True,
+        2 * voxel,
+        reg.TransformationEstimationPointToPoint(False),
+        3,
+        [reg.CorrespondenceCheckerBasedOnDistance(2 * voxel)],
+        reg.RANSACConvergenceCriteria(20000, 0.999),
+    )
+    return result.transformation if result.fitness > 0.2 else None
+
+
+def _rotation_deg(T: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1, 1))))
+
+
+def track_and_fuse(
+    color: np.ndarray,
+    depth_mm: np.ndarray,
+    labels: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    config: FusionConfig = FusionConfig(),
+    progress=None,
+) -> Fusion:
+    """Track hand and object through the frames, close the loop, fuse object and hand apart.
+
+    Args:
+        color: (N, H, W, 3) uint8 RGB frames.
+        depth_mm: (N, H, W) uint16 depth in millimetres (0 = no reading).
+        labels: (N, H, W) uint8 masks, 0 background, 1 hand (with forearm), 2 object.
+        intrinsics: the camera model of every frame.
+        config: tracking and fusion settings.
+        progress: updated once per frame.
+
+    Raises:
+        InputError: the object is not seen in the first usable frames, or tracking was lost
+            in most frames.
+    """
+    import time
+
+    import open3d as o3d
+
+    progress = progress or NullProgress()
+    o3c = _o3c()
+    n = len(depth_mm)
+    K = o3c.Tensor(intrinsics.matrix(), o3c.float64)
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    status = ["skipped"] * n
+    fitness = np.full(n, np.nan)
+    rmse = np.full(n, np.nan)
+    joint = _new_volume(config)
+    model = _Model(joint, config)
+    frames: list[_Frame | None] = [None] * n
+    t0 = time.perf_counter()
+    first = None
+    last_good = None
+    since_refresh = 0
+    for t in range(n):
+        frame = _Frame(color[t], depth_mm[t], labels[t], intrinsics, config)
+        frames[t] = frame
+        progress.update(1)
+        if not frame.usable:
+            continue
+        if first is None:
+            first = t
+            poses[t] = np.eye(4)  # the model frame is the camera frame of the first usable frame
+            status[t] = "first"
+            _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
+            model.refresh()
+            last_good = t
+            continue
+        T_pred = poses[last_good]
+        result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
+        ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
+        T_model_camera = result.transformation.numpy()
+        how = "tracked"
+        if not ok:
+            guess = _relocalise(frame.points, model, config)
+            if guess is not None:
+                result = _icp(frame.points, model, guess, config)
+                ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
+                T_model_camera = result.transformation.numpy()
+                how = "relocalised"
+        fitness[t], rmse[t] = float(result.fitness), float(result.inlier_rmse)
+        if not ok:
+            status[t] = "lost"
+            continue
+        poses[t] = np.linalg.inv(T_model_camera)
+        status[t] = how
+        _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
+        last_good = t
+        since_refresh += 1
+        if since_refresh >= config.model_refresh_frames:
+            model.refresh()
+            since_refresh = 0
+    if first is None:
+        raise InputError(
+            "the object is never separated from the hand and background in any frame "
+            f"(fewer than {config.min_object_pixels} object pixels each); check the masks/segmentation"
+        )
+    track = Track(poses, status, fitness, rmse)
+    used = int(track.used.sum())
+    if used < max(3, 0.5 * sum(s != "skipped" for s in status)):
+        raise InputError(
+            f"tracking failed: only {used} of {n} frames could be registered; "
+            "turn the object more slowly or keep it and the hand in view"
+        )
+    timings = {"tracking": time.perf_counter() - t0}
+
+    t1 = time.perf_counter()
+    track.loop_edges = _close_loop(track, frames, config)
+    timings["loop_closure"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    object_volume, hand_volume = _new_volume(config), _new_volume(config)
+    for t in np.flatnonzero(track.used):
+        frame = frames[t]
+        _integrate(object_volume, frame.depth("object"), frame.color, K, track.T_camera_model[t], config)
+        _integrate(hand_volume, frame.depth("hand"), frame.color, K, track.T_camera_model[t], config)
+    timings["fusion"] = time.perf_counter() - t2
+    del o3d
+    return Fusion(track, object_volume, hand_volume, config, timings)
+
+
+def _close_loop(track: Track, frames, config: FusionConfig) -> int:
+    """Register the last frames of a full turn to the first ones and optimise a pose graph.
+
+    Returns the number of loop edges added (0 when the turn is not full or none registers).
+    """
+    import open3d as o3d
+
+    used = np.flatnonzero(track.used)
+    if len(used) < 10 or config.loop_fraction <= 0:
+        return 0
+    poses = track.T_camera_model
+    # Total turn: the largest rotation between the first frame and any later one, by path.
+    turned = sum(_rotation_deg(poses[b] @ np.linalg.inv(poses[a])) for a, b in zip(used[:-1], used[1:]))
+    if turned < config.loop_min_turn_deg:
+        return 0
+    k = max(1, int(round(config.loop_fraction * len(used))))
+    heads, tails = used[:k], used[-k:]
+    reg = o3d.pipelines.registration
+    graph = reg.PoseGraph()
+    for t in used:
+        graph.nodes.append(reg.PoseGraphNode(np.linalg.inv(poses[t])))  # node pose: T_model_camera
+    index = {t: i for i, t in enumerate(used)}
+    voxel = config.icp_voxels_m[0]
+    clouds = {}
+
+    def cloud(t):
+        if t not in clouds:
+            pc = _cloud(_downsample(frames[t].points, voxel)).to_legacy()
+            pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=30))
+            clouds[t] = pc
+        return clouds[t]
+
+    for a, b in zip(used[:-1], used[1:]):  # odometry edges: the tracked relative poses
+        T_ab = poses[b] @ np.linalg.inv(poses[a])  # camera a -> camera b
+        info = reg.get_information_matrix_from_point_clouds(cloud(a), cloud(b), 2 * voxel, T_ab)
+        graph.edges.append(reg.PoseGraphEdge(index[a], index[b], T_ab, info, uncertain=False))
+    added = 0
+    step = max(1, k // 4)
+    for a in heads[::step]:
+        for b in tails[::step]:
+            T_init = poses[b] @ np.linalg.inv(poses[a])
+            result = reg.registration_icp(
+                cloud(a), cloud(b), 2.5 * config.icp_distances_m[0], T_init, reg.TransformationEstimationPointToPlane()
+            )
+            if result.fitness < config.lost_fitness or result.inlier_rmse > config.lost_rmse_m:
+                continue
+            info = reg.get_information_matrix_from_point_clouds(cloud(a), cloud(b), 2 * voxel, result.transformation)
+            graph.edges.append(reg.PoseGraphEdge(index[a], index[b], result.transformation, info, uncertain=True))
+            added += 1
+    if not added:
+        return 0
+    option = reg.GlobalOptimizationOption(
+        max_correspondence_distance=2 * voxel, edge_prune_threshold=0.25, reference_node=0
+    )
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        reg.global_optimization(
+            graph, reg.GlobalOptimizationLevenbergMarquardt(), reg.GlobalOptimizationConvergenceCriteria(), option
+        )
+    for t in used:
+        track.T_camera_model[t] = np.linalg.inv(graph.nodes[index[t]].pose)
+    return added
