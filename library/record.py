@@ -61,6 +61,7 @@ class Geometry:
         symmetry: JSON-able symmetry description if known, e.g.
             ``{"kind": "rotational", "axis_object": [0, 0, 1], "order": 0}`` (0 = continuous).
         completion_confidence: 0..1, how sure shape completion was.
+        colors: (N, 3) uint8 RGB of ``points_m``, or None when not known.
     """
 
     vertices_m: np.ndarray
@@ -71,6 +72,7 @@ class Geometry:
     descriptor: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     symmetry: dict | None = None
     completion_confidence: float = 0.0
+    colors: np.ndarray | None = None
 
     def __post_init__(self):
         v, f = _mesh(self.vertices_m, self.faces, "geometry mesh")
@@ -82,6 +84,11 @@ class Geometry:
             raise InputError(f"geometry: {len(p)} points exceed the limit of {LIMITS.max_points}")
         object.__setattr__(self, "points_m", p)
         object.__setattr__(self, "normals", n)
+        if self.colors is not None:
+            c = np.asarray(self.colors)
+            if c.shape != (len(p), 3) or c.dtype != np.uint8:
+                raise InputError(f"geometry colors: expected uint8 of shape ({len(p)}, 3), got {c.dtype} {c.shape}")
+            object.__setattr__(self, "colors", np.ascontiguousarray(c))
         if not isinstance(self.features, dict) or len(self.features) > LIMITS.max_feature_arrays:
             raise InputError(f"geometry features: a dict of at most {LIMITS.max_feature_arrays} named arrays")
         feats = {}
@@ -187,6 +194,11 @@ class Record:
         quality: extra quality figures by name (numbers), e.g. ``{"icp_rmse_m": 0.002}``.
         software_version: version of the software that made the record.
         notes: free text.
+        T_camera0_object: 4x4 pose of the record's object frame in the camera frame of the
+            demonstration's first frame (lets evaluation compare the record with ground
+            truth), or None when the record did not come from a demonstration.
+        provenance: JSON-able facts about how the record was made (stages that ran, model
+            hashes, whether user masks were used).
     """
 
     name: str
@@ -198,9 +210,18 @@ class Record:
     quality: dict[str, float] = field(default_factory=dict)
     software_version: str = ""
     notes: str = ""
+    T_camera0_object: np.ndarray | None = None
+    provenance: dict = field(default_factory=dict)
 
     def __post_init__(self):
         validate_name(self.name)
+        if self.T_camera0_object is not None:
+            T = _array(self.T_camera0_object, np.float64, (4, 4), f"record {self.name!r} T_camera0_object")
+            if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-5):
+                raise InputError(f"record {self.name!r}: T_camera0_object is not a rigid homogeneous transform")
+            object.__setattr__(self, "T_camera0_object", T)
+        if not isinstance(self.provenance, dict):
+            raise InputError(f"record {self.name!r}: provenance must be a JSON object (dict)")
         if not isinstance(self.geometry, Geometry):
             raise InputError(f"record {self.name!r}: geometry must be a library.Geometry")
         grasps = tuple(self.grasps)

@@ -73,7 +73,13 @@ def encode_record(record: Record) -> EncodedRecord:
     g = record.geometry
     geometry = {
         "mesh": b.ref(encode_ply(g.vertices_m, g.faces), _PLY, vertices=len(g.vertices_m), faces=len(g.faces)),
-        "cloud": b.ref(encode_npz({"points_m": g.points_m, "normals": g.normals}), _NPZ, points=len(g.points_m)),
+        "cloud": b.ref(
+            encode_npz(
+                {"points_m": g.points_m, "normals": g.normals, **({} if g.colors is None else {"colors": g.colors})}
+            ),
+            _NPZ,
+            points=len(g.points_m),
+        ),
         "features": b.ref(
             encode_npz(g.features),
             _NPZ,
@@ -117,6 +123,8 @@ def encode_record(record: Record) -> EncodedRecord:
         "notes": record.notes,
         "geometry": geometry,
         "grasps": grasps,
+        "T_camera0_object": None if record.T_camera0_object is None else record.T_camera0_object.reshape(-1).tolist(),
+        "provenance": record.provenance,
         "quality": {
             "completion_confidence": g.completion_confidence,
             "hand_fit_residual_m": [gr.hand.fit_residual_m for gr in record.grasps],
@@ -190,6 +198,7 @@ def decode_record(document_bytes: bytes, fetch: Callable[[dict], bytes], what: s
             desc["descriptor"],
             geo.get("symmetry"),
             geo.get("completion_confidence", 0.0),
+            cloud.get("colors"),
         )
         grasps = []
         for i, g in enumerate(doc["grasps"][: LIMITS.max_grasps + 1]):
@@ -212,6 +221,10 @@ def decode_record(document_bytes: bytes, fetch: Callable[[dict], bytes], what: s
             quality,
             doc.get("software_version", ""),
             doc.get("notes", ""),
+            None
+            if doc.get("T_camera0_object") is None
+            else np.asarray(doc["T_camera0_object"], np.float64).reshape(4, 4),
+            doc.get("provenance", {}),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise FormatError(f"{what}: missing or malformed field ({type(exc).__name__}: {exc})") from None

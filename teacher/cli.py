@@ -11,15 +11,12 @@ import argparse
 import importlib
 from pathlib import Path
 
-from demograsp.cligroup import add_group, add_json_flag
+from demograsp.cligroup import add_config_flag, add_group, add_json_flag
 from demograsp.transport import add_transport_args
 
 __all__ = ["register", "TEACHER_COMMANDS"]
 
-_MISSING = (
-    "the teaching pipeline (segmentation, TSDF fusion with hand-object tracking, shape completion, "
-    "hand fit, HSR grasp) is not built yet"
-)
+_MISSING = "the teacher service (teaching over zenoh) is not built yet; `demograsp teach DEMO_DIR` works locally"
 
 # name -> (module, function adding the subcommand to ``demograsp teacher``)
 TEACHER_COMMANDS: dict[str, tuple[str, str]] = {}
@@ -31,17 +28,44 @@ def _not_built(args: argparse.Namespace) -> int:
     raise NotBuiltError(_MISSING)
 
 
+def _teach(args: argparse.Namespace) -> int:
+    from teacher.teach_cli import run_teach
+
+    return run_teach(args)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     teach = sub.add_parser(
         "teach",
-        help="turn one demonstration folder into a library record (not built yet)",
-        description="Teach an object from a demonstration folder (SPEC layout). " + _MISSING,
+        help="turn one demonstration folder into a new library version (object shape, hand, HSR grasp)",
+        description="Teach an object from one demonstration folder (SPEC layout: color/, depth/, intrinsic.json, "
+        "meta.json): segment hand and object, track and fuse them, fit the hand, map it to an HSR grasp, and store "
+        "the record as a new library version. Reads only color/, depth/, intrinsic.json, meta.json (and mask/ with "
+        "--masks); never gt/.",
     )
     teach.add_argument("demo_dir", type=Path, metavar="DEMO_DIR", help="demonstration folder")
-    teach.add_argument("--name", help="object name (default: meta.json's object name)")
-    teach.add_argument("--library", type=Path, help="library folder (default: per-user data dir)")
+    teach.add_argument("--name", help="object name, 1-64 letters, digits, _ or - (default: meta.json's object_name)")
+    teach.add_argument("--library", type=Path, help="library folder (default: the per-user library)")
+    teach.add_argument(
+        "--debug-dir",
+        type=Path,
+        metavar="DIR",
+        help="write mask overlays, projected keypoints, fused meshes (PLY) and an HTML page here",
+    )
+    teach.add_argument(
+        "--masks",
+        action="store_true",
+        help="use the folder's mask/ instead of the segmenter (recorded in the record; no headline figure may use it)",
+    )
+    teach.add_argument(
+        "--no-completion",
+        action="store_true",
+        help="store the fused surface without shape completion (the paper's ablation)",
+    )
+    teach.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_config_flag(teach)
     add_json_flag(teach)
-    teach.set_defaults(func=_not_built)
+    teach.set_defaults(func=_teach)
 
     _, group = add_group(sub, "teacher", "the teacher service and the training of its learned parts")
     serve = group.add_parser(

@@ -1,0 +1,34 @@
+"""The teacher's typed config: every tuning value of teacher/, in sections, in one place.
+
+``demograsp config dump teacher`` prints the defaults; ``--config FILE`` (or
+``$DEMOGRASP_CONFIG``) overrides any of them, e.g. a TOML file with ``[teacher.fusion]
+voxel_size_m = 0.004``. Each stage module defines its own section; this root gathers them.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from demograsp.config import Section
+from teacher.fusion import FusionConfig
+from teacher.grasp import GraspConfig
+from teacher.hand_fit import HandFitConfig
+from teacher.record import RecordConfig
+from teacher.segmentation import SegmentationConfig
+
+__all__ = ["TeacherConfig"]
+
+
+class TeacherConfig(Section):
+    """Every section of the teacher's config.
+
+    Attributes:
+        silhouette_frames: keyframes whose masks the hand fit also matches.
+    """
+
+    segmentation: SegmentationConfig = SegmentationConfig()
+    fusion: FusionConfig = FusionConfig()
+    hand_fit: HandFitConfig = HandFitConfig()
+    grasp: GraspConfig = GraspConfig()
+    record: RecordConfig = RecordConfig()
+    silhouette_frames: int = Field(6, ge=0, le=64)

@@ -1,0 +1,372 @@
+"""The teacher: a chain of stages, each a pure function ``(inputs, config) -> output``, and a runner.
+
+    frames     (teacher.frames)        demonstration folder -> frames in memory, checked
+    segment    (teacher.segmentation)  RGB-D -> background / hand / object masks (or the user's, --masks)
+    fuse       (teacher.fusion)        joint tracking into a TSDF, loop closure, object and hand volumes
+    complete   (issue 8)               not built yet: the teacher runs as with --no-completion
+    object     (teacher.grasp)         the object frame (T_camera0_object)
+    hand       (teacher.hand_fit)      the articulated hand fitted to the fused hand surface and masks
+    grasp      (teacher.grasp)         the HSR grasp from thumb, index and wrist
+    record     (teacher.record)        the library record
+
+:class:`Teacher` runs them with a progress bar per stage and returns a :class:`TeachResult`;
+:func:`teach` also writes the record into a library. Transport-free: the teacher service
+and the CLI wrap it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from demograsp.errors import InputError
+from teacher.config import TeacherConfig
+from teacher.frames import DemoFrames, load_frames
+
+__all__ = ["Teacher", "TeachResult", "teach", "STAGES"]
+
+STAGES = ("frames", "segment", "fuse", "object", "hand", "grasp", "record")
+
+
+@dataclass
+class TeachResult:
+    """Everything the teacher produced for one demonstration.
+
+    Attributes:
+        record: the library record (not yet stored).
+        frames_used: frames fused / frames in the folder.
+        timings_s: wall time per stage.
+        quality: the record's quality figures.
+        mask_source: "segmenter" or "user" (``--masks``).
+        labels: (N, H, W) the masks the stages used.
+        fusion, hand_fit, grasp: the stages' full outputs (for the debug pages and benchmarks).
+        T_model_object: the object frame in the model frame (camera frame 0).
+    """
+
+    record: object
+    frames_used: int
+    frames_total: int
+    timings_s: dict[str, float]
+    quality: dict[str, float]
+    mask_source: str
+    labels: np.ndarray
+    fusion: object
+    hand_fit: object
+    grasp: object
+    T_model_object: np.ndarray
+    frames: DemoFrames | None = None
+    version: int | None = None
+    record_id: str | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        """The figures the CLI prints (and --json carries)."""
+        g = self.grasp
+        return {
+            "name": self.record.name,
+            "frames_used": self.frames_used,
+            "frames_total": self.frames_total,
+            "mask_source": self.mask_source,
+            "timings_s": {k: round(v, 3) for k, v in self.timings_s.items()},
+            "tracking_residual_m": self.quality.get("tracking_residual_m"),
+            "hand_fit_residual_m": self.quality.get("hand_fit_residual_m"),
+            "segmentation_confidence": self.quality.get("segmentation_confidence"),
+            "grasp_kind": g.kind,
+            "opening_m": round(float(g.opening_m), 4),
+            "completion": self.record.provenance.get("completion", {}),
+            "version": self.version,
+            "record_id": self.record_id,
+            "warnings": self.warnings,
+        }
+
+
+class _Stages:
+    """Times each stage and shows a progress bar for it."""
+
+    def __init__(self, show: bool):
+        self.show = show
+        self.timings: dict[str, float] = {}
+
+    def bar(self, total: int | None, name: str):
+        from demograsp.progress import progress_bar
+
+        return progress_bar(total, name, unit="frame" if total else "step", enabled=self.show)
+
+    def run(self, name: str, fn, *args, total: int | None = None, **kwargs):
+        t0 = time.perf_counter()
+        with self.bar(total, name) as bar:
+            out = fn(*args, progress=bar, **kwargs) if total else fn(*args, **kwargs)
+            if not total:
+                bar.update(1)
+        self.timings[name] = time.perf_counter() - t0
+        return out
+
+
+def _labels(frames: DemoFrames, config: TeacherConfig, progress) -> tuple[np.ndarray, float, str]:
+    """The masks: the user's (``--masks``) or the segmenter's, with a confidence."""
+    if frames.masks is not None:
+        progress.update(frames.count)
+        return frames.masks, 1.0, "user"
+    from teacher.segmentation import Segmenter
+
+    segmenter = Segmenter.load(config.segmentation.weights)
+    labels, confidence = segmenter.predict_many(
+        frames.color, frames.depth_mm.astype(np.float32) / 1000.0, progress=progress
+    )
+    return labels, float(np.mean(confidence)), "segmenter"
+
+
+def _check_masks(labels: np.ndarray, root: Path) -> None:
+    hand = (labels == 1).reshape(len(labels), -1).sum(axis=1)
+    obj = (labels == 2).reshape(len(labels), -1).sum(axis=1)
+    if not hand.any():
+        raise InputError(
+            f"{root}: the hand is never visible in any frame; record the object held in a hand, "
+            "turning it once in front of the camera"
+        )
+    if not obj.any():
+        raise InputError(
+            f"{root}: the object is never separated from the hand in any frame; hold it so that "
+            "part of it is visible beside the hand"
+        )
+
+
+def _silhouettes(fusion, labels: np.ndarray, intrinsics, count: int):
+    from teacher.hand_fit import Silhouette
+
+    used = np.flatnonzero(fusion.track.used)
+    picks = used[np.linspace(0, len(used) - 1, min(count, len(used))).astype(int)] if len(used) else []
+    return tuple(Silhouette(labels[t] == 1, labels[t] == 2, intrinsics, fusion.track.T_camera_model[t]) for t in picks)
+
+
+def _cloud_arrays(cloud) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    if "positions" not in cloud.point or len(cloud.point.positions) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3)), None
+    points = cloud.point.positions.numpy().astype(np.float64)
+    normals = cloud.point.normals.numpy().astype(np.float64)
+    colors = None
+    if "colors" in cloud.point:
+        colors = np.clip(cloud.point.colors.numpy() * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    return points, normals, colors
+
+
+class Teacher:
+    """Runs the stages on one demonstration folder.
+
+    Args:
+        config: every tuning value of the teacher.
+        show_progress: a progress bar per stage on stderr.
+    """
+
+    def __init__(self, config: TeacherConfig = TeacherConfig(), show_progress: bool = False):
+        self.config = config
+        self.show_progress = show_progress
+
+    def run(self, demo_dir: Path, name: str, use_masks: bool = False, completion: bool = True) -> TeachResult:
+        """Teach ``name`` from ``demo_dir``; nothing is written anywhere.
+
+        Raises:
+            InputError, FormatError, NotFoundError: bad input, with a message saying what to do.
+        """
+        from library.format import validate_name
+
+        validate_name(name)
+        cfg = self.config
+        stages = _Stages(self.show_progress)
+        frames = stages.run("frames", load_frames, Path(demo_dir), use_masks)
+        labels, seg_confidence, source = stages.run("segment", _labels, frames, cfg, total=frames.count)
+        _check_masks(labels, frames.root)
+        fusion = stages.run("fuse", _fuse, frames, labels, cfg, total=frames.count)
+        obj_points, obj_normals, obj_colors = _cloud_arrays(fusion.object_cloud())
+        if len(obj_points) < 50:
+            raise InputError(
+                f"{frames.root}: the object could not be reconstructed ({len(obj_points)} surface points); "
+                "keep it in view, about 0.3-0.8 m from the camera"
+            )
+        from teacher.grasp import object_frame, taught_grasp
+
+        T_model_object = stages.run("object", object_frame, obj_points, cfg.grasp)
+        T_object_model = np.linalg.inv(T_model_object)
+        fit = stages.run("hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg)
+        from teacher.record import transform_points
+
+        keypoints_object = transform_points(T_object_model, fit.keypoints_model)
+        points_object = transform_points(T_object_model, obj_points)
+        grasp = stages.run("grasp", taught_grasp, keypoints_object, points_object, cfg.grasp)
+        quality = {
+            "tracking_residual_m": fusion.track.residual_m,
+            "tracked_fraction": float(fusion.track.used.mean()),
+            "loop_closure_edges": float(fusion.track.loop_edges),
+            "hand_fit_residual_m": float(fit.residual_m),
+            "segmentation_confidence": seg_confidence,
+            "grasp_width_m": float(grasp.width_m),
+        }
+        provenance = {
+            "teacher": "demograsp teach",
+            "masks": source,
+            "completion": {
+                "ran": False,
+                "requested": bool(completion),
+                "why": "shape completion is not built yet (issue 8); the fused surface is stored",
+            },
+            "frames_total": frames.count,
+            "frames_fused": int(fusion.track.used.sum()),
+            "hand_length_m": round(float(fit.hand_length_m), 4),
+        }
+        if source == "segmenter":
+            from teacher.segmentation import Segmenter
+
+            provenance["segmenter"] = Segmenter.describe(cfg.segmentation.weights)
+        record = stages.run(
+            "record",
+            _record,
+            name,
+            frames,
+            fusion,
+            T_model_object,
+            obj_points,
+            obj_normals,
+            obj_colors,
+            fit,
+            grasp,
+            quality,
+            provenance,
+            cfg,
+        )
+        warnings = []
+        if completion:
+            warnings.append("shape completion is not built yet: the record holds the fused surface only")
+        return TeachResult(
+            record,
+            int(fusion.track.used.sum()),
+            frames.count,
+            stages.timings,
+            quality,
+            source,
+            labels,
+            fusion,
+            fit,
+            grasp,
+            T_model_object,
+            frames,
+            warnings=warnings,
+        )
+
+
+def _fuse(frames: DemoFrames, labels: np.ndarray, config: TeacherConfig, progress=None):
+    from teacher.fusion import track_and_fuse
+
+    return track_and_fuse(frames.color, frames.depth_mm, labels, frames.intrinsics, config.fusion, progress)
+
+
+def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, config: TeacherConfig):
+    from teacher.hand_fit import HandObservation, fit_hand
+
+    hand_points, hand_normals, _ = _cloud_arrays(fusion.hand_cloud())
+    if len(hand_points) < config.hand_fit.min_hand_points:
+        raise InputError(
+            f"{frames.root}: too little of the hand was reconstructed ({len(hand_points)} points); "
+            "hold the object with the hand visible to the camera"
+        )
+    observation = HandObservation(
+        hand_points,
+        hand_normals,
+        obj_points,
+        obj_normals,
+        _silhouettes(fusion, labels, frames.intrinsics, config.silhouette_frames),
+    )
+    return fit_hand(observation, config.hand_fit)
+
+
+def _record(
+    name,
+    frames,
+    fusion,
+    T_model_object,
+    obj_points,
+    obj_normals,
+    obj_colors,
+    fit,
+    grasp,
+    quality,
+    provenance,
+    config: TeacherConfig,
+):
+    from library.record import Geometry, Grasp, Hand, Record
+    from teacher.record import decimate, symmetry_estimate, thumbnail_png, transform_points
+
+    rc = config.record
+    T_object_model = np.linalg.inv(T_model_object)
+    mesh = fusion.object_mesh()
+    vertices = transform_points(T_object_model, mesh.vertex.positions.numpy())
+    faces = mesh.triangle.indices.numpy().astype(np.int64)
+    vertices, faces = decimate(vertices, faces, rc.max_mesh_triangles)
+    points = transform_points(T_object_model, obj_points)
+    normals = obj_normals @ T_object_model[:3, :3].T
+    keep = _voxel_pick(points, rc.cloud_voxel_m)
+    points, normals = points[keep], normals[keep]
+    colors = obj_colors[keep] if obj_colors is not None else None
+    geometry = Geometry(vertices, faces, points, normals, symmetry=symmetry_estimate(points, rc), colors=colors)
+    params = {
+        "joint_angles": np.array([fit.joint_angles[k] for k in sorted(fit.joint_angles)]),
+        "scale": np.array([fit.scale]),
+        "finger_length": np.array([fit.finger_length[k] for k in sorted(fit.finger_length)]),
+        "T_object_hand": T_object_model @ fit.T_model_hand,
+    }
+    hand = Hand(
+        params,
+        transform_points(T_object_model, fit.keypoints_model),
+        transform_points(T_object_model, fit.mesh_vertices_m),
+        fit.mesh_faces,
+        float(fit.residual_m),
+    )
+    taught = Grasp(grasp.T_object_palm, grasp.opening_m, grasp.kind, hand, frames.digest)
+    provenance = {**provenance, "joint_names": sorted(fit.joint_angles), "fingers": sorted(fit.finger_length)}
+    return Record(
+        name,
+        geometry,
+        (taught,),
+        thumbnail_png(points, colors, rc.thumbnail_px),
+        frames.digest,
+        quality={k: float(v) for k, v in quality.items() if np.isfinite(v)},
+        notes=f"taught from {frames.root.name} ({frames.count} frames)",
+        T_camera0_object=T_model_object,
+        provenance=provenance,
+    )
+
+
+def _voxel_pick(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Indices of one point per occupied voxel."""
+    cells = np.floor(points / voxel).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, first = np.unique(keys, return_index=True)
+    return np.sort(first)
+
+
+def teach(
+    demo_dir: Path,
+    name: str,
+    library_dir: Path,
+    *,
+    use_masks: bool = False,
+    completion: bool = True,
+    config: TeacherConfig = TeacherConfig(),
+    show_progress: bool = False,
+) -> TeachResult:
+    """Teach and store: the record becomes a new library version (or nothing is written)."""
+    from library.store import Library
+
+    library = Library(Path(library_dir))  # opened (and created) first: a bad library fails before any work
+    try:
+        result = Teacher(config, show_progress).run(demo_dir, name, use_masks, completion)
+        info = library.add(result.record, message=f"teach {name} from {Path(demo_dir).name}")
+        result.version = info.number
+        result.record_id = library.checkout(info.number).record_id(name)
+    finally:
+        library.close()
+    return result
