@@ -110,7 +110,8 @@ def write_debug(result, out_dir: Path) -> Path:
     )
     images = "".join(f'<img src="{f}" width="32%">' for f in mask_files)
     page = out / "index.html"
-    page.write_text(f"""<!doctype html><html><head><meta charset="utf-8"><title>teach {html.escape(summary["name"])}</title>
+    title = html.escape(summary["name"])
+    page.write_text(f"""<!doctype html><html><head><meta charset="utf-8"><title>teach {title}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}img{{max-width:100%}}
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}</style></head><body>
 <h1>Teaching '{html.escape(summary["name"])}'</h1>
