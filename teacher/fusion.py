@@ -89,6 +89,7 @@ class Track:
             (too few object pixels).
         fitness, rmse_m: of each frame's final registration (NaN where none).
         loop_edges: loop-closure registrations that were added to the pose graph.
+        first: the frame whose camera frame is the model frame (the first usable one).
     """
 
     T_camera_model: np.ndarray
@@ -96,6 +97,7 @@ class Track:
     fitness: np.ndarray
     rmse_m: np.ndarray
     loop_edges: int = 0
+    first: int = 0
 
     @property
     def used(self) -> np.ndarray:
@@ -402,7 +404,7 @@ def track_and_fuse(
             "the object is never separated from the hand and background in any frame "
             f"(fewer than {config.min_object_pixels} object pixels each); check the masks/segmentation"
         )
-    track = Track(poses, status, fitness, rmse)
+    track = Track(poses, status, fitness, rmse, first=first)
     used = int(track.used.sum())
     if used < max(3, 0.5 * sum(s != "skipped" for s in status)):
         raise InputError(

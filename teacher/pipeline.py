@@ -214,6 +214,7 @@ class Teacher:
             },
             "frames_total": frames.count,
             "frames_fused": int(fusion.track.used.sum()),
+            "model_frame_index": int(fusion.track.first),  # T_camera0_object holds at this frame
             "hand_length_m": round(float(fit.hand_length_m), 4),
         }
         if source == "segmenter":
