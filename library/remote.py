@@ -23,6 +23,7 @@ from demograsp.progress import NullProgress
 from demograsp.protocol.messages import ErrorReport
 from library.blobs import BlobStore
 from library.codecs import parse_json
+from library.config import RemoteConfig
 from library.format import check_version
 from library.keys import LibraryKeys
 from library.manifest import Manifest, ManifestRoot, VersionInfo
@@ -34,7 +35,6 @@ from library.view import VersionView
 __all__ = ["RemoteLibrary", "SyncReport", "ServiceError"]
 
 _CURRENT = "current.json"
-_BATCH = 32  # blob queries in flight at once
 
 
 class ServiceError(DemoGraspError):
@@ -64,9 +64,11 @@ class RemoteLibrary:
         session: an open ``zenoh.Session``.
         cache_dir: folder of the local blob cache (reused across runs).
         namespace: key prefix ``demograsp/<namespace>/``.
-        timeout_s: how long to wait for each answer.
+        timeout_s: how long to wait for each answer (default: ``config.timeout_s``).
         resync_s: while following, how often to ask the service for its head, so a version
-            whose event was missed (committed while the service was down, or lost) still comes.
+            whose event was missed (committed while the service was down, or lost) still comes
+            (default: ``config.resync_s``).
+        config: the reader's typed config section.
     """
 
     def __init__(
@@ -74,15 +76,17 @@ class RemoteLibrary:
         session,
         cache_dir: Path,
         namespace: str = DEFAULT_NAMESPACE,
-        timeout_s: float = 10.0,
-        resync_s: float = 2.0,
+        timeout_s: float | None = None,
+        resync_s: float | None = None,
+        config: RemoteConfig = RemoteConfig(),
     ):
         self.session = session
-        self.resync_s = resync_s
+        self.config = config
+        self.resync_s = config.resync_s if resync_s is None else resync_s
         self.keys = LibraryKeys(namespace)
         self.cache = BlobStore(Path(cache_dir))
         self.cache.remove_stale_temp_files()
-        self.timeout_s = timeout_s
+        self.timeout_s = config.timeout_s if timeout_s is None else timeout_s
         self._view: VersionView | None = None
         self._sync_lock = threading.Lock()
         self._changed = threading.Condition()
@@ -159,8 +163,9 @@ class RemoteLibrary:
     def _fetch(self, hashes: list[str], report: SyncReport, progress) -> None:
         """Fetch the blobs the cache lacks, a batch of queries at a time, checking every hash."""
         missing = [h for h in dict.fromkeys(hashes) if not self.cache.has(h)]
-        for start in range(0, len(missing), _BATCH):
-            batch = missing[start : start + _BATCH]
+        step = self.config.batch
+        for start in range(0, len(missing), step):
+            batch = missing[start : start + step]
             pending = [(h, self.session.get(self.keys.blob(h), timeout=self.timeout_s)) for h in batch]
             for digest, handler in pending:
                 data = None

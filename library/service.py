@@ -20,6 +20,7 @@ from pathlib import Path
 from demograsp.errors import DemoGraspError, FormatError, InputError
 from demograsp.keys import DEFAULT_NAMESPACE
 from demograsp.service import ErrorPolicy
+from library.config import LibraryServiceConfig
 from library.format import parse_version, validate_hash, validate_name
 from library.keys import PROCESS, LibraryKeys
 from library.messages import EVENT_TYPE, decode_bundle, encode_blob, encode_log, encode_version
@@ -187,7 +188,7 @@ class ServeConfig:
     """
 
     namespace: str = DEFAULT_NAMESPACE
-    poll_s: float = 0.1
+    poll_s: float = LibraryServiceConfig().poll_s
 
 
 def serve(
@@ -217,14 +218,18 @@ def serve(
 
 
 def add_serve_args(parser: argparse.ArgumentParser) -> None:
+    from demograsp.cligroup import add_config_flag
     from demograsp.transport import add_transport_args
 
+    add_config_flag(parser)
     add_transport_args(parser)
 
 
 def run_from_args(args) -> int:
     """Serve with parsed flags (``--library`` + transport flags) until SIGINT/SIGTERM."""
+    from demograsp.config import load_config
     from demograsp.transport import zenoh_config_from_args
+    from library.config import LibraryConfig
 
     conf = zenoh_config_from_args(args)
     stop = threading.Event()
@@ -232,7 +237,14 @@ def run_from_args(args) -> int:
         signal.signal(sig, lambda *_: stop.set())
     library = Library(Path(args.library), threadsafe=True)
     try:
-        serve(library, ServeConfig(args.namespace), conf, stop=stop, on_ready=lambda s: print(s, flush=True))
+        settings = load_config(LibraryConfig, "library", getattr(args, "config", None)).service
+        serve(
+            library,
+            ServeConfig(args.namespace, settings.poll_s),
+            conf,
+            stop=stop,
+            on_ready=lambda s: print(s, flush=True),
+        )
     finally:
         library.close()
     return 0
