@@ -232,3 +232,28 @@ def test_ply_with_a_negative_element_count_is_refused(fmt, body):
     ).encode() + body
     with pytest.raises(FormatError, match="negative count"):
         decode_ply(data, "hostile mesh")
+
+
+def test_colours_camera_pose_and_provenance_round_trip(tmp_path, make_record):
+    base = make_record("cube", seed=2)
+    rng = np.random.default_rng(0)
+    colors = rng.integers(0, 255, (len(base.geometry.points_m), 3), dtype=np.uint8)
+    T = np.eye(4)
+    T[:3, 3] = [0.01, -0.02, 0.5]
+    record = dataclasses.replace(
+        base,
+        geometry=dataclasses.replace(base.geometry, colors=colors),
+        T_camera0_object=T,
+        provenance={"masks": "segmenter", "completion": {"ran": False}},
+    )
+    with Library(tmp_path / "lib") as lib:
+        lib.add(record)
+        back = lib.checkout().record("cube")
+    assert np.array_equal(back.geometry.colors, colors)
+    assert np.allclose(back.T_camera0_object, T) and back.provenance["completion"] == {"ran": False}
+    plain = make_record("plain")
+    assert plain.T_camera0_object is None and plain.geometry.colors is None  # both optional
+    with pytest.raises(InputError, match="T_camera0_object"):
+        dataclasses.replace(base, T_camera0_object=np.diag([1.0, 1.0, -1.0, 2.0]))
+    with pytest.raises(InputError, match="colors"):
+        dataclasses.replace(base.geometry, colors=colors[:3])
