@@ -153,6 +153,9 @@ class GraspingConfig(Section):
         path_step_m: spacing of the collision checks along the approach.
         max_planning_s: wall-clock budget for planning the candidates of one command;
             candidates left when it runs out are not planned (reason "unreachable").
+        fingertip_table_touch_m: the fingertip pads may touch the table this deep in the
+            planned poses and motions (so thin, flat objects can be pinched along the table
+            top); palm, wrist and the rest of the arm keep ``clearance_m``. 0 forbids it.
     """
 
     pre_grasp_distance_m: float = 0.1
@@ -168,14 +171,16 @@ class GraspingConfig(Section):
     clearance_m: float = 0.003
     path_step_m: float = Field(0.01, gt=0)
     max_planning_s: float = Field(20.0, gt=0)
+    fingertip_table_touch_m: float = Field(0.003, ge=0, le=0.01)
 
 
 class OracleConfig(Section):
     """Grasps from the true pose and mesh (tests and benchmarks only).
 
     Attributes:
-        tip_table_clearance_m: fingertips kept off the table (includes the 2 mm the pads
-            reach past the fingertip frames).
+        tip_table_clearance_m: fingertip frames kept this far above the table (the pads reach
+            about 2 mm past them: a smaller value lets the pads run along the table top, for
+            flat objects; the planner allows that contact, ``GraspingConfig.fingertip_table_touch_m``).
         palm_object_clearance_m: palm kept off the object.
         band_m: half-height of the slice whose width is measured.
         surface_samples: points sampled on the collision mesh.
@@ -184,7 +189,7 @@ class OracleConfig(Section):
         min_tilt_lever: tilt only when the closing axis is this far from pointing at the robot.
     """
 
-    tip_table_clearance_m: float = 0.01
+    tip_table_clearance_m: float = 0.002
     palm_object_clearance_m: float = 0.008
     band_m: float = 0.01
     surface_samples: int = Field(6000, ge=100)

@@ -71,7 +71,8 @@ def _section(
 
 def _top_down(points, z_lo, z_hi, closing_name, axes, com, top_z, cfg: OracleConfig) -> GraspCandidate | None:
     """From above, fingers closing along ``axes[closing_name]``."""
-    width_guess = _section(points, z_hi - 0.03, axes, closing_name, com, cfg)
+    # the width a little below the top (within the object for flat ones too)
+    width_guess = _section(points, max(z_hi - 0.03, (z_lo + z_hi) / 2), axes, closing_name, com, cfg)
     if width_guess is None:
         return None
     depth = palm_to_pad_depth(width_guess.width_along[closing_name])

@@ -44,12 +44,14 @@ def obstacle_footprints(client: int, obstacles: Sequence[int]) -> list[tuple[flo
 
 
 def robot_collisions(
-    robot, q: Mapping[str, float], obstacles: Sequence[int] = (), clearance_m: float = 0.0
+    robot, q: Mapping[str, float], obstacles: Sequence[int] = (), clearance_m: float = 0.0,
+    touch_ok: Mapping[int, tuple[tuple[str, ...], float]] | None = None,
 ) -> list[str]:
     """What the robot would touch at configuration ``q`` (other joints as they are now).
 
     The robot is put at ``q`` only for the check and restored afterwards, so a running
-    simulation is not disturbed.
+    simulation is not disturbed. ``touch_ok`` maps an obstacle to links that may touch it
+    and how deep (m): e.g. the fingertip pads closing along the table top.
 
     Returns:
         One line per collision ("arm_flex_link with body 2", "hand_palm_link with base_link"), empty if clear.
@@ -65,8 +67,10 @@ def robot_collisions(
     found = []
     try:
         for obstacle in obstacles:
+            links, depth = (touch_ok or {}).get(obstacle, ((), 0.0))
+            allowed = {robot.link_index[name] for name in links}
             for c in p.getClosestPoints(body, obstacle, clearance_m, physicsClientId=client):
-                if c[8] < clearance_m:
+                if c[8] < clearance_m and not (c[3] in allowed and c[8] >= -depth):
                     found.append(f"{names.get(c[3], c[3])} with body {obstacle}")
         for a in _SELF_CHECK_LINKS:
             for b in _SELF_CHECK_AGAINST:
@@ -95,6 +99,7 @@ def solve_whole_body_ik(
     extra_joints: Mapping[str, float] | None = None,
     clearance_m: float = 0.0,
     config: IKConfig = IKConfig(),
+    touch_ok: Mapping[int, tuple[tuple[str, ...], float]] | None = None,
 ) -> IKResult:
     """Base and arm joints that put ``hand_palm_link`` at a target pose, clear of obstacles in the world.
 
@@ -105,11 +110,12 @@ def solve_whole_body_ik(
         extra_joints: joints set for the collision check only (e.g. the gripper opening).
         clearance_m: minimum distance to obstacles.
         config: the solver's tolerances and weights.
+        touch_ok: links allowed to touch an obstacle, and how deep (see :func:`robot_collisions`).
     """
     base = current_whole_body(robot)
 
     def collisions(q: dict[str, float]) -> list[str]:
-        return robot_collisions(robot, {**q, **(extra_joints or {})}, obstacles, clearance_m)
+        return robot_collisions(robot, {**q, **(extra_joints or {})}, obstacles, clearance_m, touch_ok)
 
     return whole_body_ik(
         T_world_palm_target,

@@ -1,7 +1,9 @@
 """Executing a grasp with the simulated HSR, judged by the physics alone.
 
 For each candidate in order: plan it (one planning attempt: whole-body IK for the grasp
-pose, then collision checks of the pre-grasp pose and of the straight approach), and
+pose, then collision checks of the pre-grasp pose, of the straight approach and of the
+lift against the neighbouring objects; the fingertip pads alone may touch the table, so
+thin objects can be pinched along its top), and
 execute the first one that plans. Execution: teleport to the pre-grasp pose (free space,
 0.1 m back along the palm's approach axis, fingers open), then physically approach,
 close, lift and hold still for 3 s of simulated time. The approach and the lift are
@@ -26,7 +28,10 @@ from demograsp.hsr.kinematics import JOINTS_BY_NAME
 from sim.config import GraspingConfig
 from sim.robot.collisions import robot_collisions, solve_whole_body_ik
 
-__all__ = ["GraspCandidate", "GraspPlan", "GraspExecution", "plan_grasp", "execute_grasp"]
+__all__ = ["GraspCandidate", "GraspPlan", "GraspExecution", "plan_grasp", "execute_grasp", "FINGERTIP_LINKS"]
+
+# The finger links carrying the pads: the only robot links allowed to touch the table.
+FINGERTIP_LINKS = ("hand_l_distal_link", "hand_r_distal_link")
 
 
 @dataclass
@@ -111,25 +116,36 @@ def plan_grasp(
     fingers = {"hand_motor_joint": opening_to_motor(candidate.opening_m)}
     T = np.asarray(candidate.T_world_palm, dtype=float)
     c = config
-    ik = solve_whole_body_ik(robot, T, others, extra_joints=fingers, clearance_m=c.clearance_m, config=ik)
+    # The pads may close along the table top (flat objects); palm, wrist and arm stay clear.
+    touch = {scene.table_id: (FINGERTIP_LINKS, c.fingertip_table_touch_m)} if c.fingertip_table_touch_m > 0 else {}
+    ik = solve_whole_body_ik(robot, T, others, extra_joints=fingers, clearance_m=c.clearance_m, config=ik,
+                             touch_ok=touch)
     if not ik.success:
         return ik
     approach = T[:3, 2]
     q_pre = _shifted(ik.q, -c.pre_grasp_distance_m * approach)
     if q_pre is None:
         return IKResult(False, "unreachable", ik.q, detail="the pre-grasp pose needs the arm lift beyond its limits")
-    hits = robot_collisions(robot, {**q_pre, **fingers}, others + [target], c.clearance_m)
+    hits = robot_collisions(robot, {**q_pre, **fingers}, others + [target], c.clearance_m, touch)
     if hits:
         return IKResult(False, "in_collision", q_pre, detail="pre-grasp pose collides: " + "; ".join(hits))
     steps = int(np.ceil(c.pre_grasp_distance_m / c.path_step_m))
     for k in range(1, steps):
         q_k = _shifted(ik.q, -c.pre_grasp_distance_m * (1 - k / steps) * approach)
-        hits = robot_collisions(robot, {**q_k, **fingers}, others, c.clearance_m)
+        hits = robot_collisions(robot, {**q_k, **fingers}, others, c.clearance_m, touch)
         if hits:
             return IKResult(False, "in_collision", q_k, detail="approach path collides: " + "; ".join(hits))
     lift = min(c.lift_m, JOINTS_BY_NAME["arm_lift_joint"].upper - ik.q["arm_lift_joint"])
     if lift < c.min_lift_m:
         return IKResult(False, "unreachable", ik.q, detail=f"the arm lift can rise only {lift:.3f} m from the grasp")
+    # The lift path, against the neighbouring objects (the table is left behind by lifting).
+    neighbours = [b for b in others if b != scene.table_id]
+    steps = int(np.ceil(lift / c.path_step_m))
+    for k in range(1, steps + 1) if neighbours else ():
+        q_k = _shifted(ik.q, np.array([0.0, 0.0, lift * k / steps]))
+        hits = robot_collisions(robot, {**q_k, **fingers}, neighbours, c.clearance_m)
+        if hits:
+            return IKResult(False, "in_collision", q_k, detail="lift path collides: " + "; ".join(hits))
     return GraspPlan(candidate, ik.q, q_pre, lift)
 
 

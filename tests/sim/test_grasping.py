@@ -141,3 +141,57 @@ def test_tilted_candidates_of_a_wide_object_pinch_where_the_upright_one_does(tmp
         upright = candidates[c.label.split("_tilted")[0]]
         assert c.width_m == pytest.approx(0.115, abs=0.004)
         assert np.allclose(pinch(c), pinch(upright), atol=1e-3), c.label
+
+
+def _plate(tmp_path, height_m=0.008):
+    folder = tmp_path / "objects" / "Plate"
+    folder.mkdir(parents=True)
+    box = f'<geometry><box size="0.09 0.05 {height_m}"/></geometry>'
+    (folder / "model.urdf").write_text(
+        f'<robot name="plate"><link name="base"><contact><lateral_friction value="0.9"/></contact>'
+        f'<inertial><origin xyz="0 0 {height_m / 2}"/><mass value="0.06"/>'
+        '<inertia ixx="2e-5" iyy="3e-5" izz="4e-5" ixy="0" ixz="0" iyz="0"/></inertial>'
+        f'<visual><origin xyz="0 0 {height_m / 2}"/>{box}</visual>'
+        f'<collision><origin xyz="0 0 {height_m / 2}"/>{box}</collision></link></robot>'
+    )
+    return tmp_path / "objects"
+
+
+def test_a_thin_flat_object_is_pinched_along_the_table_top(tmp_path):
+    """An 8 mm plate: the pads close along the table (the old 1 cm fingertip clearance made it in_collision)."""
+    from sim.config import GraspingConfig, OracleConfig, SimConfig
+    from sim.evaluation.harness import run_trials
+
+    objects = _plate(tmp_path)
+    results = run_trials(["Plate"], 3, object_dirs=[objects])
+    assert sum(r.success for r in results) >= 2, [(r.reason, r.detail) for r in results]
+    old = SimConfig(
+        grasping=GraspingConfig(fingertip_table_touch_m=0.0), oracle=OracleConfig(tip_table_clearance_m=0.01)
+    )
+    before = run_trials(["Plate"], 3, object_dirs=[objects], sim_config=old)
+    assert not any(r.success for r in before) and all(r.reason == "in_collision" for r in before)
+
+
+def test_the_lift_path_is_checked_against_neighbours(scene_and_robot):
+    """A shelf right above the block: the grasp plans without it, the lift collides with it."""
+    import pybullet as p
+
+    from sim.evaluation.oracle import oracle_grasps
+    from sim.robot.grasping import GraspPlan, plan_grasp
+    from sim.world.scene import PlacedObject
+
+    scene, robot = scene_and_robot
+    side = next(c for c in oracle_grasps(scene, "block") if c.label.startswith("side"))
+    assert isinstance(plan_grasp(scene, robot, "block", side), GraspPlan)
+    top = scene.pose("block")[:3, 3] + [0.0, 0.0, 0.12]
+    half = [0.15, 0.15, 0.005]
+    shelf = p.createMultiBody(
+        0,
+        p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=scene.client),
+        -1,
+        top.tolist(),
+        physicsClientId=scene.client,
+    )
+    scene.objects.append(PlacedObject("shelf", scene.objects[0].spec, shelf, np.eye(4)))
+    outcome = plan_grasp(scene, robot, "block", side)
+    assert not isinstance(outcome, GraspPlan) and "lift path collides" in outcome.detail, outcome
