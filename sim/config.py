@@ -13,6 +13,7 @@ from pydantic import Field, model_validator
 
 from demograsp.config import Section
 from demograsp.hsr.ik import IKConfig
+from sim.evaluation.baseline import BaselineConfig
 from sim.world.render import DepthNoise
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "ServiceConfig",
     "SimConfig",
     "IKConfig",
+    "BaselineConfig",
 ]
 
 
@@ -243,5 +245,6 @@ class SimConfig(Section):
     ik: IKConfig = IKConfig()
     grasping: GraspingConfig = GraspingConfig()
     oracle: OracleConfig = OracleConfig()
+    baseline: BaselineConfig = BaselineConfig()
     demonstrator: DemonstratorConfig = DemonstratorConfig()
     service: ServiceConfig = ServiceConfig()

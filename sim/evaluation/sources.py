@@ -20,7 +20,7 @@ import numpy as np
 
 from demograsp.errors import NotFoundError
 
-__all__ = ["Proposal", "GraspSource", "OracleSource", "GRASP_SOURCES", "make_source"]
+__all__ = ["Proposal", "GraspSource", "OracleSource", "BaselineSource", "GRASP_SOURCES", "make_source"]
 
 
 @dataclass
@@ -70,8 +70,27 @@ class OracleSource:
         ]
 
 
+class BaselineSource:
+    """Model-free antipodal grasps from the head-camera frame alone (stand-in for 6-DoF GraspNet).
+
+    It never looks at the world it was made for: only the frame.
+    """
+
+    name = "baseline"
+    reads_ground_truth = False
+    needs_frame = True
+
+    def __init__(self, world, sim_config):
+        self.config = sim_config.baseline
+
+    def propose(self, frame, target: str) -> list[Proposal]:
+        from sim.evaluation.baseline import antipodal_grasps
+
+        return [Proposal(T, o, label) for T, o, label in antipodal_grasps(frame, self.config)]
+
+
 # name -> factory(world, sim_config) -> GraspSource
-GRASP_SOURCES: dict[str, Callable] = {"oracle": OracleSource}
+GRASP_SOURCES: dict[str, Callable] = {"oracle": OracleSource, "baseline": BaselineSource}
 
 
 def make_source(name: str, world, sim_config):

@@ -44,7 +44,10 @@ def obstacle_footprints(client: int, obstacles: Sequence[int]) -> list[tuple[flo
 
 
 def robot_collisions(
-    robot, q: Mapping[str, float], obstacles: Sequence[int] = (), clearance_m: float = 0.0,
+    robot,
+    q: Mapping[str, float],
+    obstacles: Sequence[int] = (),
+    clearance_m: float = 0.0,
     touch_ok: Mapping[int, tuple[tuple[str, ...], float]] | None = None,
 ) -> list[str]:
     """What the robot would touch at configuration ``q`` (other joints as they are now).

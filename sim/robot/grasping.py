@@ -118,8 +118,9 @@ def plan_grasp(
     c = config
     # The pads may close along the table top (flat objects); palm, wrist and arm stay clear.
     touch = {scene.table_id: (FINGERTIP_LINKS, c.fingertip_table_touch_m)} if c.fingertip_table_touch_m > 0 else {}
-    ik = solve_whole_body_ik(robot, T, others, extra_joints=fingers, clearance_m=c.clearance_m, config=ik,
-                             touch_ok=touch)
+    ik = solve_whole_body_ik(
+        robot, T, others, extra_joints=fingers, clearance_m=c.clearance_m, config=ik, touch_ok=touch
+    )
     if not ik.success:
         return ik
     approach = T[:3, 2]
