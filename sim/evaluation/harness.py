@@ -15,7 +15,7 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["TrialResult", "run_trial", "run_trials", "summarize", "format_table"]
+__all__ = ["TrialResult", "TrialJob", "trial_jobs", "run_trial", "run_trials", "summarize", "format_table"]
 
 
 @dataclass
@@ -68,6 +68,66 @@ def run_trial(world, source, target: str, seed: int, area: int | None, objects: 
     )
 
 
+@dataclass(frozen=True)
+class TrialJob:
+    """One trial to run: which object, which scene."""
+
+    target: str
+    seed: int
+    area: int | None
+    objects: tuple[str, ...]
+
+
+def trial_jobs(names: Sequence[str], trials: int, seed0: int, others: int, table) -> list[TrialJob]:
+    """The protocol's trials in order: per object, trial i with seed ``seed0 + i``, areas cycled
+    (single object) or ``others`` other objects drawn in turn from ``names`` (multi-object).
+    """
+    from sim.world.scene import trial_area
+
+    jobs = []
+    for name in names:
+        pool = [n for n in names if n != name]
+        for i in range(trials):
+            extra = tuple(pool[(i + k) % len(pool)] for k in range(others))
+            area = trial_area(i, table) if not extra else None
+            jobs.append(TrialJob(name, seed0 + i, area, (name, *extra)))
+    return jobs
+
+
+class _Runner:
+    """A world and a grasp source of its own (one per worker process)."""
+
+    def __init__(self, names, object_dirs, seed0, source, sim_config):
+        from sim.evaluation.sources import make_source
+        from sim.world.world import SimWorld, WorldConfig
+
+        self.world = SimWorld(WorldConfig(objects=list(names), object_dirs=list(object_dirs), seed=seed0), sim_config)
+        self.source = make_source(source, self.world, sim_config)
+
+    def __call__(self, job: TrialJob) -> TrialResult:
+        return run_trial(self.world, self.source, job.target, job.seed, job.area, job.objects)
+
+    def close(self) -> None:
+        self.world.close()
+        close = getattr(self.source, "close", None)
+        if close is not None:
+            close()
+
+
+_WORKER: _Runner | None = None
+
+
+def _start_worker(names, object_dirs, seed0, source, sim_config_json) -> None:
+    global _WORKER
+    from sim.config import SimConfig
+
+    _WORKER = _Runner(names, object_dirs, seed0, source, SimConfig.model_validate(sim_config_json))
+
+
+def _work(job: TrialJob) -> TrialResult:
+    return _WORKER(job)
+
+
 def run_trials(
     names: Sequence[str],
     trials: int,
@@ -77,36 +137,50 @@ def run_trials(
     source: str = "oracle",
     progress=None,
     sim_config=None,
+    workers: int = 1,
 ) -> list[TrialResult]:
     """``trials`` trials per object; with ``others`` > 0, each scene also holds that many
     other objects from ``names`` (multi-object scenes; the trial's target is named).
+
+    With ``workers`` > 1 the trials run in that many processes, each with its own simulator
+    and grasp source; every trial depends only on its own seed, so the results are the same
+    as a serial run's, in the same order.
     """
     from demograsp.errors import InputError
     from sim.config import SimConfig
-    from sim.evaluation.sources import make_source
-    from sim.world.scene import trial_area
-    from sim.world.world import SimWorld, WorldConfig
 
     sim_config = sim_config or SimConfig()
     most = sim_config.scene.max_objects
     if trials < 1:
         raise InputError(f"trials per object must be >= 1, got {trials}")
+    if not 1 <= workers <= 64:
+        raise InputError(f"--workers {workers}: must be 1 to 64 processes")
     if others < 0 or others and others + 1 > min(most, len(names)):
         raise InputError(
             f"--others {others}: a scene holds at most {most} objects and needs that many distinct "
             f"names ({len(names)} given)"
         )
+    jobs = trial_jobs(names, trials, seed0, others, sim_config.table)
     results = []
-    with SimWorld(WorldConfig(objects=list(names), object_dirs=list(object_dirs), seed=seed0), sim_config) as world:
-        grasps = make_source(source, world, sim_config)
-        for name in names:
-            pool = [n for n in names if n != name]
-            for i in range(trials):
-                extra = [pool[(i + k) % len(pool)] for k in range(others)]
-                area = trial_area(i, sim_config.table) if not extra else None
-                results.append(run_trial(world, grasps, name, seed0 + i, area, [name] + extra))
+    if workers == 1:
+        runner = _Runner(names, object_dirs, seed0, source, sim_config)
+        try:
+            for job in jobs:
+                results.append(runner(job))
                 if progress is not None:
                     progress.update(1)
+        finally:
+            runner.close()
+        return results
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")  # PyBullet and zenoh do not survive a fork
+    args = (list(names), [str(d) for d in object_dirs], seed0, source, sim_config.model_dump(mode="json"))
+    with ctx.Pool(workers, initializer=_start_worker, initargs=args) as pool:
+        for result in pool.imap(_work, jobs):
+            results.append(result)
+            if progress is not None:
+                progress.update(1)
     return results
 
 

@@ -74,3 +74,16 @@ def test_evaluate_command_prints_json_with_seeds_and_machine(tmp_path):
     assert data["summary"][0]["seeds"] == [0, 1] and data["machine"]["cpus"] >= 1
     assert json.loads(report.read_text())["trials_per_object"] == 2
     assert "<table>" in report.with_suffix(".html").read_text()
+
+
+def test_parallel_workers_give_the_serial_results():
+    def essence(results):
+        return [
+            (r.target, r.seed, r.area, r.success, r.reason, r.planning_attempts, round(r.lifted_m, 6)) for r in results
+        ]
+
+    serial = run_trials(["block", "duck"], 2, seed0=3)
+    parallel = run_trials(["block", "duck"], 2, seed0=3, workers=2)
+    assert essence(parallel) == essence(serial)
+    with pytest.raises(InputError, match="--workers 0"):
+        run_trials(["block"], 1, workers=0)
