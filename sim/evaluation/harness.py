@@ -10,6 +10,7 @@ planning attempts.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -48,7 +49,7 @@ def run_trial(world, source, target: str, seed: int, area: int | None, objects: 
     proposals = source.propose(frame, target)
     t_perception = time.perf_counter() - t1
     command = GraspCommand(target, [c.T_base_palm for c in proposals], [c.opening_m for c in proposals])
-    outcome = world.execute(command)
+    outcome = world.execute(command, budget_s=math.inf)  # a trial's outcome must not depend on machine load
     placed = world.scene.object_named(target)
     lifted_m = float(world.scene.pose(target)[2, 3] - placed.T_world_object[2, 3])
     timings = dict(outcome.timings_s)

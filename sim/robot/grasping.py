@@ -205,6 +205,7 @@ def execute_grasp(
     config: GraspingConfig = GraspingConfig(),
     ik: IKConfig = IKConfig(),
     between_attempts: Callable[[], None] | None = None,
+    budget_s: float | None = None,
 ) -> GraspExecution:
     """Plan the candidates in order and execute the first that plans; success by physics only.
 
@@ -213,8 +214,10 @@ def execute_grasp(
         robot: the :class:`sim.robot.hsr.HSR` in the same world.
         target_name: the object to grasp.
         candidates: grasps in order of preference.
-        config: planning and execution settings; planning stops when ``config.max_planning_s``
-            is spent (the remaining candidates are not tried).
+        config: planning and execution settings.
+        budget_s: wall-clock seconds for planning (default ``config.max_planning_s``); when
+            spent the remaining candidates are not tried. ``math.inf``: no limit (evaluation
+            trials, whose outcome must not depend on how busy the machine is).
         ik: the whole-body IK's settings.
         between_attempts: called after each planning attempt (the sim service publishes
             camera frames there, so a long command does not stall the frames).
@@ -229,13 +232,14 @@ def execute_grasp(
     from sim.world.objects import object_mesh
 
     c = config
+    budget = c.max_planning_s if budget_s is None else budget_s
     placed = scene.object_named(target_name)
     vertices = np.asarray(object_mesh(placed.spec, collision=True).vertices)
     t0 = time.perf_counter()
     attempts, reasons, plan = 0, [], None
     last, out_of_time = None, False
     for index, candidate in enumerate(candidates):
-        if time.perf_counter() - t0 > c.max_planning_s:
+        if time.perf_counter() - t0 > budget:
             out_of_time = True
             break
         attempts += 1

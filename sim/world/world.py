@@ -189,11 +189,11 @@ class SimWorld:
             depth_unit="m",
         )
 
-    def execute(self, command: GraspCommand, between_attempts=None) -> GraspOutcome:
+    def execute(self, command: GraspCommand, between_attempts=None, budget_s: float | None = None) -> GraspOutcome:
         """Execute a :class:`~demograsp.protocol.GraspCommand` (poses in the base frame).
 
-        ``between_attempts`` is called after each planning attempt (see
-        :func:`sim.robot.grasping.execute_grasp`).
+        ``between_attempts`` is called after each planning attempt and ``budget_s`` bounds the
+        planning time (see :func:`sim.robot.grasping.execute_grasp`).
         """
         from sim.robot.grasping import GraspCandidate, execute_grasp
 
