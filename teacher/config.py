@@ -7,6 +7,8 @@ voxel_size_m = 0.004``. Each stage module defines its own section; this root gat
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from pydantic import Field
 
 from demograsp.config import Section
@@ -14,7 +16,6 @@ from teacher.fusion import FusionConfig
 from teacher.grasp import GraspConfig
 from teacher.hand_fit import HandFitConfig
 from teacher.record import RecordConfig
-from teacher.segmentation import SegmentationConfig
 
 __all__ = ["TeacherConfig"]
 
@@ -23,10 +24,14 @@ class TeacherConfig(Section):
     """Every section of the teacher's config.
 
     Attributes:
+        segmenter_weights: the segmenter's weights (default: the shipped ones, with their
+            manifest beside them; the network's settings are in the manifest).
+        segmenter_batch: frames segmented at once.
         silhouette_frames: keyframes whose masks the hand fit also matches.
     """
 
-    segmentation: SegmentationConfig = SegmentationConfig()
+    segmenter_weights: Path | None = None
+    segmenter_batch: int = Field(8, ge=1, le=64)
     fusion: FusionConfig = FusionConfig()
     hand_fit: HandFitConfig = HandFitConfig()
     grasp: GraspConfig = GraspConfig()

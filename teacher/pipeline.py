@@ -220,7 +220,11 @@ class Teacher:
         if source == "segmenter":
             from teacher.segmentation import Segmenter
 
-            provenance["segmenter"] = Segmenter.describe(cfg.segmentation.weights)
+            manifest = Segmenter.load(cfg.segmenter_weights).manifest
+            provenance["segmenter"] = {
+                "weights_sha256": manifest.get("weights_sha256"),
+                "trained": manifest.get("created", manifest.get("trained_unix")),
+            }
         record = stages.run(
             "record",
             _record,
