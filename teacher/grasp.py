@@ -11,8 +11,9 @@ means: across the direction in which the object is narrowest (minimum-width rect
 
 The grasp follows :mod:`demograsp.hsr.hand_mapping` from the fitted thumb tip, index tip
 and wrist; the palm-to-pad depth uses the object's width measured on its surface along
-the closing axis. The kind (side or top) is read from the geometry: a top grasp approaches
-within ``top_within_deg`` of straight down in the object frame.
+the closing axis. The kind (side or top) is read from the geometry: in a top grasp the palm
+faces down onto the object (within ``top_within_deg`` of straight down in the object frame;
+the wrist-to-pinch approach of a top grasp is often tilted 40-60 degrees, the palm is not).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ class GraspConfig(Section):
         width_slab_m: object points within this distance of the closing line measure its width.
         fingertip_pad_m: a fingertip keypoint sits this far from the surface it presses
             (used for the width when too few object points lie on the closing line).
-        top_within_deg: approach within this angle of straight down = a top grasp.
+        top_within_deg: a palm facing down within this angle = a top grasp.
     """
 
     up_camera0: tuple[float, float, float] = (0.0, -1.0, 0.0)
@@ -59,6 +60,7 @@ class TaughtGrasp:
         kind: "side" or "top".
         width_m: the object width the pads close on.
         approach_down_deg: angle between the approach axis and straight down.
+        palm_down_deg: angle between the hand's palm normal and straight down.
         grasp: the full mapping result in the object frame.
     """
 
@@ -67,6 +69,7 @@ class TaughtGrasp:
     kind: str
     width_m: float
     approach_down_deg: float
+    palm_down_deg: float
     grasp: HsrGrasp
 
 
@@ -126,5 +129,7 @@ def taught_grasp(
         width = max(0.0, first.width_m - 2 * config.fingertip_pad_m)
     grasp = hsr_grasp_from_keypoints(keypoints_object, width_m=width, margin_m=config.opening_margin_m)
     down = float(np.degrees(np.arccos(np.clip(-grasp.approach[2], -1.0, 1.0))))
-    kind = "top" if down <= config.top_within_deg else "side"
-    return TaughtGrasp(grasp.T_F_palm, grasp.opening_m, kind, width, down, grasp)
+    n = np.asarray(palm_normal_object, dtype=float)
+    palm_down = float(np.degrees(np.arccos(np.clip(-n[2] / np.linalg.norm(n), -1.0, 1.0))))
+    kind = "top" if palm_down <= config.top_within_deg else "side"
+    return TaughtGrasp(grasp.T_F_palm, grasp.opening_m, kind, width, down, palm_down, grasp)

@@ -195,7 +195,8 @@ class Teacher:
 
         keypoints_object = transform_points(T_object_model, fit.keypoints_model)
         points_object = transform_points(T_object_model, obj_points)
-        grasp = stages.run("grasp", taught_grasp, keypoints_object, points_object, cfg.grasp)
+        palm_normal = -(T_object_model @ fit.T_model_hand)[:3, 2]  # the palm faces the hand frame's -z
+        grasp = stages.run("grasp", taught_grasp, keypoints_object, points_object, palm_normal, cfg.grasp)
         quality = {
             "tracking_residual_m": fusion.track.residual_m,
             "tracked_fraction": float(fusion.track.used.mean()),

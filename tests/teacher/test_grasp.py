@@ -42,8 +42,11 @@ def _keypoints(approach, centre, spread_axis):
 def test_kind_comes_from_the_approach_and_width_from_the_object():
     box = _box_points((0.06, 0.06, 0.12))
     box[:, 2] += 0.06  # standing on z = 0
-    top = taught_grasp(_keypoints([0, 0, -1], np.array([0, 0, 0.1]), [1, 0, 0]), box)
+    top = taught_grasp(_keypoints([0, 0, -1], np.array([0, 0, 0.1]), [1, 0, 0]), box, [0, 0, -1])
     assert top.kind == "top" and top.approach_down_deg == pytest.approx(0, abs=1e-6)
     assert top.width_m == pytest.approx(0.06, abs=0.004)  # measured on the surface, not the fingers
-    side = taught_grasp(_keypoints([1, 0, 0], np.array([0, 0, 0.06]), [0, 1, 0]), box)
+    side = taught_grasp(_keypoints([1, 0, 0], np.array([0, 0, 0.06]), [0, 1, 0]), box, [1, 0, 0])
     assert side.kind == "side" and side.approach_down_deg == pytest.approx(90, abs=1e-6)
+    # A top grasp whose wrist-to-pinch approach is tilted 55 degrees: the palm still faces down.
+    tilted = np.array([np.sin(np.radians(55)), 0, -np.cos(np.radians(55))])
+    assert taught_grasp(_keypoints(tilted, np.array([0, 0, 0.1]), [0, 1, 0]), box, [0.1, 0, -1]).kind == "top"
