@@ -114,13 +114,17 @@ def _width_along(points: np.ndarray, point: np.ndarray, axis: np.ndarray, slab_m
 
 
 def taught_grasp(
-    keypoints_object: np.ndarray, points_object: np.ndarray, config: GraspConfig = GraspConfig()
+    keypoints_object: np.ndarray,
+    points_object: np.ndarray,
+    palm_normal_object: np.ndarray,
+    config: GraspConfig = GraspConfig(),
 ) -> TaughtGrasp:
     """The HSR grasp of the fitted hand, everything in the object frame.
 
     Args:
         keypoints_object: (21, 3) fitted hand keypoints.
         points_object: (N, 3) the object's surface.
+        palm_normal_object: (3,) the direction the fitted hand's palm faces (its -z).
         config: the reading settings.
     """
     first = hsr_grasp_from_keypoints(keypoints_object, margin_m=config.opening_margin_m)
