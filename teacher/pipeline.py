@@ -364,12 +364,19 @@ def teach(
     config: TeacherConfig = TeacherConfig(),
     show_progress: bool = False,
 ) -> TeachResult:
-    """Teach and store: the record becomes a new library version (or nothing is written)."""
+    """Teach and store: the record becomes a new library version (or nothing is written at all)."""
+    from library.format import LIBRARY_INFO_PATH
     from library.store import Library
 
-    library = Library(Path(library_dir))  # opened (and created) first: a bad library fails before any work
+    root = Path(library_dir).expanduser()
+    # A bad library fails before any work, and a failed teaching creates no library folder.
+    if (root / LIBRARY_INFO_PATH).is_file():
+        Library(root, create=False).close()
+    elif root.exists() and (not root.is_dir() or any(root.iterdir())):
+        raise InputError(f"--library {root}: exists and is not a library; choose another folder")
+    result = Teacher(config, show_progress).run(demo_dir, name, use_masks, completion)
+    library = Library(root)
     try:
-        result = Teacher(config, show_progress).run(demo_dir, name, use_masks, completion)
         info = library.add(result.record, message=f"teach {name} from {Path(demo_dir).name}")
         result.version = info.number
         result.record_id = library.checkout(info.number).record_id(name)
