@@ -232,14 +232,33 @@ def _seed(arm_seed, T_target, yaw: float | None = None) -> np.ndarray:
     x[0:2] = T_target[:2, 3] - palm_xy
     x[2] = yaw
     x[3] = np.clip(lift + T_target[2, 3] - T_base_palm[2, 3], _LOWER[3], _UPPER[3])
-    # The wrist roll that best matches the target orientation from this heading.
+    # The wrist roll (of 24 across its range) that best matches the target orientation from
+    # this heading. The palm is A @ Rz(roll) @ B, so every roll's rotation error comes from one
+    # trace: the angle falls as trace(R_target^T R) = trace(M Rz(roll)) rises, M = B R_t^T A.
     rolls = np.linspace(_LOWER[7], _UPPER[7], 24)
-    errors = []
-    for roll in rolls:
-        x[7] = roll
-        errors.append(pose_error(palm_pose_jacobian(x)[0], T_target)[1])
-    x[7] = rolls[int(np.argmin(errors))]
+    A, B = _split_at_wrist_roll(x)
+    M = B[:3, :3] @ T_target[:3, :3].T @ A[:3, :3]
+    trace = (M[0, 0] + M[1, 1]) * np.cos(rolls) + (M[0, 1] - M[1, 0]) * np.sin(rolls) + M[2, 2]
+    x[7] = rolls[int(np.argmax(trace))]
     return x
+
+
+_WRIST_ROLL = next(i for i, j in enumerate(_PALM_CHAIN) if j.name == "wrist_roll_joint")
+
+
+def _split_at_wrist_roll(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) with T_world_palm = A @ Rz(wrist_roll) @ B for the other joints of ``x``."""
+    q = dict(zip(WHOLE_BODY_JOINTS, x))
+    A = np.eye(4)
+    for joint in _PALM_CHAIN[:_WRIST_ROLL]:
+        A = A @ joint_origin(joint)
+        if joint.kind != "fixed":
+            A = A @ joint_motion(joint, q[joint.name])
+    A = A @ joint_origin(_PALM_CHAIN[_WRIST_ROLL])
+    B = np.eye(4)
+    for joint in _PALM_CHAIN[_WRIST_ROLL + 1 :]:
+        B = B @ joint_origin(joint)  # fixed joints after the wrist roll
+    return A, B
 
 
 def posture_distance(T_world_palm: np.ndarray, base_xy=(0.0, 0.0)) -> float:
