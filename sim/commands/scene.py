@@ -9,7 +9,7 @@ from pathlib import Path
 
 from demograsp.cligroup import add_config_flag, add_json_flag
 
-__all__ = ["add_scene_command", "CAMERA_EYE_WORLD"]
+__all__ = ["add_scene_command", "gt_path", "CAMERA_EYE_WORLD"]
 
 # a view from behind and above the robot's head, over the whole table
 CAMERA_EYE_WORLD = (0.2, 0.0, 1.2)
@@ -49,6 +49,14 @@ def add_scene_command(sub: argparse._SubParsersAction) -> None:
         metavar="PNG",
         help="also render the scene from a camera above the robot and save it as PNG",
     )
+    parser.add_argument(
+        "--save-frame",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also write the HSR head-camera frame as the exact scene_frame message bytes (docs/protocol.md), "
+        "and FILE.gt.json with T_base_camera and every object's T_base_object (row-major; for evaluation only)",
+    )
     add_config_flag(parser)
     add_json_flag(parser)
     parser.set_defaults(func=_run)
@@ -74,6 +82,29 @@ def _render_png(world, path: Path) -> None:
     frame = render(world.client, T_world_camera, HSR_HEAD_INTRINSICS)
     path.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(frame.rgb).save(path)
+
+
+def gt_path(frame_path: Path) -> Path:
+    """Where ``--save-frame FILE`` writes the ground truth: ``FILE.gt.json``."""
+    return frame_path.with_name(frame_path.name + ".gt.json")
+
+
+def _save_frame(world, path: Path) -> None:
+    """The head-camera frame as scene_frame bytes, and its ground truth beside it (base frame, row-major)."""
+    import numpy as np
+
+    frame = world.capture()
+    T_base_world = np.linalg.inv(world.T_world_base)
+    gt = {
+        "T_base_camera": np.asarray(frame.T_base_camera, dtype=float).reshape(-1).tolist(),
+        "objects": [
+            {"name": o.name, "T_base_object": (T_base_world @ world.scene.pose(o.name)).reshape(-1).tolist()}
+            for o in world.scene.objects
+        ],
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(frame.to_bytes())
+    gt_path(path).write_text(json.dumps(gt, indent=1))
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -107,6 +138,8 @@ def _run(args: argparse.Namespace) -> int:
             )
         if args.out is not None:
             _render_png(world, args.out)
+        if args.save_frame is not None:
+            _save_frame(world, args.save_frame)
     if args.json:
         print(json.dumps({"seed": args.seed, "area": args.area, "objects": rows}, indent=2))
     else:
@@ -118,4 +151,6 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{row['name']:<20} {x:7.3f} {y:7.3f} {z:7.3f} {math.degrees(row['yaw_rad']):8.1f}")
         if args.out is not None:
             print(f"rendered {args.out}")
+        if args.save_frame is not None:
+            print(f"wrote {args.save_frame} (scene_frame) and {gt_path(args.save_frame)}")
     return 0

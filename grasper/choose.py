@@ -1,0 +1,241 @@
+"""Grasp choice: every stored grasp of a found object, carried into the scene and ranked by what the robot can do.
+
+A detection brings one or more poses that explain the data about equally (symmetric
+objects: the two ends of a bottle, the turns of a can). Each pose carries each of the
+record's grasps, and each grasp also turned half about the approach axis (the HSR's two
+fingers are alike). A candidate is kept when
+
+- its opening is within the gripper's range (:data:`demograsp.hsr.gripper.MAX_OPENING_M`);
+- the palm and both fingers (boxes at the opening), at the grasp and at the pre-grasp,
+  stay above the support plane and clear of every other cluster, and do not cut into the
+  object itself;
+
+then ranked by the pose's score less a posture penalty (how far the wrist must wind from
+the HSR's usual reaching postures, :func:`demograsp.hsr.ik.posture_distance`), and the best
+are checked with the robot's whole-body IK (:func:`demograsp.hsr.ik.whole_body_ik`: the
+table's footprint keeps the base out, and a collision callback of our own keeps the arm
+clear of the table and of the other clusters). Reachable candidates come first, not yet
+checked ones after them; unreachable ones are dropped. IK verdicts are cached by the
+quantised palm pose, so a static scene seen frame after frame is solved once.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
+from demograsp.hsr.ik import posture_distance, whole_body_ik
+from demograsp.hsr.kinematics import forward_kinematics
+from grasper.config import ChooseConfig
+from grasper.transforms import transform
+
+__all__ = ["Candidate", "IKCache", "GraspChooser", "gripper_boxes"]
+
+_HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
+# The arm's links from the shoulder to the hand: capsules between consecutive origins.
+_ARM_LINKS = ("arm_flex_link", "arm_roll_link", "wrist_flex_link", "wrist_roll_link", "hand_palm_link")
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One grasp of one pose: hand_palm_link in the base frame, opening, where it came from, and its ranking."""
+
+    pose_index: int
+    source: str
+    T_base_object: np.ndarray
+    T_base_palm: np.ndarray
+    opening_m: float
+    score: float
+    utility: float
+    reachable: bool | None  # None: not checked with IK
+
+
+def gripper_boxes(opening_m: float, config: ChooseConfig = ChooseConfig()) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The palm and the two fingers as (centre, half size) boxes in hand_palm_link at ``opening_m``."""
+    px, py, pz = config.palm_box_m
+    fx, thick, length = config.finger_box_m
+    reach = max(fingertip_depth(opening_m), 0.01)
+    half = np.array([fx / 2, thick / 2, reach / 2])
+    y = opening_m / 2 + thick / 2
+    return [
+        (np.array([0.0, 0.0, config.palm_box_z_m]), np.array([px / 2, py / 2, pz / 2])),
+        (np.array([0.0, y, reach / 2]), half),
+        (np.array([0.0, -y, reach / 2]), half),
+    ]
+
+
+def _corners(T: np.ndarray, boxes) -> np.ndarray:
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    return np.concatenate([transform(T, c + signs * h) for c, h in boxes])
+
+
+def _inside(points_palm: np.ndarray, boxes, margin: float) -> int:
+    """How many palm-frame points lie inside any box grown by ``margin``."""
+    hit = np.zeros(len(points_palm), dtype=bool)
+    for c, h in boxes:
+        hit |= np.all(np.abs(points_palm - c) <= h + margin, axis=1)
+    return int(hit.sum())
+
+
+class IKCache:
+    """Whole-body IK verdicts by quantised palm pose and table footprint (least recently used dropped)."""
+
+    def __init__(self, size: int, step_m: float = 0.01, step_deg: float = 5.0):
+        self.size, self.step_m, self.step_rad = size, step_m, np.radians(step_deg)
+        self._items: OrderedDict[tuple, bool] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = self.misses = 0
+
+    def key(self, T: np.ndarray, footprint) -> tuple:
+        from scipy.spatial.transform import Rotation
+
+        rotvec = Rotation.from_matrix(T[:3, :3]).as_rotvec()
+        return (
+            tuple(np.round(T[:3, 3] / self.step_m).astype(int)),
+            tuple(np.round(rotvec / self.step_rad).astype(int)),
+            tuple(np.round(np.asarray(footprint) / self.step_m).astype(int)),
+        )
+
+    def get(self, key: tuple) -> bool | None:
+        with self._lock:
+            value = self._items.get(key)
+            if value is None:
+                self.misses += 1
+            else:
+                self.hits += 1
+                self._items.move_to_end(key)
+            return value
+
+    def put(self, key: tuple, value: bool) -> None:
+        if self.size <= 0:
+            return
+        with self._lock:
+            self._items[key] = value
+            self._items.move_to_end(key)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+
+class GraspChooser:
+    """Ranks the grasps of a detection by what the HSR can do in this scene.
+
+    Args:
+        config: gripper geometry, clearances, IK settings.
+        cache: shared IK verdicts (a new one of ``config.ik_cache`` entries by default).
+    """
+
+    def __init__(self, config: ChooseConfig = ChooseConfig(), cache: IKCache | None = None):
+        self.config = config
+        self.cache = cache if cache is not None else IKCache(config.ik_cache, config.ik_cache_m, config.ik_cache_deg)
+
+    def _clear(self, T: np.ndarray, opening: float, plane, others_tree, own_base: np.ndarray) -> bool:
+        c = self.config
+        boxes = gripper_boxes(opening, c)
+        T_pre = T.copy()
+        T_pre[:3, 3] = T[:3, 3] - c.pregrasp_m * T[:3, 2]
+        x0, x1, y0, y1 = plane.footprint
+        for pose in (T, T_pre):
+            corners = _corners(pose, boxes)
+            over = (corners[:, 0] > x0) & (corners[:, 0] < x1) & (corners[:, 1] > y0) & (corners[:, 1] < y1)
+            if (plane.height(corners[over]) < c.table_clearance_m).any():
+                return False
+            if others_tree is not None:
+                centre = transform(pose, np.zeros((1, 3)))[0] + pose[:3, 2] * 0.03
+                near = others_tree.query_ball_point(centre, r=0.2)
+                if near:
+                    pts = others_tree.data[near]
+                    inv = np.linalg.inv(pose)
+                    if _inside(transform(inv, pts), boxes, c.other_clearance_m):
+                        return False
+        inv = np.linalg.inv(T)
+        return _inside(transform(inv, own_base), boxes, 0.0) <= c.own_penetration_points
+
+    def _arm_collisions(self, plane, others_tree):
+        c = self.config
+        x0, x1, y0, y1 = plane.footprint
+
+        def collisions(q) -> list[str]:
+            origins = np.array([forward_kinematics(link, dict(q))[:3, 3] for link in _ARM_LINKS])
+            hits = []
+            for k in range(len(origins) - 2):  # the hand itself was checked as boxes
+                seg = origins[k] + np.linspace(0, 1, 6)[:, None] * (origins[k + 1] - origins[k])
+                over = (seg[:, 0] > x0) & (seg[:, 0] < x1) & (seg[:, 1] > y0) & (seg[:, 1] < y1)
+                if (plane.height(seg[over]) < c.arm_radius_m).any():
+                    hits.append(f"{_ARM_LINKS[k]} with the table")
+                elif others_tree is not None and any(others_tree.query_ball_point(seg, r=c.arm_radius_m)):
+                    hits.append(f"{_ARM_LINKS[k]} with another object")
+            return hits
+
+        return collisions
+
+    def reachable(self, T_base_palm: np.ndarray, plane, others_tree) -> bool:
+        """Whether the whole-body IK reaches ``T_base_palm`` clear of the table and the other clusters (cached)."""
+        key = self.cache.key(T_base_palm, plane.footprint)
+        known = self.cache.get(key)
+        if known is not None:
+            return known
+        result = whole_body_ik(
+            T_base_palm,
+            base_xy=(0.0, 0.0),
+            footprints=[plane.footprint],
+            collisions=self._arm_collisions(plane, others_tree),
+            config=self.config.ik,
+        )
+        self.cache.put(key, bool(result.success))
+        return bool(result.success)
+
+    def candidates(self, detection, plane, others_tree) -> list[Candidate]:
+        """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first."""
+        c = self.config
+        model = detection.model
+        flips = (False, True) if c.flip_palm else (False,)
+        out = []
+        for k, pose in enumerate(detection.poses):
+            own = transform(pose.T_base_object, model.dense)
+            for grasp in model.grasps:
+                if not 0.0 < grasp.opening_m <= MAX_OPENING_M:
+                    continue
+                for flip in flips:
+                    T = pose.T_base_object @ grasp.T_object_palm
+                    if flip:
+                        T = T @ _HALF_TURN_Z
+                    if not self._clear(T, grasp.opening_m, plane, others_tree, own):
+                        continue
+                    utility = pose.verdict.score - c.posture_weight * posture_distance(T)
+                    out.append(
+                        Candidate(
+                            k, grasp.source, pose.T_base_object, T, grasp.opening_m, pose.verdict.score, utility, None
+                        )
+                    )
+        return sorted(out, key=lambda cand: -cand.utility)
+
+    def choose(self, detection, plane, others_tree) -> list[Candidate]:
+        """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first."""
+        c = self.config
+        ranked = self.candidates(detection, plane, others_tree)
+        reachable, unchecked, checks = [], [], 0
+        for cand in ranked:
+            if checks < c.ik_checks and len(reachable) < c.ik_successes:
+                checks += 1
+                if self.reachable(cand.T_base_palm, plane, others_tree):
+                    reachable.append(_with(cand, True))
+                continue
+            unchecked.append(cand)
+        return (reachable + unchecked)[: c.max_per_object]
+
+
+def _with(cand: Candidate, reachable: bool) -> Candidate:
+    return Candidate(
+        cand.pose_index,
+        cand.source,
+        cand.T_base_object,
+        cand.T_base_palm,
+        cand.opening_m,
+        cand.score,
+        cand.utility,
+        reachable,
+    )

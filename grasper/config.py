@@ -1,0 +1,305 @@
+"""The grasper's typed config: every tuning value of grasper/, in sections, in one place.
+
+``demograsp config dump grasper`` prints the defaults; ``--config FILE`` (or
+``$DEMOGRASP_CONFIG``) overrides any of them, e.g. a TOML file with ``[grasper.verify]
+min_score = 0.6``. Each stage takes its section as an argument defaulting to the section's
+defaults; :class:`~grasper.planner.GraspPlanner` holds one whole :class:`GrasperConfig`.
+Lengths in metres, angles in degrees where the name says ``_deg``.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from demograsp.config import Section
+from demograsp.hsr.ik import IKConfig
+
+__all__ = [
+    "SceneConfig",
+    "DescriptorConfig",
+    "MatchingConfig",
+    "RefineConfig",
+    "VerifyConfig",
+    "ModelConfig",
+    "ChooseConfig",
+    "ServiceConfig",
+    "GrasperConfig",
+    "grasper_ik_defaults",
+]
+
+
+class SceneConfig(Section):
+    """Support plane and clusters (:mod:`grasper.scene`).
+
+    Attributes:
+        stride: use every n-th pixel in both directions (2: a quarter of a 640x480 frame).
+        min_depth_m, max_depth_m: readings outside count as no reading.
+        min_points: fewer valid readings than this and the frame is refused as unusable.
+        floor_clearance_m: a plane this close to the base frame's z = 0 is the floor, not a support.
+        plane_subsample: the plane is fitted on every n-th point.
+        plane_bin_m: height histogram bin of the support-plane search.
+        plane_band_m: points this close to the histogram peak seed the plane fit.
+        plane_inlier_m: points this close to the fitted plane belong to it.
+        max_tilt_deg: a support plane tilted more than this from horizontal is refused.
+        min_plane_points: fewer plane inliers and there is no support (nothing is found).
+        footprint_percentile: the table's x-y box is this percentile range of its inliers.
+        footprint_margin_m: objects may overhang the table's box by this much.
+        min_height_m, max_height_m: object points lie this high above the plane.
+        cluster_voxel_m: voxel of the connected-component clustering.
+        min_cluster_points: smaller clusters are noise.
+        max_clusters: at most this many clusters (largest first) are examined.
+    """
+
+    stride: int = Field(2, ge=1, le=16)
+    min_depth_m: float = Field(0.1, gt=0)
+    max_depth_m: float = Field(4.0, gt=0)
+    min_points: int = Field(200, ge=10)
+    floor_clearance_m: float = 0.1
+    plane_subsample: int = Field(4, ge=1)
+    plane_bin_m: float = Field(0.01, gt=0)
+    plane_band_m: float = Field(0.02, gt=0)
+    plane_inlier_m: float = Field(0.008, gt=0)
+    max_tilt_deg: float = Field(15.0, gt=0, le=90)
+    min_plane_points: int = Field(200, ge=3)
+    footprint_percentile: float = Field(0.5, ge=0, lt=50)
+    footprint_margin_m: float = Field(0.02, ge=0)
+    min_height_m: float = Field(0.006, ge=0)
+    max_height_m: float = Field(0.45, gt=0)
+    cluster_voxel_m: float = Field(0.01, gt=0)
+    min_cluster_points: int = Field(60, ge=3)
+    max_clusters: int = Field(8, ge=1)
+
+
+class DescriptorConfig(Section):
+    """The global shortlist (:mod:`grasper.descriptors`).
+
+    Attributes:
+        shortlist: candidates per cluster passed on to local matching (the rest are never matched).
+        views: directions each model is seen from at load time.
+        facing: a point faces a view when its normal's cosine to the view direction exceeds this.
+        view_cell_m, view_depth_m: the view's z-buffer cell, and how far behind the front a point still counts.
+        size_weight: weight of the extent difference (per metre) against the histogram distance.
+        colour_weight: weight of the chromaticity histogram distance (when both sides have colours).
+        colour_bins: bins per chromaticity axis.
+        min_brightness: darker colours (r+g+b below this) say little about hue and are left out.
+    """
+
+    shortlist: int = Field(3, ge=1)
+    views: int = Field(24, ge=1)
+    facing: float = Field(0.1, ge=-1, le=1)
+    view_cell_m: float = Field(0.005, gt=0)
+    view_depth_m: float = Field(0.01, gt=0)
+    size_weight: float = Field(10.0, ge=0)
+    colour_weight: float = Field(1.0, ge=0)
+    colour_bins: int = Field(8, ge=2, le=64)
+    min_brightness: float = Field(60.0, ge=0)
+
+
+class MatchingConfig(Section):
+    """Local features and robust matching (:mod:`grasper.matching`, chosen by name).
+
+    Attributes:
+        method: a name of ``grasper.matching.MATCHERS``.
+        voxel_m: both clouds are downsampled to this before features are computed.
+        normal_radius_m: radius of the normal estimate at that voxel.
+        feature_radius_m: FPFH support radius.
+        max_nn: neighbours of the FPFH and normal searches at most.
+        distance_factor: RANSAC inlier distance in voxels.
+        mutual_filter: keep only feature correspondences that are each other's nearest neighbour.
+        edge_similarity: RANSAC's edge-length checker.
+        max_iterations, confidence: RANSAC's stop criteria.
+        hypotheses: pose hypotheses per model (independent RANSAC runs, or the best upright ones).
+        neighbours: feature-space neighbours per scene point (upright matcher's correspondences).
+        max_scene_points: the upright matcher draws its correspondences from at most this many scene points.
+        upright_draws: correspondence pairs drawn by the upright RANSAC (all scored at once).
+        upright_min_span_m: a pair closer than this across the up axis fixes no turn and is skipped.
+        upright_rescore: the hypotheses with most correspondence inliers (per resting orientation)
+            re-scored by how much of the scene lands on the model.
+        upright_probe_points: scene points of that re-scoring.
+        full_fallback: when no shortlisted model verifies standing upright, try the first one in any
+            orientation (six-degree-of-freedom RANSAC).
+        seed: random seed (Open3D's before each run, and the upright draws): reproducible poses.
+    """
+
+    method: str = "fpfh_upright"
+    voxel_m: float = Field(0.006, gt=0)
+    normal_radius_m: float = Field(0.015, gt=0)
+    feature_radius_m: float = Field(0.03, gt=0)
+    max_nn: int = Field(60, ge=5)
+    distance_factor: float = Field(1.5, gt=0)
+    mutual_filter: bool = False
+    edge_similarity: float = Field(0.9, gt=0, lt=1)
+    max_iterations: int = Field(20000, ge=10)
+    confidence: float = Field(0.999, gt=0, lt=1)
+    hypotheses: int = Field(2, ge=1)
+    neighbours: int = Field(2, ge=1, le=8)
+    max_scene_points: int = Field(300, ge=10)
+    upright_draws: int = Field(1000, ge=10)
+    upright_min_span_m: float = Field(0.02, ge=0)
+    upright_rescore: int = Field(30, ge=1)
+    upright_probe_points: int = Field(150, ge=10)
+    full_fallback: bool = True
+    seed: int = 1
+
+
+class RefineConfig(Section):
+    """ICP refinement (:mod:`grasper.refine`).
+
+    Attributes:
+        distances_m: point-to-plane ICP runs with these correspondence distances, coarse to fine.
+        iterations: ICP iterations per run at most.
+        max_points: ICP uses at most this many scene points (evenly picked).
+        converged_m: a step moving less than this (and turning less than ~0.006 deg) ends a run.
+        symmetric_distances_m: the ICP runs of a symmetric pose (it starts close).
+    """
+
+    distances_m: tuple[float, ...] = (0.015, 0.006)
+    iterations: int = Field(10, ge=1)
+    max_points: int = Field(250, ge=10)
+    converged_m: float = Field(3e-4, gt=0)
+    symmetric_distances_m: tuple[float, ...] = (0.008,)
+
+
+class VerifyConfig(Section):
+    """The render check against the depth image (:mod:`grasper.verify`).
+
+    Attributes:
+        stride: pixel step of the rendered check.
+        depth_tolerance_m: a rendered and a measured depth this close agree (plus ``depth_tolerance_rel`` x depth).
+        depth_tolerance_rel: the part of the tolerance growing with depth (sensor noise).
+        explained_m: a cluster point this close to the posed model is explained by it.
+        probe_points: cluster points (evenly picked) checked for being explained, and for colour.
+        min_fit: the posed model may leave at most 1 - this of its visible pixels in seen free space.
+        min_coverage: at least this fraction of the cluster must be explained.
+        chroma_tolerance: a seen and a stored colour agree when their chromaticities (r, g over
+            r+g+b) are this close.
+        min_brightness: darker colours (r+g+b) say little about hue and are not compared.
+        min_colour_points: fewer comparable colours and colour is not judged (counts as agreeing).
+        min_colour: at least this fraction of the compared colours must agree.
+        min_score: fit x coverage x colour of an accepted pose.
+        equal_score: hypotheses within this of the best score "explain the data about equally".
+        confident_score: a model explaining a cluster this well ends the search down its shortlist.
+        symmetric_margin: a symmetric pose scoring this much below the best before its ICP is dropped.
+    """
+
+    stride: int = Field(2, ge=1, le=16)
+    depth_tolerance_m: float = Field(0.008, gt=0)
+    depth_tolerance_rel: float = Field(0.01, ge=0)
+    explained_m: float = Field(0.008, gt=0)
+    probe_points: int = Field(400, ge=10)
+    min_fit: float = Field(0.75, ge=0, le=1)
+    min_coverage: float = Field(0.8, ge=0, le=1)
+    chroma_tolerance: float = Field(0.05, gt=0)
+    min_brightness: float = Field(60.0, ge=0)
+    min_colour_points: int = Field(20, ge=1)
+    min_colour: float = Field(0.5, ge=0, le=1)
+    min_score: float = Field(0.6, ge=0, le=1)
+    equal_score: float = Field(0.05, ge=0, le=1)
+    confident_score: float = Field(0.92, ge=0, le=1)
+    symmetric_margin: float = Field(0.2, ge=0, le=1)
+
+
+class ModelConfig(Section):
+    """What is computed from a record's geometry when a version is loaded (:mod:`grasper.models`).
+
+    Attributes:
+        dense_voxel_m: the model cloud of ICP, verification and grasp checks.
+        max_dense_points: at most this many points in it.
+        symmetry_steps: turns tried about a continuous symmetry axis.
+        flips: also try quarter, half and three-quarter turns about the object frame's axes (the
+            two ends of a bottle, the faces of a box) and half turns about other principal axes.
+        resting_orientations: resting orientations tried by the upright matcher (+z first, then stable poses).
+        resting_min_probability: a stable pose less likely than this (by its hull) is not tried.
+        resting_distinct_deg: stable poses closer than this to one already kept are the same.
+        cache_size: feature sets kept by record id (across versions).
+    """
+
+    dense_voxel_m: float = Field(0.003, gt=0)
+    max_dense_points: int = Field(6000, ge=100)
+    symmetry_steps: int = Field(8, ge=1)
+    flips: bool = True
+    resting_orientations: int = Field(3, ge=1)
+    resting_min_probability: float = Field(0.15, ge=0, le=1)
+    resting_distinct_deg: float = Field(20.0, ge=0)
+    cache_size: int = Field(512, ge=1)
+
+
+def grasper_ik_defaults() -> IKConfig:
+    """The whole-body IK the grasper ranks with: the robot's solver, fewer restarts (a ranking, not a plan)."""
+    return IKConfig(max_restarts=4, hopeless_after=2, max_evaluations=60)
+
+
+class ChooseConfig(Section):
+    """Grasp ranking by what the robot can do (:mod:`grasper.choose`).
+
+    Attributes:
+        pregrasp_m: the pre-grasp is this far back along the palm's z (approach) axis.
+        palm_box_m: the palm's box (x, y, z) in hand_palm_link, centred ``palm_box_z_m`` along z.
+        palm_box_z_m: centre of the palm box along the palm z.
+        finger_box_m: one finger's box (x, thickness, length) from the palm to the fingertip.
+        table_clearance_m: every gripper box corner stays this far above the support plane.
+        other_clearance_m: no point of another cluster comes closer than this to the gripper.
+        own_penetration_points: at most this many of the object's own model points inside the palm or a finger.
+        flip_palm: also offer each grasp turned half about the approach axis (the gripper is symmetric).
+        posture_weight: score given up per radian the wrist must wind from the nearest usual posture.
+        max_per_object: at most this many grasps per object in a result.
+        ik_checks: whole-body IK runs per object at most (best candidates first).
+        ik_successes: stop checking an object after this many reachable grasps.
+        ik_cache: IK verdicts kept by (quantised) palm pose, across frames.
+        ik_cache_m, ik_cache_deg: quantisation of that key.
+        arm_radius_m: the arm's links count as capsules of this radius in the IK collision check.
+        ik: the whole-body IK settings.
+    """
+
+    pregrasp_m: float = Field(0.1, ge=0)
+    palm_box_m: tuple[float, float, float] = (0.05, 0.09, 0.025)
+    palm_box_z_m: float = -0.0175
+    finger_box_m: tuple[float, float, float] = (0.025, 0.012, 0.07)
+    table_clearance_m: float = Field(0.003, ge=0)
+    other_clearance_m: float = Field(0.01, ge=0)
+    own_penetration_points: int = Field(3, ge=0)
+    flip_palm: bool = True
+    posture_weight: float = Field(0.05, ge=0)
+    max_per_object: int = Field(6, ge=1)
+    ik_checks: int = Field(3, ge=0)
+    ik_successes: int = Field(1, ge=1)
+    ik_cache: int = Field(4096, ge=0)
+    ik_cache_m: float = Field(0.01, gt=0)
+    ik_cache_deg: float = Field(5.0, gt=0)
+    arm_radius_m: float = Field(0.04, ge=0)
+    ik: IKConfig = Field(default_factory=grasper_ik_defaults)
+
+
+class ServiceConfig(Section):
+    """``demograsp grasper serve`` (:mod:`grasper.service`).
+
+    Attributes:
+        library_poll_s: how often a local library folder is checked for a new version.
+        library_timeout_s: how long to wait for the library service's answers.
+        library_resync_s: while following a served library, how often to ask for its head.
+        idle_poll_s: the worker's wait for a new frame before it looks at the stop flag.
+    """
+
+    library_poll_s: float = Field(1.0, gt=0)
+    library_timeout_s: float = Field(10.0, gt=0)
+    library_resync_s: float = Field(2.0, gt=0)
+    idle_poll_s: float = Field(0.1, gt=0)
+
+
+class GrasperConfig(Section):
+    """Every section of the grasper's config."""
+
+    scene: SceneConfig = SceneConfig()
+    descriptor: DescriptorConfig = DescriptorConfig()
+    matching: MatchingConfig = MatchingConfig()
+    refine: RefineConfig = RefineConfig()
+    verify: VerifyConfig = VerifyConfig()
+    model: ModelConfig = ModelConfig()
+    choose: ChooseConfig = ChooseConfig()
+    service: ServiceConfig = ServiceConfig()
+
+    @model_validator(mode="after")
+    def _depth_range(self):
+        if self.scene.min_depth_m >= self.scene.max_depth_m:
+            raise ValueError("scene.min_depth_m must be below scene.max_depth_m")
+        return self

@@ -1,0 +1,155 @@
+"""Which library object a cluster is, if any, and its 6D pose: shortlist, match, refine, verify.
+
+For one cluster: the global descriptor shortlists a few models (:mod:`grasper.descriptors`);
+each is registered with local features and robust matching (:mod:`grasper.matching`),
+refined by ICP (:mod:`grasper.refine`) and checked against the depth image
+(:mod:`grasper.verify`). The best accepted pose wins; none accepted means no known object.
+The winner's symmetric poses (turns about a symmetry axis, half turns about its principal
+axes) are refined and checked too: those that explain the data about as well are kept, so
+grasp choice can pick among them by what the robot can do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from demograsp.geometry import pose_error
+from grasper.config import GrasperConfig
+from grasper.descriptors import cluster_descriptor
+from grasper.refine import refine
+from grasper.transforms import transform
+from grasper.verify import Verdict, verify
+
+__all__ = ["Pose", "Detection", "localize"]
+
+
+@dataclass(frozen=True)
+class Pose:
+    """One pose hypothesis of a model in the base frame, with its render-check verdict."""
+
+    T_base_object: np.ndarray
+    verdict: Verdict
+
+
+@dataclass
+class Detection:
+    """A cluster identified: the model, its best pose and every pose that explains the data about equally."""
+
+    model: object
+    cluster_index: int
+    poses: list[Pose] = field(default_factory=list)  # best first
+
+    @property
+    def best(self) -> Pose:
+        return self.poses[0]
+
+    @property
+    def score(self) -> float:
+        return self.best.verdict.score
+
+
+@dataclass(frozen=True)
+class _Probe:
+    """The cluster points the render check explains, with their colours."""
+
+    points: np.ndarray
+    colours: np.ndarray
+
+
+def _probe(frame, cluster, count: int) -> _Probe:
+    step = max(1, -(-len(cluster.points) // count))
+    pixels = cluster.pixels[::step]
+    return _Probe(cluster.points[::step], frame.rgb[pixels[:, 1], pixels[:, 0]])
+
+
+def _check(frame, scene, probe: _Probe, model, T_model_scene, config: GrasperConfig) -> Pose:
+    T_base_object = np.linalg.inv(T_model_scene)
+    T_camera_object = np.linalg.inv(scene.T_base_camera) @ T_base_object
+    verdict = verify(
+        scene.depth_m,
+        frame.intrinsics,
+        T_camera_object,
+        model,
+        transform(T_model_scene, probe.points),
+        config.verify,
+        probe.colours,
+    )
+    return Pose(T_base_object, verdict)
+
+
+def _distinct(pose: Pose, kept: list[Pose], tol_m: float = 0.01, tol_rad: float = np.radians(10.0)) -> bool:
+    for other in kept:
+        dt, dr = pose_error(pose.T_base_object, other.T_base_object)
+        if dt < tol_m and dr < tol_rad:
+            return False
+    return True
+
+
+def _symmetric_poses(frame, scene, scene_cloud, cluster_points, model, best: Pose, config: GrasperConfig) -> list[Pose]:
+    kept = [best]
+    floor = best.verdict.score - config.verify.equal_score
+    quick = config.refine.model_copy(update={"distances_m": config.refine.symmetric_distances_m})
+    for S in model.symmetries[1:]:
+        T_model_scene = np.linalg.inv(best.T_base_object @ S)
+        pose = _check(frame, scene, cluster_points, model, T_model_scene, config)
+        if pose.verdict.score < floor - config.verify.symmetric_margin:
+            continue  # far off before refinement: not a symmetry of what the camera sees
+        refined = refine(scene_cloud.points, model, T_model_scene, quick)
+        pose = _check(frame, scene, cluster_points, model, refined.T_model_scene, config)
+        if pose.verdict.accepted and pose.verdict.score >= floor and _distinct(pose, kept):
+            kept.append(pose)
+    return sorted(kept, key=lambda p: -p.verdict.score)
+
+
+def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, allowed=None) -> Detection | None:
+    """Identify cluster ``index`` of ``scene`` among ``models`` (a :class:`grasper.models.ModelSet`).
+
+    Args:
+        frame: the scene frame (intrinsics).
+        scene: its :class:`grasper.scene.Scene`.
+        index: which cluster.
+        models: the loaded library version.
+        matcher: the configured matcher.
+        config: every setting.
+        allowed: optional (M,) mask: the models that may be tried (e.g. only a named target's).
+
+    Returns:
+        The :class:`Detection`, or None when no shortlisted model explains the cluster.
+    """
+    cluster = scene.clusters[index]
+    viewpoint = scene.T_base_camera[:3, 3]
+    scene_cloud = matcher.features(cluster.points, None, viewpoint)
+    if len(scene_cloud.points) < 4:
+        return None
+    colours = frame.rgb[cluster.pixels[:, 1], cluster.pixels[:, 0]]
+    descriptor = cluster_descriptor(scene_cloud.points, scene_cloud.features, viewpoint, colours, config.descriptor)
+    candidates = models.index.shortlist(descriptor, allowed)
+    check_points = _probe(frame, cluster, config.verify.probe_points)
+    up = scene.plane.normal
+    best: tuple[Pose, object] | None = None
+
+    def consider(model, hypotheses):
+        nonlocal best
+        for hypothesis in hypotheses:
+            refined = refine(scene_cloud.points, model, hypothesis.T_model_scene, config.refine)
+            pose = _check(frame, scene, check_points, model, refined.T_model_scene, config)
+            if pose.verdict.accepted and (best is None or pose.verdict.score > best[0].verdict.score):
+                best = (pose, model)
+            if pose.verdict.score >= config.verify.confident_score:
+                return  # the next hypotheses are weaker ones of the same model
+
+    for i in candidates:
+        model = models.models[i]
+        consider(model, matcher.register(scene_cloud, model.match, up, model.up_axes))
+        if best is not None and best[0].verdict.score >= config.verify.confident_score:
+            break  # explained this well: the rest of the shortlist cannot do much better
+    if best is None and candidates and config.matching.full_fallback:
+        # nothing stood upright: the likeliest model once more, in any orientation
+        model = models.models[candidates[0]]
+        consider(model, matcher.register(scene_cloud, model.match, up, model.up_axes, full=True))
+    if best is None:
+        return None
+    pose, model = best
+    return Detection(model, index, _symmetric_poses(frame, scene, scene_cloud, check_points, model, pose, config))

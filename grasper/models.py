@@ -1,0 +1,247 @@
+"""What the grasper computes from a library version: one model per record, cached by record id.
+
+A record holds geometry (mesh, points with normals) and grasps in its object frame. The
+matching features (whatever the configured matcher uses), the global descriptor, the
+dense cloud of ICP and verification and the candidate symmetries are computed here when
+a version is loaded, never stored in the library: a new matcher needs no re-teaching.
+A record id is the sha256 of the record, so a model cached under it stays valid across
+versions; loading version N+1 computes only the records that changed.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from demograsp.geometry import axis_angle_matrix
+from grasper.config import GrasperConfig
+from grasper.descriptors import DescriptorIndex, ModelDescriptor, model_descriptor
+from grasper.matching import Cloud, make_matcher
+from grasper.metrics import diameter
+
+__all__ = ["ModelGrasp", "ObjectModel", "ModelCache", "ModelSet", "build_model", "load_models"]
+
+
+@dataclass(frozen=True)
+class ModelGrasp:
+    """One stored grasp: hand_palm_link in the object frame, opening, and its label (``kind#index``)."""
+
+    T_object_palm: np.ndarray
+    opening_m: float
+    source: str
+
+
+@dataclass
+class ObjectModel:
+    """One record, ready to match.
+
+    Attributes:
+        name, record_id: the record.
+        match: the matcher's cloud (downsampled points, normals, features), object frame.
+        dense: (N, 3) points of ICP, verification and grasp checks; dense_normals their normals,
+            dense_colours their RGB (0-255 floats) or None when the record has no colours.
+        descriptor: global descriptor of the shortlist.
+        diameter: largest distance between two points of the model (m).
+        centre: centre of the dense cloud's bounding box (object frame).
+        symmetries: 4x4 object-frame transforms that may map the visible shape onto itself
+            (identity first): turns about a declared symmetry axis, quarter, half and three-quarter
+            turns about the object frame's axes (a box's faces, a bottle's two ends), half turns
+            about principal axes that lie elsewhere.
+        up_axes: (K, 3) unit vectors of the object frame that point up when it rests on a table:
+            its +z (the library's convention: a record stands on z = 0) and the likeliest other
+            stable poses of its convex hull.
+        grasps: the record's grasps.
+    """
+
+    name: str
+    record_id: str
+    match: Cloud
+    dense: np.ndarray
+    dense_normals: np.ndarray
+    dense_colours: np.ndarray | None
+    descriptor: ModelDescriptor
+    diameter: float
+    centre: np.ndarray
+    symmetries: list[np.ndarray]
+    up_axes: np.ndarray
+    grasps: list[ModelGrasp]
+    _tree: object = field(default=None, repr=False)
+
+    @property
+    def tree(self):
+        """A KD-tree of ``dense`` (object frame)."""
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.dense)
+        return self._tree
+
+
+def _turn_about(axis: np.ndarray, angle: float, centre: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = axis_angle_matrix(axis / np.linalg.norm(axis), angle)
+    T[:3, 3] = centre - T[:3, :3] @ centre
+    return T
+
+
+def _symmetries(record, dense: np.ndarray, centre: np.ndarray, config: GrasperConfig) -> list[np.ndarray]:
+    """Identity, turns about the record's declared axis, then half turns about the principal axes."""
+    out = [np.eye(4)]
+    sym = record.geometry.symmetry or {}
+    axis = sym.get("axis_object") if isinstance(sym, dict) else None
+    if axis is not None and np.asarray(axis, dtype=float).shape == (3,) and np.linalg.norm(axis) > 0:
+        order = int(sym.get("order", 0) or 0)
+        steps = order if order > 1 else config.model.symmetry_steps
+        out += [_turn_about(np.asarray(axis, float), 2 * np.pi * k / steps, centre) for k in range(1, steps)]
+    if config.model.flips:
+        for axis in np.eye(3):  # the object frame's axes: a box's faces, a bottle's ends
+            out += [_turn_about(axis, a * np.pi / 2, centre) for a in (1, 2, 3)]
+        _, _, vt = np.linalg.svd(dense - dense.mean(axis=0), full_matrices=False)
+        for axis in vt:  # principal axes not along the frame's own: half turns
+            if np.max(np.abs(axis)) < np.cos(np.radians(10.0)):
+                out.append(_turn_about(axis, np.pi, centre))
+    return out
+
+
+def _resting_up(points: np.ndarray, config: GrasperConfig) -> np.ndarray:
+    """+z, then the up directions of the likeliest stable poses of the cloud's convex hull (object frame)."""
+    ups = [np.array([0.0, 0.0, 1.0])]
+    try:
+        import trimesh
+
+        hull = trimesh.convex.convex_hull(points)
+        transforms, probabilities = trimesh.poses.compute_stable_poses(hull)
+    except Exception:  # a flat or degenerate cloud has no hull  # noqa: BLE001
+        return np.asarray(ups)
+    for T, probability in zip(transforms, probabilities):
+        if len(ups) >= config.model.resting_orientations or probability < config.model.resting_min_probability:
+            break
+        up = np.asarray(T)[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        if all(np.degrees(np.arccos(np.clip(up @ u, -1, 1))) > config.model.resting_distinct_deg for u in ups):
+            ups.append(up)
+    return np.asarray(ups)
+
+
+def _dense(points: np.ndarray, normals: np.ndarray, colours, config: GrasperConfig):
+    """The dense cloud: points, normals and colours (0-255 floats, or None) on a voxel grid."""
+    import open3d as o3d
+
+    from grasper.matching import _pcd
+
+    pcd = _pcd(points, normals)
+    if colours is not None:
+        pcd.colors = o3d.utility.Vector3dVector(np.asarray(colours, dtype=np.float64) / 255.0)
+    pcd = pcd.voxel_down_sample(config.model.dense_voxel_m)
+    pcd.normalize_normals()
+    p, n = np.asarray(pcd.points), np.asarray(pcd.normals)
+    c = np.asarray(pcd.colors) * 255.0 if colours is not None else None
+    if len(p) > config.model.max_dense_points:
+        keep = np.linspace(0, len(p) - 1, config.model.max_dense_points).astype(int)
+        p, n = p[keep], n[keep]
+        c = c[keep] if c is not None else None
+    return p, n, c
+
+
+def build_model(record, record_id: str, config: GrasperConfig = GrasperConfig(), matcher=None) -> ObjectModel:
+    """The :class:`ObjectModel` of a library record (features by ``config.matching.method``)."""
+    matcher = matcher or make_matcher(config.matching)
+    g = record.geometry
+    points = np.asarray(g.points_m, dtype=np.float64)
+    normals = np.asarray(g.normals, dtype=np.float64)
+    match = matcher.features(points, normals)
+    dense, dense_normals, dense_colours = _dense(points, normals, g.colors, config)
+    centre = (dense.min(axis=0) + dense.max(axis=0)) / 2
+    grasps = [
+        ModelGrasp(np.asarray(gr.T_object_palm, dtype=np.float64), float(gr.opening_m), f"{gr.kind}#{i}")
+        for i, gr in enumerate(record.grasps)
+    ]
+    model = ObjectModel(
+        record.name,
+        record_id,
+        match,
+        dense,
+        dense_normals,
+        dense_colours,
+        model_descriptor(points, normals, g.colors, matcher, config.descriptor),
+        diameter(dense),
+        centre,
+        _symmetries(record, dense, centre, config),
+        _resting_up(dense, config),
+        grasps,
+    )
+    _ = model.tree  # built here, off the frame worker's thread
+    return model
+
+
+class ModelCache:
+    """Models by record id, least recently used dropped beyond ``size``; safe to share between threads."""
+
+    def __init__(self, size: int = 512):
+        self.size = size
+        self._models: OrderedDict[str, ObjectModel] = OrderedDict()
+        self._lock = threading.Lock()
+        self.built = 0  # how many models were computed (not found in the cache)
+
+    def get(self, record_id: str) -> ObjectModel | None:
+        with self._lock:
+            model = self._models.get(record_id)
+            if model is not None:
+                self._models.move_to_end(record_id)
+            return model
+
+    def put(self, model: ObjectModel) -> None:
+        with self._lock:
+            self._models[model.record_id] = model
+            self._models.move_to_end(model.record_id)
+            while len(self._models) > self.size:
+                self._models.popitem(last=False)
+            self.built += 1
+
+
+@dataclass
+class ModelSet:
+    """The models of one library version, with their descriptors stacked for the shortlist."""
+
+    version: int
+    models: list[ObjectModel]
+    index: DescriptorIndex
+
+    def named(self, name: str) -> list[int]:
+        return [i for i, m in enumerate(self.models) if m.name == name]
+
+
+def _record_id(record) -> str:
+    from library.record_codec import encode_record
+
+    return encode_record(record).record_id
+
+
+def load_models(source, config: GrasperConfig = GrasperConfig(), cache: ModelCache | None = None) -> ModelSet:
+    """The models of a library version view (``names()``, ``record_id()``, ``record()``, ``number``)
+    or of a sequence of records (version 0), computing only those the cache lacks.
+    """
+    cache = cache if cache is not None else ModelCache(config.model.cache_size)
+    matcher = make_matcher(config.matching)
+    models = []
+    if hasattr(source, "record_id") and hasattr(source, "names"):
+        version = int(source.number)
+        for name in source.names():
+            rid = source.record_id(name)
+            model = cache.get(rid)
+            if model is None:
+                model = build_model(source.record(name), rid, config, matcher)
+                cache.put(model)
+            models.append(model)
+    else:
+        version = 0
+        for record in source:
+            rid = _record_id(record)
+            model = cache.get(rid)
+            if model is None:
+                model = build_model(record, rid, config, matcher)
+                cache.put(model)
+            models.append(model)
+    return ModelSet(version, models, DescriptorIndex([m.descriptor for m in models], config.descriptor))

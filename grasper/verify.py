@@ -1,0 +1,124 @@
+"""The render check: does the posed model explain the depth image?
+
+Two numbers, both in 0..1:
+
+- ``fit``: the model's surface facing the camera is rendered (dense points, back faces
+  culled, a z-buffer at a pixel stride) and compared with the measured depth. A pixel
+  where the sensor saw *farther* than the model's surface means the model fills space
+  the camera saw through: a violation. ``fit`` = agreeing / (agreeing + violating);
+  pixels where something stands in front of the model, or without a reading, say nothing.
+- ``coverage``: the fraction of the cluster's points within ``explained_m`` of the posed model.
+- ``colour``: of the explained points bright enough to have a hue, the fraction whose
+  chromaticity agrees with the model's nearest point (1 when the record has no colours).
+
+A wrong object (or none of the library's) leaves part of the cluster unexplained, pokes
+into seen free space or has the wrong colours where it lies; the pose is accepted when
+each clears its minimum and their product, the score, clears ``min_score``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasper.config import VerifyConfig
+from grasper.transforms import rotate, transform
+
+__all__ = ["Verdict", "verify"]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Render-check result: ``fit``, ``coverage``, ``colour``, ``score`` (their product), pixels compared, accepted."""
+
+    fit: float
+    coverage: float
+    colour: float
+    score: float
+    compared: int
+    accepted: bool
+
+
+def _fit(depth_m: np.ndarray, intrinsics, T_camera_model: np.ndarray, model, config: VerifyConfig) -> tuple:
+    p = transform(T_camera_model, model.dense)
+    n = rotate(T_camera_model, model.dense_normals)
+    front = (np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)
+    p = p[front]
+    if not len(p):
+        return 0.0, 0
+    s = config.stride
+    k = intrinsics
+    h, w = depth_m.shape
+    u = np.rint((k.fx * p[:, 0] / p[:, 2] + k.cx) / s).astype(np.int64)
+    v = np.rint((k.fy * p[:, 1] / p[:, 2] + k.cy) / s).astype(np.int64)
+    inside = (u >= 0) & (v >= 0) & (u * s < w) & (v * s < h)
+    u, v, z = u[inside], v[inside], p[inside, 2]
+    if not len(z):
+        return 0.0, 0
+    cols = (w + s - 1) // s
+    key = v * cols + u
+    rendered = np.full(((h + s - 1) // s) * cols, np.inf)
+    np.minimum.at(rendered, key, z)  # z-buffer: the nearest point of each pixel
+    pixels = np.unique(key)
+    r = rendered[pixels]
+    measured = depth_m[(pixels // cols) * s, (pixels % cols) * s].astype(np.float64)
+    seen = measured > 0
+    r, measured = r[seen], measured[seen]
+    tol = config.depth_tolerance_m + config.depth_tolerance_rel * r
+    agree = np.abs(measured - r) <= tol
+    violate = measured > r + tol
+    compared = int(agree.sum() + violate.sum())
+    return (float(agree.sum()) / compared if compared else 0.0), compared
+
+
+def _chroma(rgb: np.ndarray, min_brightness: float) -> tuple[np.ndarray, np.ndarray]:
+    rgb = np.asarray(rgb, dtype=np.float64)
+    s = rgb.sum(axis=1)
+    return rgb[:, :2] / np.maximum(s, 1e-9)[:, None], s >= min_brightness
+
+
+def _colour(cluster_colours, model, idx: np.ndarray, explained: np.ndarray, config: VerifyConfig) -> float:
+    if cluster_colours is None or model.dense_colours is None or not explained.any():
+        return 1.0
+    seen, bright_s = _chroma(np.asarray(cluster_colours)[explained], config.min_brightness)
+    ref, bright_m = _chroma(model.dense_colours[idx[explained]], config.min_brightness)
+    both = bright_s & bright_m
+    if both.sum() < config.min_colour_points:
+        return 1.0  # too dark to tell
+    return float(np.mean(np.linalg.norm(seen[both] - ref[both], axis=1) <= config.chroma_tolerance))
+
+
+def verify(
+    depth_m: np.ndarray,
+    intrinsics,
+    T_camera_model: np.ndarray,
+    model,
+    cluster_model: np.ndarray,
+    config: VerifyConfig = VerifyConfig(),
+    cluster_colours: np.ndarray | None = None,
+) -> Verdict:
+    """Check a posed model against the depth image and its cluster.
+
+    Args:
+        depth_m: (H, W) metres, 0 = no reading.
+        intrinsics: the frame's camera model.
+        T_camera_model: the model's pose in the camera (optical) frame.
+        model: a :class:`grasper.models.ObjectModel`.
+        cluster_model: the cluster's points in the model frame.
+        config: tolerances and thresholds.
+        cluster_colours: (N, 3) RGB of those points, or None.
+    """
+    fit, compared = _fit(depth_m, intrinsics, T_camera_model, model, config)
+    dist, idx = model.tree.query(cluster_model, distance_upper_bound=config.explained_m)
+    explained = np.isfinite(dist)
+    coverage = float(np.mean(explained)) if len(cluster_model) else 0.0
+    colour = _colour(cluster_colours, model, idx, explained, config)
+    score = fit * coverage * colour
+    accepted = (
+        fit >= config.min_fit
+        and coverage >= config.min_coverage
+        and colour >= config.min_colour
+        and score >= config.min_score
+    )
+    return Verdict(fit, coverage, colour, score, compared, bool(accepted))
