@@ -211,7 +211,7 @@ class GraspChooser:
                             k, grasp.source, pose.T_base_object, T, grasp.opening_m, pose.verdict.score, utility, None
                         )
                     )
-        return sorted(out, key=lambda cand: -cand.utility)
+        return _distinct(sorted(out, key=lambda cand: -cand.utility), c)
 
     def choose(self, detection, plane, others_tree) -> list[Candidate]:
         """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first."""
@@ -226,6 +226,21 @@ class GraspChooser:
                 continue
             unchecked.append(cand)
         return (reachable + unchecked)[: c.max_per_object]
+
+
+def _distinct(ranked: list[Candidate], config: ChooseConfig) -> list[Candidate]:
+    """``ranked`` without the candidates that repeat a better one's palm pose (symmetric poses often do)."""
+    kept: list[Candidate] = []
+    cos = np.cos(np.radians(config.same_deg))
+    for cand in ranked:
+        T = cand.T_base_palm
+        if not any(
+            np.linalg.norm(T[:3, 3] - k.T_base_palm[:3, 3]) < config.same_m
+            and (np.trace(T[:3, :3].T @ k.T_base_palm[:3, :3]) - 1) / 2 > cos
+            for k in kept
+        ):
+            kept.append(cand)
+    return kept
 
 
 def _with(cand: Candidate, reachable: bool) -> Candidate:

@@ -1,8 +1,7 @@
-"""``demograsp grasper serve``.
+"""``demograsp grasper serve`` and ``demograsp grasper query``.
 
-The grasper (point-pair-feature matching with RANSAC against every stored object, HSR
-grasp from the demonstrated hand) is not part of this build yet: the command exists with
-its final flags and says so plainly instead of pretending to work.
+The parsers only; the handlers (and their heavy imports: NumPy, Open3D, zenoh) live in
+:mod:`grasper.commands`, so ``--help`` is instant.
 """
 
 from __future__ import annotations
@@ -10,30 +9,70 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from demograsp.cligroup import add_group
+from demograsp.cligroup import add_config_flag, add_group, add_json_flag
 from demograsp.transport import add_transport_args
 
 __all__ = ["register"]
 
-_MISSING = (
-    "the grasper (PPF matching + RANSAC against the library, HSR grasp from thumb, index and wrist) "
-    "is not built yet; `demograsp sim evaluate --source oracle` runs grasps from the true object pose meanwhile"
-)
+
+def _serve(args: argparse.Namespace) -> int:
+    from grasper.commands import run_serve
+
+    return run_serve(args)
 
 
-def _not_built(args: argparse.Namespace) -> int:
-    from demograsp.errors import NotBuiltError
+def _query(args: argparse.Namespace) -> int:
+    from grasper.commands import run_query
 
-    raise NotBuiltError(_MISSING)
+    return run_query(args)
+
+
+def _library_flag(parser: argparse.ArgumentParser, help: str) -> None:
+    parser.add_argument("--library", type=Path, default=None, metavar="LIB", help=help)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    _, group = add_group(sub, "grasper", "the grasper service (not built yet)")
+    _, group = add_group(
+        sub, "grasper", "the grasper: finds every taught object in a frame and sends HSR grasps over zenoh"
+    )
     serve = group.add_parser(
         "serve",
-        help="scene frames in, grasps out (not built yet)",
-        description="Subscribe to camera frames and publish grasps. " + _MISSING,
+        help="scene frames in (camera/*/rgbd), grasp results out (grasps/<camera_id>), the grasp queryable",
+        description="Subscribe to every camera's frames and publish a grasp_result for each frame planned "
+        "(the newest frame of each camera when they come faster than planning); answer grasp queries. "
+        "The library is a local folder (--library) or the one `demograsp library serve` serves over zenoh "
+        "(mirrored into --cache); new versions are picked up without a restart.",
     )
-    serve.add_argument("--library", type=Path, help="local library cache folder")
+    _library_flag(serve, "library folder on this machine (default: the library served over zenoh)")
+    serve.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="without --library: local cache of the served library (default: the per-user grasper-cache)",
+    )
+    serve.add_argument("--frames", type=int, default=0, help="stop after planning N frames (0: never)")
+    serve.add_argument("--duration", type=float, default=0.0, help="stop after S seconds (0: never)")
+    add_config_flag(serve)
+    add_json_flag(serve)
     add_transport_args(serve)
-    serve.set_defaults(func=_not_built)
+    serve.set_defaults(func=_serve)
+
+    query = group.add_parser(
+        "query",
+        help="one grasp request: a saved frame or a camera's next frame; printed as a table or JSON",
+        description="Plan grasps for one scene frame. With --library the pipeline runs in this process; "
+        "otherwise the request goes to a running `demograsp grasper serve` over zenoh.",
+    )
+    source = query.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--frame", type=Path, metavar="FILE", help="a scene_frame message file (`demograsp sim scene --save-frame`)"
+    )
+    source.add_argument("--camera", metavar="ID", help="take the next frame published by camera ID")
+    query.add_argument("--target", metavar="NAME", help="only this library object")
+    _library_flag(query, "plan here against this library folder (default: ask the grasper service)")
+    query.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for a frame or an answer")
+    add_config_flag(query)
+    add_json_flag(query)
+    add_transport_args(query)
+    query.set_defaults(func=_query)

@@ -243,6 +243,7 @@ class ChooseConfig(Section):
         flip_palm: also offer each grasp turned half about the approach axis (the gripper is symmetric).
         posture_weight: score given up per radian the wrist must wind from the nearest usual posture.
         max_per_object: at most this many grasps per object in a result.
+        same_m, same_deg: a candidate this close to a better one (palm position and turn) repeats it.
         ik_checks: whole-body IK runs per object at most (best candidates first).
         ik_successes: stop checking an object after this many reachable grasps.
         ik_cache: IK verdicts kept by (quantised) palm pose, across frames.
@@ -261,6 +262,8 @@ class ChooseConfig(Section):
     flip_palm: bool = True
     posture_weight: float = Field(0.05, ge=0)
     max_per_object: int = Field(6, ge=1)
+    same_m: float = Field(0.01, ge=0)
+    same_deg: float = Field(10.0, ge=0)
     ik_checks: int = Field(3, ge=0)
     ik_successes: int = Field(1, ge=1)
     ik_cache: int = Field(4096, ge=0)
