@@ -5,7 +5,12 @@ scouting on, so processes on one machine find each other and nothing on a shared
 network can reach them. Across machines, say so explicitly: ``--listen tcp/0.0.0.0:7447``
 on one side and ``--connect tcp/HOST:7447`` on the other, or a full ``--zenoh-config FILE``
 (JSON5). Every session also bounds what it accepts to the protocol's message limit
-(:mod:`demograsp.protocol.limits`).
+(:mod:`demograsp.protocol.limits`), and gives a multi-megabyte message time to leave: a
+publisher with congestion control DROP waits up to ``DROP_WAIT_US`` for room in a full
+transmit queue, and up to ``FRAGMENT_DROP_WAIT_US`` for a fragment of a large message,
+before dropping it (zenoh's defaults, 1 ms and 50 ms, can lose a fragmented multi-megabyte
+message whenever a queue is full). Publishers whose messages must arrive (camera frames, grasp
+results) use congestion control BLOCK instead (docs/protocol.md "Congestion").
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ from demograsp.keys import DEFAULT_NAMESPACE, validate_namespace
 __all__ = ["add_transport_args", "zenoh_config_from_args", "make_zenoh_config", "open_session"]
 
 _MODES = ("peer", "client", "router")
+DROP_WAIT_US = 20_000  # transport/link/tx/queue/congestion_control/drop/wait_before_drop
+FRAGMENT_DROP_WAIT_US = 1_000_000  # .../drop/max_wait_before_drop_fragments
 DEFAULT_LISTEN = "tcp/127.0.0.1:0"  # loopback only, any free port: other machines cannot connect
 
 
@@ -95,6 +102,9 @@ def make_zenoh_config(
         conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
     if not multicast:
         conf.insert_json5("scouting/multicast/enabled", "false")
+    drop = "transport/link/tx/queue/congestion_control/drop"
+    conf.insert_json5(f"{drop}/wait_before_drop", str(DROP_WAIT_US))
+    conf.insert_json5(f"{drop}/max_wait_before_drop_fragments", str(FRAGMENT_DROP_WAIT_US))
     apply_payload_limits(conf)
     return conf
 

@@ -22,7 +22,7 @@ from grasper.descriptors import DescriptorIndex, ModelDescriptor, model_descript
 from grasper.matching import Cloud, make_matcher
 from grasper.metrics import diameter
 
-__all__ = ["ModelGrasp", "ObjectModel", "ModelCache", "ModelSet", "build_model", "load_models"]
+__all__ = ["ModelGrasp", "ObjectModel", "ModelCache", "ModelSet", "build_model", "load_models", "features_key"]
 
 
 @dataclass(frozen=True)
@@ -177,7 +177,7 @@ def build_model(record, record_id: str, config: GrasperConfig = GrasperConfig(),
 
 
 class ModelCache:
-    """Models by record id, least recently used dropped beyond ``size``; safe to share between threads."""
+    """Models by record id (and features key), least recently used dropped beyond ``size``; thread-safe."""
 
     def __init__(self, size: int = 512):
         self.size = size
@@ -185,17 +185,18 @@ class ModelCache:
         self._lock = threading.Lock()
         self.built = 0  # how many models were computed (not found in the cache)
 
-    def get(self, record_id: str) -> ObjectModel | None:
+    def get(self, key: str) -> ObjectModel | None:
         with self._lock:
-            model = self._models.get(record_id)
+            model = self._models.get(key)
             if model is not None:
-                self._models.move_to_end(record_id)
+                self._models.move_to_end(key)
             return model
 
-    def put(self, model: ObjectModel) -> None:
+    def put(self, model: ObjectModel, key: str | None = None) -> None:
+        key = key or model.record_id
         with self._lock:
-            self._models[model.record_id] = model
-            self._models.move_to_end(model.record_id)
+            self._models[key] = model
+            self._models.move_to_end(key)
             while len(self._models) > self.size:
                 self._models.popitem(last=False)
             self.built += 1
@@ -219,29 +220,36 @@ def _record_id(record) -> str:
     return encode_record(record).record_id
 
 
+def features_key(config: GrasperConfig) -> str:
+    """What a model's computed parts depend on besides the record: the matching, descriptor and model sections."""
+    import hashlib
+    import json
+
+    parts = {k: getattr(config, k).model_dump(mode="json") for k in ("matching", "descriptor", "model")}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def load_models(source, config: GrasperConfig = GrasperConfig(), cache: ModelCache | None = None) -> ModelSet:
     """The models of a library version view (``names()``, ``record_id()``, ``record()``, ``number``)
     or of a sequence of records (version 0), computing only those the cache lacks.
+
+    The cache key is the record id and :func:`features_key`: a planner with another matcher
+    computes its own features from the same records.
     """
     cache = cache if cache is not None else ModelCache(config.model.cache_size)
     matcher = make_matcher(config.matching)
+    suffix = "/" + features_key(config)
     models = []
     if hasattr(source, "record_id") and hasattr(source, "names"):
         version = int(source.number)
-        for name in source.names():
-            rid = source.record_id(name)
-            model = cache.get(rid)
-            if model is None:
-                model = build_model(source.record(name), rid, config, matcher)
-                cache.put(model)
-            models.append(model)
+        items = [(source.record_id(name), lambda name=name: source.record(name)) for name in source.names()]
     else:
         version = 0
-        for record in source:
-            rid = _record_id(record)
-            model = cache.get(rid)
-            if model is None:
-                model = build_model(record, rid, config, matcher)
-                cache.put(model)
-            models.append(model)
+        items = [(_record_id(record), lambda record=record: record) for record in source]
+    for rid, record in items:
+        model = cache.get(rid + suffix)
+        if model is None:
+            model = build_model(record(), rid, config, matcher)
+            cache.put(model, rid + suffix)
+        models.append(model)
     return ModelSet(version, models, DescriptorIndex([m.descriptor for m in models], config.descriptor))

@@ -64,13 +64,20 @@ class _Frames:
 
 def serve(world, config: ServeConfig, zenoh_config, *, stop: threading.Event | None = None, on_ready=None) -> dict:
     """Run until ``max_frames``/``duration_s``, ``stop`` or Ctrl-C; returns counters."""
+    import zenoh
+
     from demograsp.service import ErrorPolicy
     from demograsp.transport import open_session
 
     stats = {"frames": 0, "commands": 0, "rejected": 0, "successes": 0}
     frame_key = keys.camera_rgbd(world.config.camera_id, config.namespace)
     with open_session(zenoh_config) as session:
-        frames = _Frames(world, session.declare_publisher(frame_key), config.settings.rate_hz, stats)
+        frames = _Frames(
+            world,
+            session.declare_publisher(frame_key, congestion_control=zenoh.CongestionControl.BLOCK),
+            config.settings.rate_hz,
+            stats,
+        )
         errors = ErrorPolicy(session, PROCESS, config.namespace)
         queryable = session.declare_queryable(keys.sim_command(config.namespace))
         log.info("sim: publishing %s, executing on %s", frame_key, keys.sim_command(config.namespace))

@@ -1,0 +1,106 @@
+"""GraspPlanner on seeded sim frames with true-mesh records (unit tests: never a benchmark figure).
+
+Accuracy is ADD-S against the simulator's true pose (allowed in tests): below 10% of the
+object's diameter, with the right identity, alone and with all four built-ins on the table.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from demograsp.errors import FormatError, InputError, NotFoundError
+from demograsp.hsr.gripper import MAX_OPENING_M
+from demograsp.protocol import GraspResult, SceneFrame
+from grasper.metrics import add_s, diameter
+from tests.grasper.conftest import BUILTINS
+
+
+def _best(result: GraspResult) -> dict:
+    """The first (best) entry of each object in a result, by name."""
+    out = {}
+    for o in result.objects:
+        out.setdefault(o.name, o)
+    return out
+
+
+def _check_accuracy(result, shot, records, names):
+    best = _best(result)
+    assert set(best) == set(names), f"found {sorted(best)}, expected {sorted(names)}"
+    for name in names:
+        points = np.asarray(records[name].geometry.points_m, dtype=float)
+        error = add_s(points, best[name].T_base_object, shot.truth[name])
+        assert error < 0.1 * diameter(points), f"{name}: ADD-S {1000 * error:.1f} mm"
+
+
+@pytest.fixture(scope="module")
+def planner(planner_factory):
+    return planner_factory()
+
+
+@pytest.mark.parametrize("name", ["mug", "lego"])
+def test_one_object_alone_is_found_with_its_pose(planner, shots, records, name):
+    result = planner.plan(shots[name].frame)
+    _check_accuracy(result, shots[name], records, [name])
+    assert result.frame_id == shots[name].frame.frame_id and result.library_version == 0
+
+
+def test_all_four_on_the_table_are_found_with_their_poses(planner, shots, records):
+    result = planner.plan(shots["all"].frame)
+    _check_accuracy(result, shots["all"], records, BUILTINS)
+    # the entries of one object are consecutive (best grasp first)
+    order = [o.name for o in result.objects]
+    assert [n for i, n in enumerate(order) if i == 0 or order[i - 1] != n] == list(dict.fromkeys(order))
+
+
+def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records):
+    result = planner.plan(shots["mug"].frame)
+    kinds = {f"{g.kind}#{i}" for i, g in enumerate(records["mug"].grasps)}
+    for o in result.objects:
+        assert o.grasp_source in kinds
+        assert 0 < o.opening_m <= MAX_OPENING_M
+        back = o.T_base_palm[:3, 3] - o.T_base_pregrasp[:3, 3]
+        assert np.allclose(back, 0.1 * o.T_base_palm[:3, 2], atol=1e-9)  # 0.1 m back along the approach axis
+        assert np.allclose(o.T_camera_object, np.linalg.inv(shots["mug"].frame.T_base_camera) @ o.T_base_object)
+        # the palm's pose relative to the object is one of the record's grasps (possibly turned half about z)
+        T_object_palm = np.linalg.inv(o.T_base_object) @ o.T_base_palm
+        stored = records["mug"].grasps[int(o.grasp_source.split("#")[1])].T_object_palm
+        assert np.allclose(T_object_palm[:3, 3], stored[:3, 3], atol=1e-6)
+    assert result.objects, "the mug has at least one grasp"
+
+
+def test_a_scene_without_taught_objects_gives_an_empty_list(planner_factory, shots):
+    planner = planner_factory(["block", "duck"])
+    for name in ("mug", "lego"):
+        assert planner.plan(shots[name].frame).objects == []
+
+
+def test_target_restricts_the_answer_to_that_object(planner, shots):
+    result = planner.plan(shots["all"].frame, target="duck")
+    assert result.objects and {o.name for o in result.objects} == {"duck"}
+    with pytest.raises(NotFoundError, match="teapot.*not in library version"):
+        planner.plan(shots["all"].frame, target="teapot")
+
+
+def _with_depth(frame: SceneFrame, depth: np.ndarray) -> SceneFrame:
+    return SceneFrame(frame.frame_id, frame.camera_id, frame.rgb, depth, frame.intrinsics, frame.T_base_camera)
+
+
+def test_unusable_depth_is_refused(planner, shots):
+    frame = shots["mug"].frame
+    nan = frame.depth.copy()
+    nan[10, 10] = np.nan
+    with pytest.raises(FormatError, match="NaN or infinite"):
+        planner.plan(_with_depth(frame, nan))
+    with pytest.raises(FormatError, match="negative"):
+        planner.plan(_with_depth(frame, -np.abs(frame.depth)))
+    with pytest.raises(InputError, match="usable depth readings"):
+        planner.plan(_with_depth(frame, np.zeros_like(frame.depth)))
+
+
+def test_a_frame_without_a_table_finds_nothing(planner, shots):
+    frame = shots["mug"].frame
+    wall = np.full_like(frame.depth, 0.0)
+    wall[:, :] = 2.0  # a flat wall straight ahead: no horizontal support
+    result = planner.plan(_with_depth(frame, wall.astype(np.float32)))
+    assert result.objects == []
