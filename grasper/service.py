@@ -50,6 +50,8 @@ class ServeConfig:
         namespace: zenoh key namespace.
         max_frames: stop after planning this many frames (0: run until stopped).
         duration_s: stop after this long (0: run until stopped).
+        stats: a dict the service keeps its counters in while it runs (frames received, planned,
+            dropped for newer ones, queries, rejected, library reloads); ``serve`` also returns it.
     """
 
     grasper: GrasperConfig = field(default_factory=GrasperConfig)
@@ -58,6 +60,7 @@ class ServeConfig:
     namespace: str = keys.DEFAULT_NAMESPACE
     max_frames: int = 0
     duration_s: float = 0.0
+    stats: dict = field(default_factory=dict)
 
 
 class _Latest:
@@ -68,11 +71,14 @@ class _Latest:
         self._order: list[str] = []
         self._cond = threading.Condition()
         self.dropped = 0
+        self.on_drop = None
 
     def put(self, camera: str, frame) -> None:
         with self._cond:
             if camera in self._frames:
                 self.dropped += 1
+                if self.on_drop is not None:
+                    self.on_drop()
             else:
                 self._order.append(camera)
             self._frames[camera] = frame
@@ -126,12 +132,15 @@ class _Planners:
         with self._lock:
             self._next = planner
 
-    def swap(self) -> None:
+    def swap(self) -> bool:
+        """Put the next planner in place, if there is one; whether it did."""
         with self._lock:
-            if self._next is not None:
-                self.current, self._next = self._next, None
-                self.reloads += 1
-                log.info("grasper: library version %d loaded", self.current.version)
+            if self._next is None:
+                return False
+            self.current, self._next = self._next, None
+            self.reloads += 1
+        log.info("grasper: library version %d loaded", self.current.version)
+        return True
 
     @property
     def version(self) -> int:
@@ -184,21 +193,28 @@ def serve(planner, config: ServeConfig, zenoh_config, *, stop: threading.Event |
     feed = config.feed
     planners = _Planners(planner, config.build or _default_build(config.grasper))
     latest = _Latest()
-    stats = {"received": 0, "planned": 0, "queries": 0, "dropped": 0, "rejected": 0, "reloads": 0}
+    stats = config.stats
+    stats.update(received=0, planned=0, queries=0, dropped=0, rejected=0, reloads=0)
     with open_session(zenoh_config) as session:
         errors = ErrorPolicy(session, PROCESS, ns)
         publishers: dict[str, object] = {}
 
+        def dropped() -> None:
+            stats["dropped"] += 1
+
+        latest.on_drop = dropped
+
         def on_frame(sample) -> None:
             key = str(sample.key_expr)
             payload = sample.payload.to_bytes()
-            stats["received"] += 1
 
             def check():
                 camera = _camera_of(key, ns)
                 latest.put(camera, _decode(payload, config.grasper))
 
             errors.guard(f"frame on {key} ({len(payload)} bytes)", check)
+            stats["received"] += 1
+            stats["rejected"] = errors.rejected
 
         subscriber = session.declare_subscriber(keys.camera_rgbd("*", ns), on_frame)
         queryable = session.declare_queryable(keys.grasp_query(ns))
@@ -218,7 +234,8 @@ def serve(planner, config: ServeConfig, zenoh_config, *, stop: threading.Event |
             on_ready()
 
         def plan(frame, target=None):
-            planners.swap()  # between frames: a new library version takes over here
+            if planners.swap():  # between frames: a new library version takes over here
+                stats["reloads"] = planners.reloads
             if planners.current is None:
                 raise NotFoundError("no library version loaded yet (is `demograsp library serve` running?)")
             return planners.current.plan(frame, target)
@@ -232,10 +249,14 @@ def serve(planner, config: ServeConfig, zenoh_config, *, stop: threading.Event |
                 frame = _decode(payload, config.grasper)
                 query.reply(query.key_expr, plan(frame, target or None).to_bytes())
 
-            errors.guard(f"grasp query ({len(payload)} bytes)", handle, query.reply_err)
+            try:
+                errors.guard(f"grasp query ({len(payload)} bytes)", handle, query.reply_err)
+            finally:
+                query.drop()  # the final reply: the querier stops waiting now, not at its timeout
 
         def publish(camera: str, frame) -> None:
             result = plan(frame)
+            result.camera_id = camera  # the camera of the key it came on, and of grasps/<camera_id>
             publisher = publishers.get(camera)
             if publisher is None:
                 publisher = publishers[camera] = session.declare_publisher(
@@ -257,10 +278,12 @@ def serve(planner, config: ServeConfig, zenoh_config, *, stop: threading.Event |
                     continue
                 item = latest.take(settings.idle_poll_s)
                 if item is None:
-                    planners.swap()
+                    if planners.swap():
+                        stats["reloads"] = planners.reloads
                     continue
                 camera, frame = item
                 errors.guard(f"frame {frame.frame_id} of camera {camera}", lambda c=camera, f=frame: publish(c, f))
+                stats["rejected"] = errors.rejected
         except KeyboardInterrupt:
             pass
         finally:
@@ -273,5 +296,5 @@ def serve(planner, config: ServeConfig, zenoh_config, *, stop: threading.Event |
             subscriber.undeclare()
             queryable.undeclare()
             errors.close()
-    stats.update(dropped=latest.dropped, rejected=errors.rejected, reloads=planners.reloads)
+    stats.update(rejected=errors.rejected, reloads=planners.reloads)
     return stats
