@@ -143,15 +143,17 @@ def run_query(args: argparse.Namespace) -> int:
     if args.target is not None:
         validate_namespace(args.target)  # names are key tokens too: letters, digits, _ and -
     config = _config(args)
-    needs_session = args.camera is not None or args.library is None
+    if args.library is not None and not Path(args.library).is_dir():
+        raise NotFoundError(f"--library {args.library}: no such folder")
+    frame = _read_frame(args.frame) if args.frame is not None else None
+    planner = _local_planner(args.library, config) if args.library is not None else None
+    needs_session = frame is None or planner is None
     session = open_session(zenoh_config_from_args(args)) if needs_session else None
     try:
-        if args.frame is not None:
-            frame = _read_frame(args.frame)
-        else:
+        if frame is None:
             frame = _next_frame(session, validate_namespace(args.camera), args.namespace, args.timeout)
-        if args.library is not None:
-            result = _local_planner(args.library, config).plan(frame, args.target)
+        if planner is not None:
+            result = planner.plan(frame, args.target)
         else:
             result = _ask(session, frame.to_bytes(), args.target, args.namespace, args.timeout)
     finally:
