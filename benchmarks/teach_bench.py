@@ -41,9 +41,28 @@ DEFAULT_OBJECTS = "mug,duck,YcbMustardBottle,YcbPowerDrill,YcbCrackerBox,YcbToma
 
 
 def _record(obj: str, grasp: str, frames: int, fraction: float, seed: int, out: Path, object_dir: Path | None) -> None:
-    cmd = [sys.executable, "-m", "demograsp.cli", "sim", "record-demo", "--object", obj, "--grasp", grasp,
-           "--frames", str(frames), "--fraction", str(fraction), "--seed", str(seed), "--out", str(out),
-           "--overwrite", "--quiet", "--json"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "demograsp.cli",
+        "sim",
+        "record-demo",
+        "--object",
+        obj,
+        "--grasp",
+        grasp,
+        "--frames",
+        str(frames),
+        "--fraction",
+        str(fraction),
+        "--seed",
+        str(seed),
+        "--out",
+        str(out),
+        "--overwrite",
+        "--quiet",
+        "--json",
+    ]
     if object_dir is not None:
         cmd += ["--object-dir", str(object_dir)]
     if (out / "intrinsic.json").is_file() and json.loads((out / "meta.json").read_text()).get("seed") == seed:
@@ -96,22 +115,33 @@ def _measure(demo: str, name: str, use_masks: bool, queue) -> None:
         err = np.linalg.norm(kp - kp_gt, axis=1)
         ours = hsr_grasp_from_keypoints(kp)
         truth = hsr_grasp_from_keypoints(kp_gt)
-        queue.put({
-            "ok": True,
-            "frames": n, "frames_used": result.frames_used, "mask_source": result.mask_source,
-            "iou_hand": iou["hand"], "iou_object": iou["object"],
-            "track_rms_mm": 1000 * float(np.sqrt(np.mean(np.square(te)))), "track_max_mm": 1000 * float(np.max(te)),
-            "track_rms_deg": float(np.sqrt(np.mean(np.square(re)))), "track_max_deg": float(np.max(re)),
-            "loop_edges": track.loop_edges,
-            "thumb_tip_mm": 1000 * float(err[4]), "index_tip_mm": 1000 * float(err[8]),
-            "wrist_mm": 1000 * float(err[0]), "mean21_mm": 1000 * float(err.mean()),
-            "grasp_point_mm": 1000 * float(np.linalg.norm(ours.grasp_point - truth.grasp_point)),
-            "approach_deg": float(np.degrees(np.arccos(np.clip(ours.approach @ truth.approach, -1, 1)))),
-            "kind": result.grasp.kind, "opening_mm": 1000 * result.grasp.opening_m,
-            "hand_length_mm": 1000 * result.hand_fit.hand_length_m,
-            "timings_s": result.timings_s, "wall_s": wall,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-        })
+        queue.put(
+            {
+                "ok": True,
+                "frames": n,
+                "frames_used": result.frames_used,
+                "mask_source": result.mask_source,
+                "iou_hand": iou["hand"],
+                "iou_object": iou["object"],
+                "track_rms_mm": 1000 * float(np.sqrt(np.mean(np.square(te)))),
+                "track_max_mm": 1000 * float(np.max(te)),
+                "track_rms_deg": float(np.sqrt(np.mean(np.square(re)))),
+                "track_max_deg": float(np.max(re)),
+                "loop_edges": track.loop_edges,
+                "thumb_tip_mm": 1000 * float(err[4]),
+                "index_tip_mm": 1000 * float(err[8]),
+                "wrist_mm": 1000 * float(err[0]),
+                "mean21_mm": 1000 * float(err.mean()),
+                "grasp_point_mm": 1000 * float(np.linalg.norm(ours.grasp_point - truth.grasp_point)),
+                "approach_deg": float(np.degrees(np.arccos(np.clip(ours.approach @ truth.approach, -1, 1)))),
+                "kind": result.grasp.kind,
+                "opening_mm": 1000 * result.grasp.opening_m,
+                "hand_length_mm": 1000 * result.hand_fit.hand_length_m,
+                "timings_s": result.timings_s,
+                "wall_s": wall,
+                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            }
+        )
     except Exception as exc:  # a failed teach is a result of the benchmark, not its crash
         queue.put({"ok": False, "error": f"{type(exc).__name__}: {exc}"})
 
@@ -140,8 +170,12 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--masks", action="store_true", help="teach from gt masks (mask/), a diagnostic only")
     parser.add_argument("--json", type=Path, default=ROOT / "out" / "teach_bench.json")
-    parser.add_argument("--keep", type=Path, default=ROOT / "out" / "teach_bench_demos",
-                        help="where the demonstrations are recorded (reused when present)")
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        default=ROOT / "out" / "teach_bench_demos",
+        help="where the demonstrations are recorded (reused when present)",
+    )
     args = parser.parse_args()
 
     from demograsp.paths import ycb_dir
@@ -168,11 +202,16 @@ def main() -> int:
             rows.append(row)
             _print_row(row)
     summary = _summary(rows)
-    report = {"benchmark": "teach", "frames": args.frames, "fraction": args.fraction, "seed0": args.seed,
-              "masks": "gt (diagnostic)" if args.masks else "segmenter",
-              "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                          "cpus": mp.cpu_count()},
-              "rows": rows, "summary": summary}
+    report = {
+        "benchmark": "teach",
+        "frames": args.frames,
+        "fraction": args.fraction,
+        "seed0": args.seed,
+        "masks": "gt (diagnostic)" if args.masks else "segmenter",
+        "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": mp.cpu_count()},
+        "rows": rows,
+        "summary": summary,
+    }
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(report, indent=2))
     print(json.dumps(summary, indent=2))
@@ -188,9 +227,22 @@ def _record_masks(demo: Path) -> None:
         shutil.copytree(demo / "gt" / "mask", demo / "mask")
 
 
-_COLUMNS = ("iou_hand", "iou_object", "track_rms_mm", "track_max_mm", "track_rms_deg", "track_max_deg",
-            "thumb_tip_mm", "index_tip_mm", "wrist_mm", "mean21_mm", "grasp_point_mm", "approach_deg", "wall_s",
-            "peak_rss_mb")
+_COLUMNS = (
+    "iou_hand",
+    "iou_object",
+    "track_rms_mm",
+    "track_max_mm",
+    "track_rms_deg",
+    "track_max_deg",
+    "thumb_tip_mm",
+    "index_tip_mm",
+    "wrist_mm",
+    "mean21_mm",
+    "grasp_point_mm",
+    "approach_deg",
+    "wall_s",
+    "peak_rss_mb",
+)
 
 
 def _print_row(row: dict) -> None:
@@ -198,13 +250,16 @@ def _print_row(row: dict) -> None:
         print(f"{row['object']:<18} {row['grasp']:<5} FAILED: {row['error']}", flush=True)
         return
     t = row["timings_s"]
-    print(f"{row['object']:<18} {row['grasp']:<5} IoU h/o {row['iou_hand']:.3f}/{row['iou_object']:.3f}  "
-          f"track {row['track_rms_mm']:.1f}/{row['track_max_mm']:.1f} mm {row['track_rms_deg']:.2f}/"
-          f"{row['track_max_deg']:.2f} deg  kp thumb/index/wrist/mean {row['thumb_tip_mm']:.1f}/"
-          f"{row['index_tip_mm']:.1f}/{row['wrist_mm']:.1f}/{row['mean21_mm']:.1f} mm  grasp "
-          f"{row['grasp_point_mm']:.1f} mm {row['approach_deg']:.1f} deg  kind {row['kind']}  "
-          f"{row['wall_s']:.1f} s ({', '.join(f'{k} {v:.1f}' for k, v in t.items())})  "
-          f"{row['peak_rss_mb']:.0f} MB", flush=True)
+    print(
+        f"{row['object']:<18} {row['grasp']:<5} IoU h/o {row['iou_hand']:.3f}/{row['iou_object']:.3f}  "
+        f"track {row['track_rms_mm']:.1f}/{row['track_max_mm']:.1f} mm {row['track_rms_deg']:.2f}/"
+        f"{row['track_max_deg']:.2f} deg  kp thumb/index/wrist/mean {row['thumb_tip_mm']:.1f}/"
+        f"{row['index_tip_mm']:.1f}/{row['wrist_mm']:.1f}/{row['mean21_mm']:.1f} mm  grasp "
+        f"{row['grasp_point_mm']:.1f} mm {row['approach_deg']:.1f} deg  kind {row['kind']}  "
+        f"{row['wall_s']:.1f} s ({', '.join(f'{k} {v:.1f}' for k, v in t.items())})  "
+        f"{row['peak_rss_mb']:.0f} MB",
+        flush=True,
+    )
 
 
 def _summary(rows: list[dict]) -> dict:

@@ -28,12 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
-from demograsp.hsr.ik import posture_distance, whole_body_ik
+from demograsp.hsr.ik import ARM_SEEDS, palm_pose_jacobian, whole_body_ik
 from demograsp.hsr.kinematics import forward_kinematics
 from grasper.config import ChooseConfig
 from grasper.transforms import transform
 
-__all__ = ["Candidate", "IKCache", "GraspChooser", "gripper_boxes"]
+__all__ = ["Candidate", "IKCache", "GraspChooser", "gripper_boxes", "posture_distance"]
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
 # The arm's links from the shoulder to the hand: capsules between consecutive origins.
@@ -52,6 +52,34 @@ class Candidate:
     score: float
     utility: float
     reachable: bool | None  # None: not checked with IK
+
+
+def _seed_rotations() -> np.ndarray:
+    """hand_palm_link orientations of the IK's seed postures, base facing +x (the robot's own model)."""
+    out = []
+    for seed in ARM_SEEDS:
+        x = np.array([0.0, 0.0, 0.0, 0.3, *seed])
+        x[7] = 0.0
+        out.append(palm_pose_jacobian(x)[0][:3, :3])
+    return np.asarray(out)
+
+
+_SEEDS = _seed_rotations()
+
+
+def posture_distance(T_base_palm: np.ndarray) -> float:
+    """How far (rad) a palm orientation is from the nearest seed posture with the base facing it.
+
+    The same measure as :func:`demograsp.hsr.ik.posture_distance` (base at the origin): turning
+    the base about z turns every seed's palm with it, so the eight forward-kinematics runs are
+    done once at import instead of for every candidate.
+    """
+    facing = float(np.arctan2(T_base_palm[1, 3], T_base_palm[0, 3]))
+    c, s = np.cos(facing), np.sin(facing)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    R = np.ascontiguousarray(T_base_palm[:3, :3])
+    cos = (np.einsum("kij,ij->k", np.einsum("ab,kbc->kac", Rz, _SEEDS), R) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)).min())
 
 
 def gripper_boxes(opening_m: float, config: ChooseConfig = ChooseConfig()) -> list[tuple[np.ndarray, np.ndarray]]:

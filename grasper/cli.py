@@ -15,13 +15,28 @@ from demograsp.transport import add_transport_args
 __all__ = ["register"]
 
 
+# One thread per process for OpenMP (Open3D) and OpenBLAS (NumPy) unless the environment says
+# otherwise: on 2 shared cores their thread pools spent more time waiting for each other than
+# planning (measured: 270 ms -> 150 ms a frame). Set before NumPy is first imported.
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _one_thread() -> None:
+    import os
+
+    for name in _THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 def _serve(args: argparse.Namespace) -> int:
+    _one_thread()
     from grasper.commands import run_serve
 
     return run_serve(args)
 
 
 def _query(args: argparse.Namespace) -> int:
+    _one_thread()
     from grasper.commands import run_query
 
     return run_query(args)
