@@ -141,14 +141,17 @@ def _small_frame(frame_id: int = 1, depth_value: float = 1.0) -> SceneFrame:
     return SceneFrame(frame_id, "test", np.zeros((48, 64, 3), np.uint8), depth, k, np.eye(4))
 
 
-def test_a_burst_while_busy_is_answered_with_the_newest_frame_only(free_port):
+def test_a_burst_while_busy_is_answered_with_the_newest_frame_only(free_port, shots):
+    """40 full-size (2.1 MB) frames: every one arrives (BLOCK, nothing dropped by zenoh), and
+    only the first and the newest are planned."""
     slow = _SlowPlanner()
     served = Served(slow, free_port)
+    frame = shots["mug"].frame
     try:
-        served.frames.put(_small_frame(1).to_bytes())
+        served.frames.put(_renumbered(frame, 1))
         assert slow.started.wait(60), "the first frame never reached the planner"
         for i in range(2, 41):  # 39 frames while the worker is busy with frame 1
-            served.frames.put(_small_frame(i).to_bytes())
+            served.frames.put(_renumbered(frame, i))
         _wait_for(lambda: served.stats["received"] == 40, what="the whole burst at the service")
         slow.release.set()
         _wait_for(lambda: any(r.frame_id == 40 for r in served.results), what="the result of the newest frame")
