@@ -314,6 +314,51 @@ def _latency_line(r: dict) -> str:
     )
 
 
+# Grasp trials -----------------------------------------------------------------------------
+
+
+class GrasperSource:
+    """The grasper as a grasp source of the sim's trial harness: it sees the head-camera frame only."""
+
+    name = "grasper"
+    reads_ground_truth = False
+    needs_frame = True
+
+    def __init__(self, planner):
+        self.planner = planner
+
+    def propose(self, frame, target: str):
+        from sim.evaluation.sources import Proposal
+
+        result = self.planner.plan(frame, target)
+        return [Proposal(o.T_base_palm, o.opening_m, o.grasp_source) for o in result.objects if o.name == target]
+
+
+def grasp_trials(planner, objects, trials: int, seed0: int, object_dir) -> dict:
+    """The paper's protocol with the grasper's candidates: trial i of an object with seed seed0 + i in area i % 3."""
+    from sim.evaluation.harness import run_trial, summarize
+    from sim.world.scene import trial_area
+    from sim.world.world import SimWorld, WorldConfig
+
+    results = []
+    source = GrasperSource(planner)
+    with SimWorld(
+        WorldConfig(objects=list(objects), object_dirs=[object_dir] if object_dir else [], seed=seed0)
+    ) as world:
+        for name in objects:
+            for i in range(trials):
+                try:
+                    results.append(run_trial(world, source, name, seed0 + i, trial_area(i, world.sim.table), [name]))
+                except Exception as exc:  # no candidate (nothing found) is a failed trial  # noqa: BLE001
+                    print(f"  trial {name} seed {seed0 + i}: {type(exc).__name__}: {exc}", file=sys.stderr)
+                    from sim.evaluation.harness import TrialResult
+
+                    results.append(TrialResult(name, [name], seed0 + i, i % 3, False, "no_candidate", 0))
+                r = results[-1]
+                print(f"  trial {name} seed {r.seed}: {r.reason} after {r.planning_attempts} attempt(s)", flush=True)
+    return {"rows": summarize(results), "trials": [r.to_dict() for r in results]}
+
+
 # Main ------------------------------------------------------------------------------------
 
 
@@ -332,6 +377,13 @@ def main() -> int:
     parser.add_argument("--singles", type=int, default=5, help="single-object scenes per object")
     parser.add_argument("--multi", type=int, default=20, help="scenes of 4 objects")
     parser.add_argument("--latency-frames", type=int, default=12)
+    parser.add_argument(
+        "--execute",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also run N grasp trials per object in the sim with the grasper's candidates",
+    )
     parser.add_argument("--work", type=Path, default=ROOT / "out" / "grasper_bench")
     parser.add_argument("--json", type=Path, default=ROOT / "out" / "grasper_bench.json")
     args = parser.parse_args()
@@ -388,6 +440,12 @@ def main() -> int:
         flush=True,
     )
     lat = latency(records, scenes, config, args.latency_frames)
+    trials = None
+    if args.execute:
+        trials = grasp_trials(planner, sorted(records), args.execute, args.seed0 + 5000, ycb)
+        from sim.evaluation.harness import format_table
+
+        print(format_table(trials["rows"]), flush=True)
     report = {
         "benchmark": "grasper",
         "records": source,

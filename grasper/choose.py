@@ -85,7 +85,7 @@ def posture_distance(T_base_palm: np.ndarray) -> float:
 def gripper_boxes(opening_m: float, config: ChooseConfig = ChooseConfig()) -> list[tuple[np.ndarray, np.ndarray]]:
     """The palm and the two fingers as (centre, half size) boxes in hand_palm_link at ``opening_m``."""
     px, py, pz = config.palm_box_m
-    fx, thick, length = config.finger_box_m
+    fx, thick = config.finger_box_m
     reach = max(fingertip_depth(opening_m), 0.01)
     half = np.array([fx / 2, thick / 2, reach / 2])
     y = opening_m / 2 + thick / 2
@@ -172,8 +172,8 @@ class GraspChooser:
             if (plane.height(corners[over]) < c.table_clearance_m).any():
                 return False
             if others_tree is not None:
-                centre = transform(pose, np.zeros((1, 3)))[0] + pose[:3, 2] * 0.03
-                near = others_tree.query_ball_point(centre, r=0.2)
+                reach = float(np.linalg.norm(corners - pose[:3, 3], axis=1).max()) + c.other_clearance_m
+                near = others_tree.query_ball_point(pose[:3, 3], r=reach)
                 if near:
                     pts = others_tree.data[near]
                     inv = np.linalg.inv(pose)

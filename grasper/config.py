@@ -180,6 +180,7 @@ class VerifyConfig(Section):
         equal_score: hypotheses within this of the best score "explain the data about equally".
         confident_score: a model explaining a cluster this well ends the search down its shortlist.
         symmetric_margin: a symmetric pose scoring this much below the best before its ICP is dropped.
+        distinct_m, distinct_deg: poses closer than this (position and turn) are one pose.
     """
 
     stride: int = Field(2, ge=1, le=16)
@@ -197,6 +198,8 @@ class VerifyConfig(Section):
     equal_score: float = Field(0.05, ge=0, le=1)
     confident_score: float = Field(0.92, ge=0, le=1)
     symmetric_margin: float = Field(0.2, ge=0, le=1)
+    distinct_m: float = Field(0.01, ge=0)
+    distinct_deg: float = Field(10.0, ge=0)
 
 
 class ModelConfig(Section):
@@ -236,7 +239,8 @@ class ChooseConfig(Section):
         pregrasp_m: the pre-grasp is this far back along the palm's z (approach) axis.
         palm_box_m: the palm's box (x, y, z) in hand_palm_link, centred ``palm_box_z_m`` along z.
         palm_box_z_m: centre of the palm box along the palm z.
-        finger_box_m: one finger's box (x, thickness, length) from the palm to the fingertip.
+        finger_box_m: one finger's box (x, thickness); it reaches from the palm to the fingertip
+            (:func:`demograsp.hsr.gripper.fingertip_depth` at the opening).
         table_clearance_m: every gripper box corner stays this far above the support plane.
         other_clearance_m: no point of another cluster comes closer than this to the gripper.
         own_penetration_points: at most this many of the object's own model points inside the palm or a finger.
@@ -255,7 +259,7 @@ class ChooseConfig(Section):
     pregrasp_m: float = Field(0.1, ge=0)
     palm_box_m: tuple[float, float, float] = (0.05, 0.09, 0.025)
     palm_box_z_m: float = -0.0175
-    finger_box_m: tuple[float, float, float] = (0.025, 0.012, 0.07)
+    finger_box_m: tuple[float, float] = (0.025, 0.012)
     table_clearance_m: float = Field(0.003, ge=0)
     other_clearance_m: float = Field(0.01, ge=0)
     own_penetration_points: int = Field(3, ge=0)

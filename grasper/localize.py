@@ -79,7 +79,8 @@ def _check(frame, scene, probe: _Probe, model, T_model_scene, config: GrasperCon
     return Pose(T_base_object, verdict)
 
 
-def _distinct(pose: Pose, kept: list[Pose], tol_m: float = 0.01, tol_rad: float = np.radians(10.0)) -> bool:
+def _distinct(pose: Pose, kept: list[Pose], config: GrasperConfig) -> bool:
+    tol_m, tol_rad = config.verify.distinct_m, np.radians(config.verify.distinct_deg)
     for other in kept:
         dt, dr = pose_error(pose.T_base_object, other.T_base_object)
         if dt < tol_m and dr < tol_rad:
@@ -98,7 +99,7 @@ def _symmetric_poses(frame, scene, scene_cloud, cluster_points, model, best: Pos
             continue  # far off before refinement: not a symmetry of what the camera sees
         refined = refine(scene_cloud.points, model, T_model_scene, quick)
         pose = _check(frame, scene, cluster_points, model, refined.T_model_scene, config)
-        if pose.verdict.accepted and pose.verdict.score >= floor and _distinct(pose, kept):
+        if pose.verdict.accepted and pose.verdict.score >= floor and _distinct(pose, kept, config):
             kept.append(pose)
     return sorted(kept, key=lambda p: -p.verdict.score)
 
