@@ -43,14 +43,14 @@ def _wait_for(condition, timeout_s: float = 60.0, what: str = "condition") -> No
 class Served:
     """``serve`` on a thread listening on a loopback port, and a client session connected to it."""
 
-    def __init__(self, planner, port: int, feed=None, config=None):
+    def __init__(self, planner, port: int, feed=None, config=None, connect=()):
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.stop = threading.Event()
         self.ready = threading.Event()
         kwargs = {"grasper": config} if config is not None else {}
         self.config = ServeConfig(feed=feed, namespace=NS, **kwargs)
         self.stats = self.config.stats  # live counters
-        server_conf = make_zenoh_config(listen=[self.endpoint], multicast=False)
+        server_conf = make_zenoh_config(listen=[self.endpoint], connect=list(connect), multicast=False)
         self.thread = threading.Thread(
             target=serve,
             args=(planner, self.config, server_conf),
@@ -59,7 +59,7 @@ class Served:
         )
         self.thread.start()
         assert self.ready.wait(60), "grasper service did not start"
-        self.session = open_session(make_zenoh_config(connect=[self.endpoint], multicast=False))
+        self.session = open_session(make_zenoh_config(connect=[self.endpoint, *connect], multicast=False))
         self.results: list[GraspResult] = []
         self.errors: list[ErrorReport] = []
         self.session.declare_subscriber(
@@ -195,6 +195,71 @@ def test_a_new_library_version_is_picked_up_without_a_restart(records, shots, fr
         assert served.stats["reloads"] == 1
     finally:
         served.close()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_the_served_library_is_followed_over_zenoh(records, shots, free_port, tmp_path):
+    """No --library: the first version and every later one come from `demograsp library serve`."""
+    from demograsp.config import merge
+    from grasper.config import GrasperConfig
+    from grasper.feeds import RemoteFeed
+    from library.remote import RemoteLibrary
+    from library.store import Library
+
+    root = tmp_path / "served"
+    with Library(root) as library:
+        library.add(records["lego"])
+    library_endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    library_proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "library",
+            "serve",
+            "--library",
+            str(root),
+            "--namespace",
+            NS,
+            "--listen",
+            library_endpoint,
+            "--no-multicast",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    assert "serving version" in library_proc.stdout.readline()
+    config = GrasperConfig.model_validate(merge(GrasperConfig().model_dump(), NO_IK))
+    feed = RemoteFeed(tmp_path / "cache", NS, timeout_s=10, resync_s=0.5)
+    served = Served(None, free_port, feed=feed, config=config, connect=[library_endpoint])
+    try:
+        frame = shots["all"].frame
+
+        def answer_names(version):
+            reply = served.query(_renumbered(frame, 800 + version))
+            if reply.err is not None:  # no version loaded yet
+                return None
+            answer = GraspResult.from_bytes(reply.ok.payload.to_bytes())
+            return {o.name for o in answer.objects} if answer.library_version == version else None
+
+        _wait_for(lambda: answer_names(1) == {"lego"}, what="version 1 from the library service")
+        writer = RemoteLibrary(served.session, tmp_path / "writer", NS, timeout_s=30)
+        assert writer.add(records["duck"]).number == 2  # through the service: library/events announces it
+        _wait_for(lambda: answer_names(2) == {"lego", "duck"}, what="version 2 from library/events")
+    finally:
+        served.close()
+        library_proc.terminate()
+        library_proc.wait(timeout=30)
 
 
 def _malformed(hostile, valid: bytes) -> list[bytes]:
