@@ -16,7 +16,16 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["TrialResult", "TrialJob", "trial_jobs", "run_trial", "run_trials", "summarize", "format_table"]
+__all__ = [
+    "TrialResult",
+    "TrialJob",
+    "trial_jobs",
+    "trial_image_name",
+    "run_trial",
+    "run_trials",
+    "summarize",
+    "format_table",
+]
 
 
 @dataclass
@@ -38,8 +47,13 @@ class TrialResult:
         return asdict(self)
 
 
-def run_trial(world, source, target: str, seed: int, area: int | None, objects: Sequence[str]) -> TrialResult:
-    """Reset ``world`` for one trial, ask ``source`` for candidates, execute them, judge by physics."""
+def run_trial(
+    world, source, target: str, seed: int, area: int | None, objects: Sequence[str], image_path=None
+) -> TrialResult:
+    """Reset ``world`` for one trial, ask ``source`` for candidates, execute them, judge by physics.
+
+    ``image_path``: a picture of the grasp at the moment the fingers close is saved there.
+    """
     from demograsp.protocol import GraspCommand
 
     t0 = time.perf_counter()
@@ -49,7 +63,8 @@ def run_trial(world, source, target: str, seed: int, area: int | None, objects: 
     proposals = source.propose(frame, target)
     t_perception = time.perf_counter() - t1
     command = GraspCommand(target, [c.T_base_palm for c in proposals], [c.opening_m for c in proposals])
-    outcome = world.execute(command, budget_s=math.inf)  # a trial's outcome must not depend on machine load
+    closed = (lambda: world.snapshot(image_path, target)) if image_path is not None else None
+    outcome = world.execute(command, budget_s=math.inf, on_closed=closed)  # not dependent on machine load
     placed = world.scene.object_named(target)
     lifted_m = float(world.scene.pose(target)[2, 3] - placed.T_world_object[2, 3])
     timings = dict(outcome.timings_s)
@@ -98,15 +113,22 @@ def trial_jobs(names: Sequence[str], trials: int, seed0: int, others: int, table
 class _Runner:
     """A world and a grasp source of its own (one per worker process)."""
 
-    def __init__(self, names, object_dirs, seed0, source, sim_config):
+    def __init__(self, names, object_dirs, seed0, source, sim_config, options, images_dir=None):
         from sim.evaluation.sources import make_source
         from sim.world.world import SimWorld, WorldConfig
 
         self.world = SimWorld(WorldConfig(objects=list(names), object_dirs=list(object_dirs), seed=seed0), sim_config)
-        self.source = make_source(source, self.world, sim_config)
+        self.source = make_source(source, self.world, sim_config, **options)
+        self.images_dir = images_dir
 
     def __call__(self, job: TrialJob) -> TrialResult:
-        return run_trial(self.world, self.source, job.target, job.seed, job.area, job.objects)
+        image = None
+        if self.images_dir is not None:
+            from pathlib import Path
+
+            Path(self.images_dir).mkdir(parents=True, exist_ok=True)
+            image = Path(self.images_dir) / trial_image_name(job)
+        return run_trial(self.world, self.source, job.target, job.seed, job.area, job.objects, image)
 
     def close(self) -> None:
         self.world.close()
@@ -118,11 +140,15 @@ class _Runner:
 _WORKER: _Runner | None = None
 
 
-def _start_worker(names, object_dirs, seed0, source, sim_config_json) -> None:
+def trial_image_name(job: TrialJob) -> str:
+    return f"{job.target}_seed{job.seed}.png"
+
+
+def _start_worker(names, object_dirs, seed0, source, sim_config_json, options, images_dir) -> None:
     global _WORKER
     from sim.config import SimConfig
 
-    _WORKER = _Runner(names, object_dirs, seed0, source, SimConfig.model_validate(sim_config_json))
+    _WORKER = _Runner(names, object_dirs, seed0, source, SimConfig.model_validate(sim_config_json), options, images_dir)
 
 
 def _work(job: TrialJob) -> TrialResult:
@@ -139,13 +165,17 @@ def run_trials(
     progress=None,
     sim_config=None,
     workers: int = 1,
+    source_options: dict | None = None,
+    images_dir=None,
 ) -> list[TrialResult]:
     """``trials`` trials per object; with ``others`` > 0, each scene also holds that many
     other objects from ``names`` (multi-object scenes; the trial's target is named).
 
     With ``workers`` > 1 the trials run in that many processes, each with its own simulator
     and grasp source; every trial depends only on its own seed, so the results are the same
-    as a serial run's, in the same order.
+    as a serial run's, in the same order. ``source_options`` go to the grasp source's
+    factory (e.g. the grasper service's endpoint); with ``images_dir`` every trial leaves a
+    picture of its grasp at the moment the fingers close there.
     """
     from demograsp.errors import InputError
     from sim.config import SimConfig
@@ -164,7 +194,7 @@ def run_trials(
     jobs = trial_jobs(names, trials, seed0, others, sim_config.table)
     results = []
     if workers == 1:
-        runner = _Runner(names, object_dirs, seed0, source, sim_config)
+        runner = _Runner(names, object_dirs, seed0, source, sim_config, source_options or {}, images_dir)
         try:
             for job in jobs:
                 results.append(runner(job))
@@ -176,7 +206,15 @@ def run_trials(
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")  # PyBullet and zenoh do not survive a fork
-    args = (list(names), [str(d) for d in object_dirs], seed0, source, sim_config.model_dump(mode="json"))
+    args = (
+        list(names),
+        [str(d) for d in object_dirs],
+        seed0,
+        source,
+        sim_config.model_dump(mode="json"),
+        source_options or {},
+        None if images_dir is None else str(images_dir),
+    )
     with ctx.Pool(workers, initializer=_start_worker, initargs=args) as pool:
         for result in pool.imap(_work, jobs):
             results.append(result)

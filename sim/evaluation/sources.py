@@ -89,14 +89,23 @@ class BaselineSource:
         return [Proposal(T, o, label) for T, o, label in antipodal_grasps(frame, self.config)]
 
 
-# name -> factory(world, sim_config) -> GraspSource
-GRASP_SOURCES: dict[str, Callable] = {"oracle": OracleSource, "baseline": BaselineSource}
+def _grasper(world, sim_config, **options):
+    from sim.evaluation.processes import GrasperSource
+
+    return GrasperSource(world, sim_config, **options)
 
 
-def make_source(name: str, world, sim_config):
-    """The source registered under ``name`` for this world; NotFoundError lists the names."""
+# name -> factory(world, sim_config, **options) -> GraspSource
+GRASP_SOURCES: dict[str, Callable] = {"demograsp": _grasper, "baseline": BaselineSource, "oracle": OracleSource}
+
+
+def make_source(name: str, world, sim_config, **options):
+    """The source registered under ``name`` for this world; NotFoundError lists the names.
+
+    ``options`` go to the factory (the grasper source's ``endpoint`` and ``namespace``).
+    """
     try:
         factory = GRASP_SOURCES[name]
     except KeyError:
         raise NotFoundError(f"grasp source {name!r}: choose one of {', '.join(sorted(GRASP_SOURCES))}") from None
-    return factory(world, sim_config)
+    return factory(world, sim_config, **options)

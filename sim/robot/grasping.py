@@ -206,6 +206,7 @@ def execute_grasp(
     ik: IKConfig = IKConfig(),
     between_attempts: Callable[[], None] | None = None,
     budget_s: float | None = None,
+    on_closed: Callable[[], None] | None = None,
 ) -> GraspExecution:
     """Plan the candidates in order and execute the first that plans; success by physics only.
 
@@ -218,6 +219,7 @@ def execute_grasp(
         budget_s: wall-clock seconds for planning (default ``config.max_planning_s``); when
             spent the remaining candidates are not tried. ``math.inf``: no limit (evaluation
             trials, whose outcome must not depend on how busy the machine is).
+        on_closed: called once the fingers have closed (evaluation takes its picture there).
         ik: the whole-body IK's settings.
         between_attempts: called after each planning attempt (the sim service publishes
             camera frames there, so a long command does not stall the frames).
@@ -257,7 +259,7 @@ def execute_grasp(
         detail = "no candidates given" if last is None else f"no candidate could be planned; last: {last.detail}"
         if out_of_time:
             detail = (
-                f"planning budget of {c.max_planning_s:.0f} s spent after {attempts} of {len(candidates)} "
+                f"planning budget of {budget:.0f} s spent after {attempts} of {len(candidates)} "
                 f"candidates; last: {last.detail if last is not None else '-'}"
             )
         return GraspExecution(
@@ -272,6 +274,8 @@ def execute_grasp(
     steps += _step(scene, robot, c.settle_s)
     robot.close_gripper()
     steps += _step(scene, robot, c.close_s)
+    if on_closed is not None:
+        on_closed()
     q_up = dict(plan.q_grasp, arm_lift_joint=plan.q_grasp["arm_lift_joint"] + plan.lift_m)
     steps += _move_linear(scene, robot, plan.q_grasp, q_up, plan.lift_m / c.lift_speed_m_s)
     steps += _step(scene, robot, c.settle_s)

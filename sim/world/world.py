@@ -155,6 +155,20 @@ class SimWorld:
     def T_world_base(self) -> np.ndarray:
         return self.robot.T_world_link("base_footprint")
 
+    def snapshot(self, path, focus: str | None = None, px: int = 320) -> None:
+        """A PNG of the scene from behind and above the robot's right shoulder, looking at ``focus`` (reports)."""
+        from PIL import Image
+
+        from demograsp.camera import CameraIntrinsics, look_at
+        from sim.world.render import render
+
+        cx, cy = self.sim.table.center_xy
+        k = CameraIntrinsics.from_fov(px, px * 3 // 4, 50.0)
+        name = focus or (self.scene.objects[0].name if self.scene.objects else None)
+        target = self.scene.pose(name)[:3, 3] if name else (cx, cy, self.sim.table.top_z_m)
+        T = look_at((-0.3, -0.9, 1.4), target)
+        Image.fromarray(render(self.client, T, k).rgb).save(path)
+
     def intrinsics(self) -> CameraIntrinsics:
         """The head camera's model at this world's image scale."""
         scale = self.config.image_scale
@@ -189,11 +203,13 @@ class SimWorld:
             depth_unit="m",
         )
 
-    def execute(self, command: GraspCommand, between_attempts=None, budget_s: float | None = None) -> GraspOutcome:
+    def execute(
+        self, command: GraspCommand, between_attempts=None, budget_s: float | None = None, on_closed=None
+    ) -> GraspOutcome:
         """Execute a :class:`~demograsp.protocol.GraspCommand` (poses in the base frame).
 
         ``between_attempts`` is called after each planning attempt and ``budget_s`` bounds the
-        planning time (see :func:`sim.robot.grasping.execute_grasp`).
+        planning time, ``on_closed`` runs once the fingers closed (see :func:`sim.robot.grasping.execute_grasp`).
         """
         from sim.robot.grasping import GraspCandidate, execute_grasp
 
@@ -214,6 +230,8 @@ class SimWorld:
             self.sim.grasping,
             self.sim.ik,
             between_attempts=between_attempts,
+            budget_s=budget_s,
+            on_closed=on_closed,
         )
         timings = {k: float(v) for k, v in dict(result.timings_s).items()}
         timings.setdefault("total", time.perf_counter() - t0)

@@ -57,6 +57,8 @@ def test_evaluate_command_prints_json_with_seeds_and_machine(tmp_path):
             "demograsp.cli",
             "sim",
             "evaluate",
+            "--method",
+            "oracle",
             "--objects",
             "block",
             "--trials",
@@ -73,7 +75,10 @@ def test_evaluate_command_prints_json_with_seeds_and_machine(tmp_path):
     data = json.loads(out.stdout)
     assert data["summary"][0]["seeds"] == [0, 1] and data["machine"]["cpus"] >= 1
     assert json.loads(report.read_text())["trials_per_object"] == 2
-    assert "<table>" in report.with_suffix(".html").read_text()
+    page = report.with_suffix(".html").read_text()
+    assert "<table>" in page and "<svg" in page
+    pictures = sorted(p.name for p in (tmp_path / "eval" / "grasps").iterdir())
+    assert pictures == ["block_seed0.png", "block_seed1.png"] and 'src="grasps/block_seed0.png"' in page
 
 
 def test_parallel_workers_give_the_serial_results():

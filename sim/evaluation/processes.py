@@ -1,0 +1,161 @@
+"""The other processes of an evaluation: library and grasper services started (and stopped) as
+subprocesses on loopback, and the grasper as a grasp source asked over zenoh.
+
+``sim evaluate --method demograsp`` runs the real system: ``demograsp library serve`` serves
+the records, ``demograsp grasper serve`` follows it, and every trial's head-camera frame
+goes to the grasper's ``grasp`` queryable (with the trial's target); the sim executes the
+returned grasps in order. Nothing is shared but zenoh messages. Given ``connect``
+endpoints instead, the command joins services that already run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from demograsp import keys
+from demograsp.errors import InputError
+
+__all__ = ["Services", "start_services", "GrasperSource", "free_port"]
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_ready(proc: subprocess.Popen, marker: str, what: str, timeout_s: float) -> None:
+    """Read the child's output until ``marker``; keep draining it afterwards."""
+    found = threading.Event()
+    lines: list[str] = []
+
+    def pump():
+        for line in proc.stdout:
+            lines.append(line.rstrip())
+            del lines[:-20]
+            if marker in line:
+                found.set()
+
+    threading.Thread(target=pump, daemon=True).start()
+    deadline = time.monotonic() + timeout_s
+    while not found.wait(0.1):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            tail = "; ".join(lines[-5:]) or "no output"
+            raise InputError(f"the {what} service did not start ({tail})")
+
+
+@dataclass
+class Services:
+    """Running service subprocesses; ``endpoint`` is where to connect to them."""
+
+    endpoint: str
+    namespace: str
+    processes: list[subprocess.Popen] = field(default_factory=list)
+
+    def stop(self) -> None:
+        """Stop every started process (SIGTERM, then SIGKILL after 10 s)."""
+        for proc in reversed(self.processes):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        for proc in reversed(self.processes):
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        self.processes.clear()
+
+    def __enter__(self) -> Services:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def start_services(library: Path, namespace: str = keys.DEFAULT_NAMESPACE, timeout_s: float = 300.0) -> Services:
+    """Start ``library serve`` (listening on a free loopback port) and ``grasper serve`` joined to it."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    base = [sys.executable, "-m", "demograsp.cli"]
+    common = ["--no-multicast", "--namespace", namespace]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    services = Services(endpoint, namespace)
+    try:
+        lib = subprocess.Popen(
+            base + ["library", "serve", "--library", str(library), "--listen", endpoint, *common],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
+        services.processes.append(lib)
+        _wait_ready(lib, "serving version", "library", timeout_s)
+        grasper = subprocess.Popen(
+            base + ["grasper", "serve", "--connect", endpoint, *common],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env,
+        )
+        services.processes.append(grasper)
+        _wait_ready(grasper, "grasper: ready", "grasper", timeout_s)
+    except BaseException:
+        services.stop()
+        raise
+    return services
+
+
+class GrasperSource:
+    """Grasp candidates from the grasper service (``grasp`` queryable): the DemoGrasp pipeline.
+
+    It sends the frame alone (and the trial's target name); it never looks at the world.
+    """
+
+    name = "demograsp"
+    reads_ground_truth = False
+    needs_frame = True
+
+    def __init__(
+        self, world, sim_config, endpoint: str, namespace: str = keys.DEFAULT_NAMESPACE, timeout_s: float = 120.0
+    ):
+        from demograsp.transport import make_zenoh_config, open_session
+
+        self.session = open_session(make_zenoh_config(connect=[endpoint], multicast=False))
+        self.namespace = namespace
+        self.timeout_s = timeout_s
+        self.last_result = None
+
+    def propose(self, frame, target: str):
+        from demograsp.protocol import ErrorReport, GraspResult
+        from sim.evaluation.sources import Proposal
+
+        selector = f"{keys.grasp_query(self.namespace)}?target={target}"
+        replies = list(self.session.get(selector, payload=frame.to_bytes(), timeout=self.timeout_s))
+        if not replies:
+            raise InputError(f"the grasper did not answer within {self.timeout_s:g} s")
+        reply = replies[0]
+        if reply.err is not None:
+            report = ErrorReport.from_bytes(reply.err.payload.to_bytes())
+            if report.kind == "not_found":  # the library does not hold the target: no grasp
+                return []
+            raise InputError(f"the grasper refused the frame: {report.why}")
+        result = GraspResult.from_bytes(reply.ok.payload.to_bytes())
+        self.last_result = result
+        return [
+            Proposal(np.asarray(o.T_base_palm), float(o.opening_m), f"{o.name} {o.grasp_source}")
+            for o in result.objects
+            if o.name == target
+        ]
+
+    def close(self) -> None:
+        self.session.close()

@@ -1,0 +1,103 @@
+"""``sim evaluate --teach``: record a demonstration of every object and teach it, as a user would.
+
+Both steps run as the real commands in subprocesses (``demograsp sim record-demo`` and
+``demograsp teach``): the teacher sees only the demonstration folder, never the simulator.
+Demonstrations use their own seeds (``demo_seed + k``), separate from the trial seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from demograsp.errors import InputError
+
+__all__ = ["teach_objects"]
+
+
+def _run(cmd: list[str], what: str) -> str:
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    if out.returncode != 0:
+        last = (out.stderr.strip().splitlines() or ["no output"])[-1]
+        raise InputError(f"{what} failed: {last}")
+    return out.stdout
+
+
+def teach_objects(
+    names,
+    object_dirs,
+    library: Path,
+    grasp: str = "side",
+    fraction: float = 1.0,
+    frames: int = 300,
+    demo_seed: int = 1000,
+    completion: bool = True,
+    work: Path = Path("out/evaluate"),
+    show: bool = True,
+) -> dict:
+    """Record and teach every object into ``library`` (a fresh one: an existing folder is refused).
+
+    Returns what was taught: per object the demonstration folder, seed and the teacher's summary.
+    """
+    from demograsp.progress import progress_bar
+
+    library = Path(library)
+    if library.exists() and any(library.iterdir()):
+        raise InputError(
+            f"--teach makes a fresh library, but {library} is not empty; remove it or give another --library"
+        )
+    base = [sys.executable, "-m", "demograsp.cli"]
+    dirs = [a for d in object_dirs for a in ("--object-dir", str(d))]
+    taught = {}
+    with progress_bar(2 * len(names), "demonstrate and teach", unit="step", enabled=show) as bar:
+        for k, name in enumerate(names):
+            seed = demo_seed + k
+            demo = Path(work) / "demos" / f"{name}_{grasp}_f{frames}_x{fraction}_s{seed}"
+            t0 = time.perf_counter()
+            _run(
+                base
+                + [
+                    "sim",
+                    "record-demo",
+                    "--object",
+                    name,
+                    "--grasp",
+                    grasp,
+                    "--frames",
+                    str(frames),
+                    "--fraction",
+                    str(fraction),
+                    "--seed",
+                    str(seed),
+                    "--out",
+                    str(demo),
+                    "--overwrite",
+                    "--quiet",
+                    "--json",
+                    *dirs,
+                ],
+                f"recording the demonstration of {name}",
+            )
+            bar.update(1)
+            t1 = time.perf_counter()
+            flags = [] if completion else ["--no-completion"]
+            summary = json.loads(
+                _run(
+                    base + ["teach", str(demo), "--name", name, "--library", str(library), "--json", *flags],
+                    f"teaching {name}",
+                )
+            )
+            bar.update(1)
+            taught[name] = {
+                "demo": str(demo),
+                "demo_seed": seed,
+                "grasp": grasp,
+                "fraction": fraction,
+                "record_s": round(t1 - t0, 2),
+                "teach_s": round(time.perf_counter() - t1, 2),
+                "teacher": summary,
+            }
+    return {"library": str(library), "objects": taught}
