@@ -1,0 +1,713 @@
+"""Stage: fit the articulated hand to the fused hand surface (paper: MANO + ICP; here our own hand).
+
+``fit_hand(observation, config) -> HandFit`` finds the hand pose ``T_model_hand``, the 22
+joint angles and the shape (overall scale, finger length factors) of the hand model of
+:mod:`demograsp.hand` that best explains the hand points fused from a demonstration, the
+hand masks of a few keyframes and the object it holds. Everything is in the *model frame*
+(the camera frame of the demonstration's first frame), metres and radians.
+
+Method (after the paper's ICP refinement of a MANO hand, with the contact and collision
+terms of Hasson et al. 2019):
+
+1. Initialisations: the hand's distal axis from the forearm side of the hand points (those
+   far from the object) towards the object, plus tilted variants, each at several rolls
+   about that axis (so both palm senses), at a natural grasp posture and adult size,
+   translated so that the model's visible part is centred on the points.
+2. Coarse stage, all hypotheses in one batch: pose and scale by Adam on the data term.
+3. Fine stage, the best few: pose, joints and shape by Adam on all terms:
+   data (hand points to the model surface, Cauchy-robust), coverage (model surface samples
+   that should be visible to the nearest hand point, truncated; samples next to the object
+   and the forearm beyond the cut excluded), silhouette (projected samples onto the hand
+   or object masks, via their distance transforms), joint-limit barrier + a weak pull to
+   the natural posture, shape prior (hand length within bounds, finger factors near 1),
+   no-penetration (samples inside the object, signed distance from the nearest object
+   point and its normal) and contact (fingertips near the object pulled onto it).
+4. The hypothesis with the lowest final loss wins.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import Field
+
+from demograsp.camera import CameraIntrinsics
+from demograsp.config import Section
+from demograsp.errors import InputError
+from demograsp.geometry import is_rigid_transform
+from demograsp.hand import ADULT_HAND, FINGER_NAMES, HandGeometry, forward_kinematics, hand_length_m, joint_limits
+
+__all__ = ["HandFitConfig", "HandObservation", "Silhouette", "HandFit", "InitDiagnostics", "fit_hand"]
+
+_NATURAL_POSTURE = {
+    # A relaxed medium-wrap grasp (radians): fingers half curled, thumb opposed.
+    "wrist_flex": 0.0,
+    "wrist_deviation": 0.0,
+    "thumb_cmc_abd": 0.4,
+    "thumb_cmc_flex": 0.1,
+    "thumb_mcp": 0.3,
+    "thumb_ip": 0.5,
+    **{f"{f}_mcp_abd": a for f, a in zip(FINGER_NAMES[1:], (0.05, 0.0, -0.05, -0.12))},
+    **{f"{f}_mcp_flex": 0.6 for f in FINGER_NAMES[1:]},
+    **{f"{f}_pip": 0.7 for f in FINGER_NAMES[1:]},
+    **{f"{f}_dip": 0.5 for f in FINGER_NAMES[1:]},
+}
+
+
+class HandFitConfig(Section):
+    """Tuning of the hand fit (metres, radians; weights multiply terms in m^2, rad^2).
+
+    Attributes:
+        threads: torch intra-op threads.
+        seed: seeds the subsampling of the hand points.
+        max_hand_points: hand points used (a random subset beyond).
+        min_hand_points: fewer hand points are refused (InputError).
+        min_object_points: fewer object points are refused.
+        far_from_object_m: hand points farther than this from the object are the forearm
+            side, whose centroid gives the hand's distal axis for the initialisations.
+        init_tilts_rad: tilts of the distal axis tried (0 = the axis itself); each tilt but 0
+            is taken in ``init_tilt_directions`` directions.
+        init_tilt_directions: directions per non-zero tilt.
+        init_rolls: rolls about the axis per direction (evenly spaced over a full turn).
+        keep: hypotheses carried from the coarse to the fine stage.
+        coarse_iterations, fine_iterations: Adam steps of each stage.
+        coarse_points: hand points used in the coarse stage.
+        lr_rotation, lr_translation_m, lr_joints, lr_scale, lr_finger: Adam step sizes
+            (rotation as axis-angle increments, scale as its logarithm).
+        lr_decay: the fine stage's step sizes fall geometrically to this fraction.
+        correspondence_every: nearest-neighbour correspondences (coverage, object) are
+            refreshed every this many fine steps.
+        samples_per_capsule: (rings, points per ring) of the model surface samples.
+        samples_per_box_edge: grid per palm-box face edge.
+        robust_m: scale of the Cauchy kernel of the data term.
+        coverage_truncate_m: coverage distances are capped here (unseen parts pull little).
+        coverage_clearance_m: samples this close to the object count as occluded.
+        crevice_m: samples from which a step this long along the normal ends inside another
+            solid (the sides of neighbouring fingers) count as occluded.
+        coverage_forearm_m: forearm samples farther than this from the object are beyond
+            the cut of the hand points and get no coverage term.
+        silhouette_truncate_m: silhouette distances (pixels times depth / focal) capped here.
+        penetration_radius_m: object signed distances are trusted this far from an object point.
+        object_lateral_m: see :func:`_trusted` (a point's offset from the normal line of its
+            nearest object point up to which that point's plane is trusted).
+        object_tolerance_m: penetration and contact gaps up to this are not penalised (the
+            noise of the fused object surface).
+        contact_m: fingertips whose surface ends within this of the object are pulled onto it.
+        hand_length_range_m: the shape prior's bounds on the hand length (wrist to middle tip).
+        finger_factor_range: bounds on the finger length factors.
+        natural_posture: the posture the joints start at and are weakly pulled to.
+        w_*: weights of the terms.
+    """
+
+    threads: int = 1
+    seed: int = 0
+    max_hand_points: int = Field(1500, ge=50)
+    min_hand_points: int = Field(30, ge=1)
+    min_object_points: int = Field(10, ge=1)
+    far_from_object_m: float = 0.07
+    init_tilts_rad: tuple[float, ...] = (0.0, 0.45)
+    init_tilt_directions: int = 4
+    init_rolls: int = 8
+    keep: int = 4
+    coarse_iterations: int = 60
+    fine_iterations: int = 220
+    coarse_points: int = 400
+    lr_rotation: float = 0.03
+    lr_translation_m: float = 0.004
+    lr_joints: float = 0.04
+    lr_scale: float = 0.01
+    lr_finger: float = 0.01
+    lr_decay: float = 0.1
+    correspondence_every: int = 5
+    samples_per_capsule: tuple[int, int] = (5, 6)
+    samples_per_box_edge: int = 5
+    robust_m: float = 0.004
+    coverage_truncate_m: float = 0.007
+    coverage_clearance_m: float = 0.012
+    crevice_m: float = 0.006
+    coverage_forearm_m: float = 0.10
+    silhouette_truncate_m: float = 0.02
+    penetration_radius_m: float = 0.02
+    object_lateral_m: float = 0.004
+    contact_m: float = 0.008
+    object_tolerance_m: float = 0.002
+    hand_length_range_m: tuple[float, float] = (0.14, 0.23)
+    finger_factor_range: tuple[float, float] = (0.8, 1.25)
+    natural_posture: dict[str, float] = Field(default_factory=lambda: dict(_NATURAL_POSTURE))
+    w_data: float = 1.0
+    w_coverage: float = 0.3
+    w_silhouette: float = 0.3
+    w_joint_limit: float = 1e-2
+    w_posture: float = 2e-7
+    w_abduction: float = 2e-5
+    w_shape: float = 1.0
+    w_finger_prior: float = 2e-6
+    w_penetration: float = 10.0
+    w_contact: float = 0.5
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """One keyframe's masks and camera.
+
+    Attributes:
+        hand_mask: (H, W) bool, pixels of the hand (and forearm).
+        object_mask: (H, W) bool, pixels of the object (it may hide the hand).
+        intrinsics: the camera (pixels).
+        T_camera_model: (4, 4) the model frame in this keyframe's camera (optical) frame.
+    """
+
+    hand_mask: np.ndarray
+    object_mask: np.ndarray
+    intrinsics: CameraIntrinsics
+    T_camera_model: np.ndarray
+
+
+@dataclass(frozen=True)
+class HandObservation:
+    """What the fit sees, in the model frame (camera frame of the first demonstration frame).
+
+    Attributes:
+        hand_points_m: (N, 3) fused hand surface points (may hold part of the forearm, and
+            holes where the object hid the hand).
+        hand_normals: (N, 3) their unit normals (outward).
+        object_points_m: (M, 3) fused object surface points.
+        object_normals: (M, 3) their outward unit normals.
+        silhouettes: optional keyframes with masks and cameras.
+    """
+
+    hand_points_m: np.ndarray
+    hand_normals: np.ndarray
+    object_points_m: np.ndarray
+    object_normals: np.ndarray
+    silhouettes: tuple[Silhouette, ...] = ()
+
+
+@dataclass
+class InitDiagnostics:
+    """One initialisation: where it started and how it ended.
+
+    Attributes:
+        label: its axis tilt and roll.
+        coarse_loss: loss after the coarse stage.
+        fine_loss: final loss of the fine stage (None when not carried on).
+        terms: the fine stage's final value of every term (unweighted).
+    """
+
+    label: str
+    coarse_loss: float
+    fine_loss: float | None = None
+    terms: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class HandFit:
+    """The fitted hand, in the model frame.
+
+    Attributes:
+        geometry: the fitted hand's dimensions (``ADULT_HAND.scaled(scale, finger_length)``).
+        scale: overall scale of the adult template.
+        finger_length: per-finger length factors.
+        joint_angles: the 22 joints, radians (within their limits).
+        T_model_hand: (4, 4) the hand (wrist) frame: x distal, y to the thumb, z dorsal.
+        keypoints_model: (21, 3) KEYPOINT_NAMES order, metres.
+        residual_m: RMS distance of the hand points to the fitted surface.
+        mesh_vertices_m: (V, 3), mesh_faces: (F, 3) the fitted hand's tessellated solids.
+        loss: the winner's final loss.
+        initialisations: diagnostics per initialisation.
+        seconds: wall time of the fit.
+    """
+
+    geometry: HandGeometry
+    scale: float
+    finger_length: dict[str, float]
+    joint_angles: dict[str, float]
+    T_model_hand: np.ndarray
+    keypoints_model: np.ndarray
+    residual_m: float
+    mesh_vertices_m: np.ndarray
+    mesh_faces: np.ndarray
+    loss: float
+    initialisations: list[InitDiagnostics]
+    seconds: float
+
+    @property
+    def hand_length_m(self) -> float:
+        return hand_length_m(self.geometry)
+
+
+def _checked(name: str, array, columns: int = 3, min_rows: int = 0) -> np.ndarray:
+    a = np.asarray(array, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != columns:
+        raise InputError(f"hand fit: {name} must be an (N, {columns}) array, got shape {a.shape}")
+    if len(a) < min_rows:
+        raise InputError(f"hand fit: {name} has {len(a)} points, at least {min_rows} are needed")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"hand fit: {name} holds NaN or infinite values")
+    return a
+
+
+def _validate(observation: HandObservation, config: HandFitConfig):
+    hand = _checked("hand_points_m", observation.hand_points_m, min_rows=config.min_hand_points)
+    hand_n = _checked("hand_normals", observation.hand_normals)
+    obj = _checked("object_points_m", observation.object_points_m, min_rows=config.min_object_points)
+    obj_n = _checked("object_normals", observation.object_normals)
+    if len(hand_n) != len(hand) or len(obj_n) != len(obj):
+        raise InputError("hand fit: every hand and object point needs one normal (lengths differ)")
+    for k, s in enumerate(observation.silhouettes):
+        shape = (s.intrinsics.height, s.intrinsics.width)
+        if np.shape(s.hand_mask) != shape or np.shape(s.object_mask) != shape:
+            raise InputError(f"hand fit: silhouette {k}: masks must be {shape} like its intrinsics")
+        if not is_rigid_transform(s.T_camera_model):
+            raise InputError(f"hand fit: silhouette {k}: T_camera_model is not a rigid 4x4 transform")
+        if not np.any(s.hand_mask):
+            raise InputError(f"hand fit: silhouette {k}: the hand mask is empty")
+    return hand, obj, obj_n
+
+
+def fit_hand(observation: HandObservation, config: HandFitConfig = HandFitConfig()) -> HandFit:
+    """Fit the articulated hand (pose, joints, shape) to a fused hand observation.
+
+    Args:
+        observation: hand and object points (model frame) and optional silhouettes.
+        config: the fit's tuning.
+
+    Returns:
+        The best hypothesis, with per-initialisation diagnostics.
+
+    Raises:
+        InputError: too few points, NaN/infinite values, mismatched shapes or bad silhouettes.
+    """
+    import torch
+
+    started = time.perf_counter()
+    hand, obj, obj_n = _validate(observation, config)
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        problem = _Problem.build(hand, obj, obj_n, observation.silhouettes, config)
+        best, diagnostics = _optimise(problem, config)
+    finally:
+        torch.set_num_threads(previous_threads)
+    return _result(best, diagnostics, hand, started)
+
+
+def _result(best, diagnostics, hand_points: np.ndarray, started: float) -> HandFit:
+    from demograsp.hand.mesh import hand_mesh
+
+    geometry = ADULT_HAND.scaled(best.scale, best.finger_length)
+    limits = joint_limits(geometry)
+    q = {name: float(np.clip(v, *limits[name])) for name, v in best.joint_angles.items()}
+    keypoints = forward_kinematics(geometry, q, best.T_model_hand)
+    vertices, faces = hand_mesh(geometry, q, best.T_model_hand)
+    return HandFit(
+        geometry=geometry,
+        scale=best.scale,
+        finger_length=best.finger_length,
+        joint_angles=q,
+        T_model_hand=best.T_model_hand,
+        keypoints_model=keypoints,
+        residual_m=best.residual_m,
+        mesh_vertices_m=vertices,
+        mesh_faces=faces,
+        loss=best.loss,
+        initialisations=diagnostics,
+        seconds=round(time.perf_counter() - started, 3),
+    )
+
+
+@dataclass
+class _Best:
+    scale: float
+    finger_length: dict[str, float]
+    joint_angles: dict[str, float]
+    T_model_hand: np.ndarray
+    residual_m: float
+    loss: float
+
+
+@dataclass
+class _Problem:
+    """The observation as tensors and search trees, plus the differentiable hand."""
+
+    model: object  # TorchHand
+    hand: object  # (N, 3) tensor
+    hand_tree: object
+    coarse_index: np.ndarray
+    obj: object  # (M, 3) tensor
+    obj_normals: object
+    obj_tree: object
+    obj_normals_np: np.ndarray
+    hand_np: np.ndarray
+    obj_np: np.ndarray
+    silhouettes: list[tuple]  # (distance transform (1, 1, H, W) px, fx, fy, cx, cy, R, t)
+    posture: object  # (22,) tensor
+    abduction: object  # indices of the four long fingers' abduction joints
+    length_base_m: float  # hand length = scale * (length_base_m + middle factor * length_fingers_m)
+    length_fingers_m: float
+
+    @classmethod
+    def build(cls, hand, obj, obj_n, silhouettes, config: HandFitConfig) -> _Problem:
+        import torch
+        from scipy.ndimage import distance_transform_edt
+        from scipy.spatial import cKDTree
+
+        from demograsp.hand.torch_model import TorchHand
+
+        rng = np.random.default_rng(config.seed)
+        if len(hand) > config.max_hand_points:
+            hand = hand[np.sort(rng.choice(len(hand), config.max_hand_points, replace=False))]
+        coarse = np.sort(rng.choice(len(hand), min(config.coarse_points, len(hand)), replace=False))
+        obj_n = obj_n / np.maximum(np.linalg.norm(obj_n, axis=1, keepdims=True), 1e-12)
+        model = TorchHand(ADULT_HAND, torch.float32)
+        sils = []
+        for s in silhouettes:
+            dt = distance_transform_edt(~(np.asarray(s.hand_mask, bool) | np.asarray(s.object_mask, bool)))
+            T = np.asarray(s.T_camera_model, dtype=np.float64)
+            k = s.intrinsics
+            sils.append(
+                (
+                    torch.as_tensor(dt, dtype=torch.float32)[None, None],
+                    k.fx,
+                    k.fy,
+                    k.cx,
+                    k.cy,
+                    torch.as_tensor(T[:3, :3], dtype=torch.float32),
+                    torch.as_tensor(T[:3, 3], dtype=torch.float32),
+                )
+            )
+        unknown = sorted(set(config.natural_posture) - set(model.joint_names))
+        if unknown:
+            raise InputError(f"hand fit: natural_posture names unknown joints {unknown}")
+        middle = ADULT_HAND.finger("middle")
+        return cls(
+            model=model,
+            hand=torch.as_tensor(hand, dtype=torch.float32),
+            hand_tree=cKDTree(hand),
+            coarse_index=coarse,
+            obj=torch.as_tensor(obj, dtype=torch.float32),
+            obj_normals=torch.as_tensor(obj_n, dtype=torch.float32),
+            obj_tree=cKDTree(obj),
+            obj_normals_np=obj_n,
+            hand_np=hand,
+            obj_np=obj,
+            silhouettes=sils,
+            posture=model.q_tensor(config.natural_posture)[0],
+            abduction=[model.joint_names.index(f"{f}_mcp_abd") for f in FINGER_NAMES[1:]],
+            length_base_m=float(middle.base_xyz_m[0]),
+            length_fingers_m=float(sum(middle.lengths_m)),
+        )
+
+
+def _frame(x_axis: np.ndarray, roll: float) -> np.ndarray:
+    """A rotation whose x axis is ``x_axis``, turned by ``roll`` about it."""
+    x = x_axis / np.linalg.norm(x_axis)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    y = np.cross(helper, x)
+    y /= np.linalg.norm(y)
+    z = np.cross(x, y)
+    c, s = math.cos(roll), math.sin(roll)
+    return np.stack([x, c * y + s * z, -s * y + c * z], axis=1)
+
+
+def _initial_rotations(problem: _Problem, config: HandFitConfig) -> tuple[np.ndarray, list[str]]:
+    """Candidate R_model_hand: distal axis from the forearm side of the hand points to the object side."""
+    hand = problem.hand_np
+    d_obj = problem.obj_tree.query(hand)[0]
+    far = hand[d_obj > config.far_from_object_m]
+    if len(far) < 20:  # little forearm left: the quarter of the points farthest from the object
+        far = hand[np.argsort(d_obj)[-max(20, len(hand) // 4) :]]
+    near = hand[d_obj <= np.quantile(d_obj, 0.3)]
+    axis = near.mean(axis=0) - far.mean(axis=0)
+    if np.linalg.norm(axis) < 1e-6:
+        axis = problem.obj_np.mean(axis=0) - hand.mean(axis=0)
+    axis /= np.linalg.norm(axis)
+    rotations, labels = [], []
+    for tilt in config.init_tilts_rad:
+        directions = (
+            [0.0] if tilt == 0.0 else np.arange(config.init_tilt_directions) * 2 * math.pi / config.init_tilt_directions
+        )
+        for phi in directions:
+            base = _frame(axis, phi)
+            tilted = base @ np.array([math.cos(tilt), math.sin(tilt), 0.0])
+            for k in range(config.init_rolls):
+                roll = 2 * math.pi * k / config.init_rolls
+                rotations.append(_frame(tilted, roll))
+                labels.append(
+                    f"tilt {math.degrees(tilt):.0f} deg dir {math.degrees(phi):.0f}, roll {math.degrees(roll):.0f}"
+                )
+    return np.stack(rotations), labels
+
+
+class _Hypotheses:
+    """B hypotheses' parameters: R = exp(omega) R0, t, q, log scale, finger factors."""
+
+    def __init__(self, R0, t, q, log_scale, finger):
+        import torch
+
+        self.R0 = R0
+        self.omega = torch.zeros(len(R0), 3, requires_grad=True)
+        self.t = t.clone().requires_grad_(True)
+        self.q = q.clone().requires_grad_(True)
+        self.log_scale = log_scale.clone().requires_grad_(True)
+        self.finger = finger.clone().requires_grad_(True)
+
+    def rotation(self):
+        from demograsp.hand.torch_model import rodrigues
+
+        return rodrigues(self.omega) @ self.R0
+
+    def state(self, model):
+        return model.forward(self.rotation(), self.t, self.q, self.log_scale.exp(), self.finger)
+
+    def select(self, index):
+        import torch
+
+        with torch.no_grad():
+            R0 = self.rotation()[index]
+            return _Hypotheses(R0, self.t[index], self.q[index], self.log_scale[index], self.finger[index])
+
+
+class _Correspondences:
+    """Nearest neighbours of the model samples and fingertips, refreshed every few steps (no gradient)."""
+
+    def __init__(self, problem: _Problem, state, samples, points, config: HandFitConfig):
+        import torch
+
+        p = samples.points.detach()
+        B, S, _ = p.shape
+        flat = p.reshape(-1, 3).numpy()
+        d_hand, self.hand_index = problem.hand_tree.query(flat, workers=config.threads)
+        d_obj, obj_index = problem.obj_tree.query(flat, workers=config.threads)
+        self.hand_index = torch.as_tensor(self.hand_index.reshape(B, S))
+        self.obj_index = torch.as_tensor(obj_index.reshape(B, S))
+        d_obj = torch.as_tensor(d_obj.reshape(B, S), dtype=torch.float32)
+        with torch.no_grad():
+            # exposed: on the union's surface, not buried in another solid
+            exposed = state.solids.sdf(p) > -1e-3
+            # in a crevice: a step out along the normal lands in another solid (between fingers)
+            open_side = state.solids.sdf(p + config.crevice_m * samples.normals.detach()) > 0.0
+        part = samples.part
+        forearm = torch.as_tensor(part == "forearm")[None]
+        self.coverage = (
+            exposed
+            & open_side
+            & (d_obj > config.coverage_clearance_m)
+            & ~(forearm & (d_obj > config.coverage_forearm_m))
+        ).float()
+        self.exposed = exposed.float()
+        o, n = problem.obj_np[obj_index], problem.obj_normals_np[obj_index]
+        trusted = _trusted(flat, o, n, config.penetration_radius_m, config.object_lateral_m).reshape(B, S)
+        self.near_object = (exposed & torch.as_tensor(trusted)).float()
+        with torch.no_grad():
+            self.point_capsules = state.solids.nearest_capsules(points[None].expand(B, -1, -1), 2)
+        tips = _tips(state).detach()
+        tips = tips.reshape(-1, 3).numpy()
+        d_tip, tip_index = problem.obj_tree.query(tips, workers=config.threads)
+        self.tip_index = torch.as_tensor(tip_index.reshape(B, 5))
+        o, n = problem.obj_np[tip_index], problem.obj_normals_np[tip_index]
+        radii = _tip_radii(state).detach().reshape(-1).numpy()
+        sd_tip = ((tips - o) * n).sum(-1) - radii
+        trusted = _trusted(tips, o, n, config.contact_m + radii, config.object_lateral_m)
+        self.tip_contact = torch.as_tensor((trusted & (sd_tip < config.contact_m)).reshape(B, 5)).float()
+
+
+def _trusted(points, o, n, radius_m, lateral_m) -> np.ndarray:
+    """Where the plane of the nearest object point predicts the object's signed distance.
+
+    Trusted: the point is within ``radius_m`` of that object point and lies in a 45-degree
+    cone about its normal (or within ``lateral_m`` of the normal line). Off the cone the
+    nearest point is the rim of a hole (the surface hidden under the fingers) or an edge.
+    """
+    offset = points - o
+    sd = (offset * n).sum(-1)
+    lateral = np.linalg.norm(offset - sd[:, None] * n, axis=1)
+    return (np.linalg.norm(offset, axis=1) < radius_m) & (lateral <= np.maximum(lateral_m, np.abs(sd)))
+
+
+def _tips(state):
+    """(B, 5, 3) fingertip cap centres and (B, 5) radii (the distal capsules' far ends)."""
+    return state.solids.capsule_b[:, 2 + 2 :: 3]
+
+
+def _tip_radii(state):
+    return state.solids.capsule_radius[:, 2 + 2 :: 3]
+
+
+def _terms(problem: _Problem, hyp: _Hypotheses, config: HandFitConfig, points, corr, samples_cfg) -> tuple:
+    """Per-hypothesis term values (B,) and the state."""
+    import torch
+    import torch.nn.functional as F
+
+    model = problem.model
+    state = hyp.state(model)
+    samples = state.solids.surface_samples(*samples_cfg)
+    if corr is None:
+        return state, samples, None
+    B = hyp.t.shape[0]
+    out = {}
+    # data: hand points to the model surface (Cauchy)
+    sdf = state.solids.sdf_near(points[None].expand(B, -1, -1), corr.point_capsules)
+    sigma2 = config.robust_m**2
+    out["data"] = (sigma2 * torch.log1p(sdf**2 / sigma2)).mean(-1)
+    p = samples.points
+    # coverage: visible model samples to the nearest observed hand point (truncated)
+    matched = problem.hand[corr.hand_index]
+    d = (p - matched).norm(dim=-1).clamp(max=config.coverage_truncate_m)
+    out["coverage"] = (corr.coverage * d**2).sum(-1) / corr.coverage.sum(-1).clamp(min=1.0)
+    # silhouette: projected samples onto the hand-or-object masks
+    sil = torch.zeros(B)
+    if problem.silhouettes:
+        for dt, fx, fy, cx, cy, R, t in problem.silhouettes:
+            pc = p @ R.T + t
+            z = pc[..., 2].clamp(min=0.05)
+            u = fx * pc[..., 0] / z + cx
+            v = fy * pc[..., 1] / z + cy
+            H, W = dt.shape[-2:]
+            inside = ((u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1) & (pc[..., 2] > 0.05)).float() * corr.exposed
+            grid = torch.stack([u / (W - 1) * 2 - 1, v / (H - 1) * 2 - 1], dim=-1).reshape(1, -1, 1, 2)
+            px = F.grid_sample(dt, grid, align_corners=True, padding_mode="border").reshape(B, -1)
+            metric = (px * z / fx).clamp(max=config.silhouette_truncate_m)
+            sil = sil + (inside * metric**2).sum(-1) / inside.sum(-1).clamp(min=1.0)
+        sil = sil / len(problem.silhouettes)
+    out["silhouette"] = sil
+    # no penetration: samples inside the object (signed distance via nearest point + normal)
+    o, n = problem.obj[corr.obj_index], problem.obj_normals[corr.obj_index]
+    sd = ((p - o) * n).sum(-1)
+    out["penetration"] = (corr.near_object * torch.relu(-sd - config.object_tolerance_m) ** 2).mean(-1)
+    # contact: fingertips ending near the object pulled onto its surface
+    tips, radii = _tips(state), _tip_radii(state)
+    o, n = problem.obj[corr.tip_index], problem.obj_normals[corr.tip_index]
+    sd_tip = ((tips - o) * n).sum(-1) - radii
+    out["contact"] = (corr.tip_contact * torch.relu(sd_tip.abs() - config.object_tolerance_m) ** 2).mean(-1)
+    # priors: joint limits (barrier), natural posture (weak), shape
+    lo, hi = model.lower, model.upper
+    out["joint_limit"] = (torch.relu(lo - hyp.q) ** 2 + torch.relu(hyp.q - hi) ** 2).sum(-1)
+    out["posture"] = ((hyp.q - problem.posture) ** 2).sum(-1)
+    out["abduction"] = ((hyp.q - problem.posture)[:, problem.abduction] ** 2).sum(-1)
+    scale = hyp.log_scale.exp()
+    length = scale * (problem.length_base_m + hyp.finger[:, 2] * problem.length_fingers_m)
+    l_lo, l_hi = config.hand_length_range_m
+    f_lo, f_hi = config.finger_factor_range
+    barrier = torch.relu(l_lo - length) ** 2 + torch.relu(length - l_hi) ** 2
+    barrier = barrier + 0.01 * (torch.relu(f_lo - hyp.finger) ** 2 + torch.relu(hyp.finger - f_hi) ** 2).sum(-1)
+    out["shape"] = barrier
+    out["finger_prior"] = ((hyp.finger - 1.0) ** 2).sum(-1)
+    return state, samples, out
+
+
+_WEIGHTS = (
+    "data",
+    "coverage",
+    "silhouette",
+    "penetration",
+    "contact",
+    "joint_limit",
+    "posture",
+    "abduction",
+    "shape",
+    "finger_prior",
+)
+
+
+def _total(out: dict, config: HandFitConfig, use: tuple[str, ...]):
+    return sum(getattr(config, f"w_{name}") * out[name] for name in use)
+
+
+def _run_stage(problem, hyp, config, iterations, points, use, learn_joints, samples_cfg, decay):
+    import torch
+
+    groups = [
+        {"params": [hyp.omega], "lr": config.lr_rotation},
+        {"params": [hyp.t], "lr": config.lr_translation_m},
+        {"params": [hyp.log_scale], "lr": config.lr_scale},
+    ]
+    if learn_joints:
+        groups += [{"params": [hyp.q], "lr": config.lr_joints}, {"params": [hyp.finger], "lr": config.lr_finger}]
+    optimiser = torch.optim.Adam(groups)
+    base_lr = [g["lr"] for g in groups]
+    corr = None
+    out = None
+    for step in range(iterations):
+        if step % config.correspondence_every == 0:
+            with torch.no_grad():
+                state, samples, _ = _terms(problem, hyp, config, points, None, samples_cfg)
+                corr = _Correspondences(problem, state, samples, points, config)
+        for g, lr in zip(optimiser.param_groups, base_lr):
+            g["lr"] = lr * decay ** (step / max(iterations - 1, 1))
+        optimiser.zero_grad()
+        _, _, out = _terms(problem, hyp, config, points, corr, samples_cfg)
+        loss = _total(out, config, use)
+        loss.sum().backward()
+        optimiser.step()
+    with torch.no_grad():
+        state, samples, _ = _terms(problem, hyp, config, points, None, samples_cfg)
+        corr = _Correspondences(problem, state, samples, points, config)
+        _, _, out = _terms(problem, hyp, config, points, corr, samples_cfg)
+        return _total(out, config, use), out
+
+
+def _initial_hypotheses(problem: _Problem, config: HandFitConfig) -> tuple[_Hypotheses, list[str]]:
+    """Rotations from :func:`_initial_rotations`, translated so the model's near part sits on the points."""
+    import torch
+
+    rotations, labels = _initial_rotations(problem, config)
+    B = len(rotations)
+    R0 = torch.as_tensor(rotations, dtype=torch.float32)
+    q = problem.posture.expand(B, -1).clone()
+    zeros = torch.zeros(B, 3)
+    with torch.no_grad():
+        state = problem.model.forward(R0, zeros, q, torch.ones(B), torch.ones(B, 5))
+        samples = state.solids.surface_samples(config.samples_per_capsule, config.samples_per_box_edge)
+        # the model's part that the cut keeps: the hand and the forearm near the wrist
+        local_x = (samples.points @ R0)[..., 0]  # x in the hand frame (t = 0)
+        keep = torch.as_tensor(samples.part != "forearm")[None] | (local_x > -0.06)
+        centre = (samples.points * keep[..., None]).sum(1) / keep.sum(1, keepdim=True)
+    target = torch.as_tensor(problem.hand_np.mean(axis=0), dtype=torch.float32)
+    t = target[None] - centre
+    return _Hypotheses(R0, t, q, torch.zeros(B), torch.ones(B, 5)), labels
+
+
+def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[InitDiagnostics]]:
+    import torch
+
+    samples_cfg = (tuple(config.samples_per_capsule), config.samples_per_box_edge)
+    hyp, labels = _initial_hypotheses(problem, config)
+    coarse_points = problem.hand[torch.as_tensor(problem.coarse_index)]
+    coarse_use = ("data", "coverage", "silhouette", "shape")
+    coarse_loss, _ = _run_stage(
+        problem, hyp, config, config.coarse_iterations, coarse_points, coarse_use, False, samples_cfg, 1.0
+    )
+    diagnostics = [InitDiagnostics(label, float(v)) for label, v in zip(labels, coarse_loss)]
+    order = torch.argsort(coarse_loss)[: config.keep]
+    fine = hyp.select(order)
+    fine_loss, out = _run_stage(
+        problem, fine, config, config.fine_iterations, problem.hand, _WEIGHTS, True, samples_cfg, config.lr_decay
+    )
+    for k, index in enumerate(order.tolist()):
+        diagnostics[index].fine_loss = float(fine_loss[k])
+        diagnostics[index].terms = {name: float(out[name][k]) for name in _WEIGHTS}
+    winner = int(torch.argmin(fine_loss))
+    with torch.no_grad():
+        R = fine.rotation()[winner].double().numpy()
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = fine.t[winner].double().numpy()
+        state = fine.state(problem.model)
+        sdf = state.solids.sdf(problem.hand[None].expand(len(order), -1, -1))[winner]
+    # re-orthonormalise (float32 rotations drift slightly)
+    U, _, Vt = np.linalg.svd(T[:3, :3])
+    T[:3, :3] = U @ Vt
+    finger = fine.finger[winner].detach().double().numpy()
+    best = _Best(
+        scale=float(fine.log_scale[winner].exp()),
+        finger_length={name: float(v) for name, v in zip(FINGER_NAMES, finger)},
+        joint_angles=dict(zip(problem.model.joint_names, fine.q[winner].detach().double().numpy().tolist())),
+        T_model_hand=T,
+        residual_m=float(torch.sqrt((sdf**2).mean())),
+        loss=float(fine_loss[winner]),
+    )
+    return best, diagnostics
