@@ -72,9 +72,13 @@ class HandFitConfig(Section):
             is taken in ``init_tilt_directions`` directions.
         init_tilt_directions: directions per non-zero tilt.
         init_rolls: rolls about the axis per direction (evenly spaced over a full turn).
-        keep: hypotheses carried from the coarse to the fine stage.
-        coarse_iterations, fine_iterations: Adam steps of each stage.
+        middle_keep: hypotheses carried from the coarse to the middle stage.
+        keep: hypotheses carried from the middle to the fine stage.
+        coarse_iterations, middle_iterations, fine_iterations: Adam steps of each stage.
         coarse_points: hand points used in the coarse stage.
+        coarse_samples: (rings, points per ring) and box grid of the coarse stage's samples.
+        init_forearm_m: the forearm this far behind the wrist counts as seen when centring
+            an initialisation on the points.
         lr_rotation, lr_translation_m, lr_joints, lr_scale, lr_finger: Adam step sizes
             (rotation as axis-angle increments, scale as its logarithm).
         lr_decay: the fine stage's step sizes fall geometrically to this fraction.
@@ -111,10 +115,14 @@ class HandFitConfig(Section):
     init_tilts_rad: tuple[float, ...] = (0.0, 0.45)
     init_tilt_directions: int = 4
     init_rolls: int = 8
-    keep: int = 4
-    coarse_iterations: int = 60
-    fine_iterations: int = 220
-    coarse_points: int = 400
+    middle_keep: int = 8
+    keep: int = 3
+    coarse_iterations: int = 30
+    middle_iterations: int = 40
+    fine_iterations: int = 150
+    coarse_points: int = 300
+    coarse_samples: tuple[tuple[int, int], int] = ((3, 6), 3)
+    init_forearm_m: float = 0.06
     lr_rotation: float = 0.03
     lr_translation_m: float = 0.004
     lr_joints: float = 0.04
@@ -192,13 +200,15 @@ class InitDiagnostics:
 
     Attributes:
         label: its axis tilt and roll.
-        coarse_loss: loss after the coarse stage.
+        coarse_loss: loss after the coarse stage (pose and scale only).
+        middle_loss: loss after the middle stage (None when not carried on).
         fine_loss: final loss of the fine stage (None when not carried on).
         terms: the fine stage's final value of every term (unweighted).
     """
 
     label: str
     coarse_loss: float
+    middle_loss: float | None = None
     fine_loss: float | None = None
     terms: dict[str, float] = field(default_factory=dict)
 
@@ -471,48 +481,64 @@ class _Hypotheses:
             return _Hypotheses(R0, self.t[index], self.q[index], self.log_scale[index], self.finger[index])
 
 
-class _Correspondences:
-    """Nearest neighbours of the model samples and fingertips, refreshed every few steps (no gradient)."""
+@dataclass(frozen=True)
+class _Stage:
+    """One optimisation stage: which terms, which parameters, how long."""
 
-    def __init__(self, problem: _Problem, state, samples, points, config: HandFitConfig):
+    iterations: int
+    terms: tuple[str, ...]
+    learn_joints: bool  # joints and finger factors too (else pose and scale only)
+    samples: tuple  # (per_capsule, per_box_edge) of the surface samples
+    decay: float  # step sizes fall geometrically to this fraction
+    refresh_self: bool  # recompute which samples are exposed at every refresh (joints move)
+
+
+def _self_masks(state, samples, config: HandFitConfig):
+    """(exposed, open): samples on the union's surface, and those not facing into a crevice."""
+    import torch
+
+    with torch.no_grad():
+        p = samples.points
+        exposed = state.solids.sdf(p) > -1e-3
+        # a step out along the normal that lands in another solid: between fingers, hidden
+        open_side = state.solids.sdf(p + config.crevice_m * samples.normals) > 0.0
+    return exposed, open_side
+
+
+class _Correspondences:
+    """Nearest neighbours and masks for the current hypotheses, refreshed every few steps (no gradient)."""
+
+    def __init__(self, problem: _Problem, state, samples, points, config: HandFitConfig, stage: _Stage, masks):
         import torch
 
-        p = samples.points.detach()
-        B, S, _ = p.shape
-        flat = p.reshape(-1, 3).numpy()
-        d_hand, self.hand_index = problem.hand_tree.query(flat, workers=config.threads)
-        d_obj, obj_index = problem.obj_tree.query(flat, workers=config.threads)
-        self.hand_index = torch.as_tensor(self.hand_index.reshape(B, S))
-        self.obj_index = torch.as_tensor(obj_index.reshape(B, S))
-        d_obj = torch.as_tensor(d_obj.reshape(B, S), dtype=torch.float32)
-        with torch.no_grad():
-            # exposed: on the union's surface, not buried in another solid
-            exposed = state.solids.sdf(p) > -1e-3
-            # in a crevice: a step out along the normal lands in another solid (between fingers)
-            open_side = state.solids.sdf(p + config.crevice_m * samples.normals.detach()) > 0.0
-        part = samples.part
-        forearm = torch.as_tensor(part == "forearm")[None]
-        self.coverage = (
-            exposed
-            & open_side
-            & (d_obj > config.coverage_clearance_m)
-            & ~(forearm & (d_obj > config.coverage_forearm_m))
-        ).float()
-        self.exposed = exposed.float()
-        o, n = problem.obj_np[obj_index], problem.obj_normals_np[obj_index]
-        trusted = _trusted(flat, o, n, config.penetration_radius_m, config.object_lateral_m).reshape(B, S)
-        self.near_object = (exposed & torch.as_tensor(trusted)).float()
+        B, S, _ = samples.points.shape
+        flat = samples.points.detach().reshape(-1, 3).numpy()
         with torch.no_grad():
             self.point_capsules = state.solids.nearest_capsules(points[None].expand(B, -1, -1), 2)
-        tips = _tips(state).detach()
-        tips = tips.reshape(-1, 3).numpy()
-        d_tip, tip_index = problem.obj_tree.query(tips, workers=config.threads)
-        self.tip_index = torch.as_tensor(tip_index.reshape(B, 5))
-        o, n = problem.obj_np[tip_index], problem.obj_normals_np[tip_index]
-        radii = _tip_radii(state).detach().reshape(-1).numpy()
-        sd_tip = ((tips - o) * n).sum(-1) - radii
-        trusted = _trusted(tips, o, n, config.contact_m + radii, config.object_lateral_m)
-        self.tip_contact = torch.as_tensor((trusted & (sd_tip < config.contact_m)).reshape(B, 5)).float()
+        exposed, open_side = masks
+        self.exposed = exposed.float()
+        d_obj, obj_index = problem.obj_tree.query(flat, workers=config.threads)
+        if "coverage" in stage.terms:
+            hand_index = problem.hand_tree.query(flat, workers=config.threads)[1]
+            self.hand_index = torch.as_tensor(hand_index.reshape(B, S))
+            d = torch.as_tensor(d_obj.reshape(B, S), dtype=torch.float32)
+            forearm = torch.as_tensor(samples.part == "forearm")[None]
+            visible = exposed & open_side & (d > config.coverage_clearance_m)
+            self.coverage = (visible & ~(forearm & (d > config.coverage_forearm_m))).float()
+        if "penetration" in stage.terms:
+            self.obj_index = torch.as_tensor(obj_index.reshape(B, S))
+            o, n = problem.obj_np[obj_index], problem.obj_normals_np[obj_index]
+            trusted = _trusted(flat, o, n, config.penetration_radius_m, config.object_lateral_m).reshape(B, S)
+            self.near_object = (exposed & torch.as_tensor(trusted)).float()
+        if "contact" in stage.terms:
+            tips = _tips(state).detach().reshape(-1, 3).numpy()
+            tip_index = problem.obj_tree.query(tips, workers=config.threads)[1]
+            self.tip_index = torch.as_tensor(tip_index.reshape(B, 5))
+            o, n = problem.obj_np[tip_index], problem.obj_normals_np[tip_index]
+            radii = _tip_radii(state).detach().reshape(-1).numpy()
+            sd_tip = ((tips - o) * n).sum(-1) - radii
+            trusted = _trusted(tips, o, n, config.contact_m + radii, config.object_lateral_m)
+            self.tip_contact = torch.as_tensor((trusted & (sd_tip < config.contact_m)).reshape(B, 5)).float()
 
 
 def _trusted(points, o, n, radius_m, lateral_m) -> np.ndarray:
@@ -529,77 +555,75 @@ def _trusted(points, o, n, radius_m, lateral_m) -> np.ndarray:
 
 
 def _tips(state):
-    """(B, 5, 3) fingertip cap centres and (B, 5) radii (the distal capsules' far ends)."""
-    return state.solids.capsule_b[:, 2 + 2 :: 3]
+    """(B, 5, 3) fingertip cap centres (the distal capsules' far ends)."""
+    return state.solids.capsule_b[:, 4::3]
 
 
 def _tip_radii(state):
-    return state.solids.capsule_radius[:, 2 + 2 :: 3]
+    return state.solids.capsule_radius[:, 4::3]
 
 
-def _terms(problem: _Problem, hyp: _Hypotheses, config: HandFitConfig, points, corr, samples_cfg) -> tuple:
-    """Per-hypothesis term values (B,) and the state."""
+def _silhouette(problem: _Problem, p, exposed, config: HandFitConfig):
+    """(B,) mean squared metric distance of projected samples to the hand-or-object masks."""
     import torch
     import torch.nn.functional as F
 
+    total = torch.zeros(p.shape[0])
+    for dt, fx, fy, cx, cy, R, t in problem.silhouettes:
+        pc = p @ R.T + t
+        z = pc[..., 2].clamp(min=0.05)
+        u = fx * pc[..., 0] / z + cx
+        v = fy * pc[..., 1] / z + cy
+        H, W = dt.shape[-2:]
+        inside = ((u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1) & (pc[..., 2] > 0.05)).float() * exposed
+        grid = torch.stack([u / (W - 1) * 2 - 1, v / (H - 1) * 2 - 1], dim=-1).reshape(1, -1, 1, 2)
+        px = F.grid_sample(dt, grid, align_corners=True, padding_mode="border").reshape(p.shape[:2])
+        metric = (px * z / fx).clamp(max=config.silhouette_truncate_m)  # pixels -> metres at the sample
+        total = total + (inside * metric**2).sum(-1) / inside.sum(-1).clamp(min=1.0)
+    return total / max(len(problem.silhouettes), 1)
+
+
+def _terms(problem: _Problem, hyp: _Hypotheses, state, samples, points, corr, config: HandFitConfig, use) -> dict:
+    """Every term of ``use`` per hypothesis, (B,) tensors (unweighted)."""
+    import torch
+
     model = problem.model
-    state = hyp.state(model)
-    samples = state.solids.surface_samples(*samples_cfg)
-    if corr is None:
-        return state, samples, None
     B = hyp.t.shape[0]
     out = {}
-    # data: hand points to the model surface (Cauchy)
+    p = samples.points
+    # data: hand points to the model surface (Cauchy-robust)
     sdf = state.solids.sdf_near(points[None].expand(B, -1, -1), corr.point_capsules)
     sigma2 = config.robust_m**2
     out["data"] = (sigma2 * torch.log1p(sdf**2 / sigma2)).mean(-1)
-    p = samples.points
-    # coverage: visible model samples to the nearest observed hand point (truncated)
-    matched = problem.hand[corr.hand_index]
-    d = (p - matched).norm(dim=-1).clamp(max=config.coverage_truncate_m)
-    out["coverage"] = (corr.coverage * d**2).sum(-1) / corr.coverage.sum(-1).clamp(min=1.0)
-    # silhouette: projected samples onto the hand-or-object masks
-    sil = torch.zeros(B)
-    if problem.silhouettes:
-        for dt, fx, fy, cx, cy, R, t in problem.silhouettes:
-            pc = p @ R.T + t
-            z = pc[..., 2].clamp(min=0.05)
-            u = fx * pc[..., 0] / z + cx
-            v = fy * pc[..., 1] / z + cy
-            H, W = dt.shape[-2:]
-            inside = ((u >= 0) & (u <= W - 1) & (v >= 0) & (v <= H - 1) & (pc[..., 2] > 0.05)).float() * corr.exposed
-            grid = torch.stack([u / (W - 1) * 2 - 1, v / (H - 1) * 2 - 1], dim=-1).reshape(1, -1, 1, 2)
-            px = F.grid_sample(dt, grid, align_corners=True, padding_mode="border").reshape(B, -1)
-            metric = (px * z / fx).clamp(max=config.silhouette_truncate_m)
-            sil = sil + (inside * metric**2).sum(-1) / inside.sum(-1).clamp(min=1.0)
-        sil = sil / len(problem.silhouettes)
-    out["silhouette"] = sil
-    # no penetration: samples inside the object (signed distance via nearest point + normal)
-    o, n = problem.obj[corr.obj_index], problem.obj_normals[corr.obj_index]
-    sd = ((p - o) * n).sum(-1)
-    out["penetration"] = (corr.near_object * torch.relu(-sd - config.object_tolerance_m) ** 2).mean(-1)
-    # contact: fingertips ending near the object pulled onto its surface
-    tips, radii = _tips(state), _tip_radii(state)
-    o, n = problem.obj[corr.tip_index], problem.obj_normals[corr.tip_index]
-    sd_tip = ((tips - o) * n).sum(-1) - radii
-    out["contact"] = (corr.tip_contact * torch.relu(sd_tip.abs() - config.object_tolerance_m) ** 2).mean(-1)
-    # priors: joint limits (barrier), natural posture (weak), shape
-    lo, hi = model.lower, model.upper
-    out["joint_limit"] = (torch.relu(lo - hyp.q) ** 2 + torch.relu(hyp.q - hi) ** 2).sum(-1)
-    out["posture"] = ((hyp.q - problem.posture) ** 2).sum(-1)
-    out["abduction"] = ((hyp.q - problem.posture)[:, problem.abduction] ** 2).sum(-1)
-    scale = hyp.log_scale.exp()
-    length = scale * (problem.length_base_m + hyp.finger[:, 2] * problem.length_fingers_m)
-    l_lo, l_hi = config.hand_length_range_m
-    f_lo, f_hi = config.finger_factor_range
+    if "coverage" in use:  # visible model samples to the nearest observed hand point (truncated)
+        d = (p - problem.hand[corr.hand_index]).norm(dim=-1).clamp(max=config.coverage_truncate_m)
+        out["coverage"] = (corr.coverage * d**2).sum(-1) / corr.coverage.sum(-1).clamp(min=1.0)
+    if "silhouette" in use:
+        out["silhouette"] = _silhouette(problem, p, corr.exposed, config)
+    if "penetration" in use:  # samples inside the object (nearest object point's plane)
+        o, n = problem.obj[corr.obj_index], problem.obj_normals[corr.obj_index]
+        depth = torch.relu(-((p - o) * n).sum(-1) - config.object_tolerance_m)
+        out["penetration"] = (corr.near_object * depth**2).mean(-1)
+    if "contact" in use:  # fingertips ending near the object pulled onto its surface
+        tips = _tips(state)
+        o, n = problem.obj[corr.tip_index], problem.obj_normals[corr.tip_index]
+        gap = ((tips - o) * n).sum(-1) - _tip_radii(state)
+        out["contact"] = (corr.tip_contact * torch.relu(gap.abs() - config.object_tolerance_m) ** 2).mean(-1)
+    # priors: joint limits (barrier), natural posture and finger spread (weak), shape
+    dq = hyp.q - problem.posture
+    out["joint_limit"] = (torch.relu(model.lower - hyp.q) ** 2 + torch.relu(hyp.q - model.upper) ** 2).sum(-1)
+    out["posture"] = (dq**2).sum(-1)
+    out["abduction"] = (dq[:, problem.abduction] ** 2).sum(-1)
+    length = hyp.log_scale.exp() * (problem.length_base_m + hyp.finger[:, 2] * problem.length_fingers_m)
+    (l_lo, l_hi), (f_lo, f_hi) = config.hand_length_range_m, config.finger_factor_range
     barrier = torch.relu(l_lo - length) ** 2 + torch.relu(length - l_hi) ** 2
-    barrier = barrier + 0.01 * (torch.relu(f_lo - hyp.finger) ** 2 + torch.relu(hyp.finger - f_hi) ** 2).sum(-1)
-    out["shape"] = barrier
+    finger_barrier = (torch.relu(f_lo - hyp.finger) ** 2 + torch.relu(hyp.finger - f_hi) ** 2).sum(-1)
+    out["shape"] = barrier + 0.01 * finger_barrier  # 0.01: a factor off by 0.1 weighs like 1 cm of length
     out["finger_prior"] = ((hyp.finger - 1.0) ** 2).sum(-1)
-    return state, samples, out
+    return {name: out[name] for name in use}
 
 
-_WEIGHTS = (
+_TERMS = (
     "data",
     "coverage",
     "silhouette",
@@ -613,11 +637,12 @@ _WEIGHTS = (
 )
 
 
-def _total(out: dict, config: HandFitConfig, use: tuple[str, ...]):
-    return sum(getattr(config, f"w_{name}") * out[name] for name in use)
+def _total(out: dict, config: HandFitConfig):
+    return sum(getattr(config, f"w_{name}") * value for name, value in out.items())
 
 
-def _run_stage(problem, hyp, config, iterations, points, use, learn_joints, samples_cfg, decay):
+def _run_stage(problem: _Problem, hyp: _Hypotheses, points, stage: _Stage, config: HandFitConfig):
+    """Adam on the stage's terms; returns the final (B,) loss and terms."""
     import torch
 
     groups = [
@@ -625,29 +650,38 @@ def _run_stage(problem, hyp, config, iterations, points, use, learn_joints, samp
         {"params": [hyp.t], "lr": config.lr_translation_m},
         {"params": [hyp.log_scale], "lr": config.lr_scale},
     ]
-    if learn_joints:
+    if stage.learn_joints:
         groups += [{"params": [hyp.q], "lr": config.lr_joints}, {"params": [hyp.finger], "lr": config.lr_finger}]
     optimiser = torch.optim.Adam(groups)
     base_lr = [g["lr"] for g in groups]
-    corr = None
-    out = None
-    for step in range(iterations):
+    use = tuple(t for t in _TERMS if t in stage.terms and (t != "silhouette" or problem.silhouettes))
+    masks = corr = None
+
+    def refresh():
+        nonlocal masks
+        with torch.no_grad():
+            state = hyp.state(problem.model)
+            samples = state.solids.surface_samples(*stage.samples)
+            if masks is None or stage.refresh_self:
+                masks = _self_masks(state, samples, config)
+            return _Correspondences(problem, state, samples, points, config, stage, masks)
+
+    for step in range(stage.iterations):
         if step % config.correspondence_every == 0:
-            with torch.no_grad():
-                state, samples, _ = _terms(problem, hyp, config, points, None, samples_cfg)
-                corr = _Correspondences(problem, state, samples, points, config)
+            corr = refresh()
         for g, lr in zip(optimiser.param_groups, base_lr):
-            g["lr"] = lr * decay ** (step / max(iterations - 1, 1))
+            g["lr"] = lr * stage.decay ** (step / max(stage.iterations - 1, 1))
         optimiser.zero_grad()
-        _, _, out = _terms(problem, hyp, config, points, corr, samples_cfg)
-        loss = _total(out, config, use)
-        loss.sum().backward()
+        state = hyp.state(problem.model)
+        samples = state.solids.surface_samples(*stage.samples)
+        _total(_terms(problem, hyp, state, samples, points, corr, config, use), config).sum().backward()
         optimiser.step()
+    corr = refresh()
     with torch.no_grad():
-        state, samples, _ = _terms(problem, hyp, config, points, None, samples_cfg)
-        corr = _Correspondences(problem, state, samples, points, config)
-        _, _, out = _terms(problem, hyp, config, points, corr, samples_cfg)
-        return _total(out, config, use), out
+        state = hyp.state(problem.model)
+        samples = state.solids.surface_samples(*stage.samples)
+        out = _terms(problem, hyp, state, samples, points, corr, config, use)
+        return _total(out, config), out
 
 
 def _initial_hypotheses(problem: _Problem, config: HandFitConfig) -> tuple[_Hypotheses, list[str]]:
@@ -658,56 +692,58 @@ def _initial_hypotheses(problem: _Problem, config: HandFitConfig) -> tuple[_Hypo
     B = len(rotations)
     R0 = torch.as_tensor(rotations, dtype=torch.float32)
     q = problem.posture.expand(B, -1).clone()
-    zeros = torch.zeros(B, 3)
     with torch.no_grad():
-        state = problem.model.forward(R0, zeros, q, torch.ones(B), torch.ones(B, 5))
-        samples = state.solids.surface_samples(config.samples_per_capsule, config.samples_per_box_edge)
-        # the model's part that the cut keeps: the hand and the forearm near the wrist
-        local_x = (samples.points @ R0)[..., 0]  # x in the hand frame (t = 0)
-        keep = torch.as_tensor(samples.part != "forearm")[None] | (local_x > -0.06)
+        state = problem.model.forward(R0, torch.zeros(B, 3), q, torch.ones(B), torch.ones(B, 5))
+        samples = state.solids.surface_samples(*config.coarse_samples)
+        # the part of the model the cut keeps: the hand and the forearm near the wrist
+        local_x = (samples.points @ R0)[..., 0]  # x in the hand frame (the wrist is at 0)
+        keep = torch.as_tensor(samples.part != "forearm")[None] | (local_x > -config.init_forearm_m)
         centre = (samples.points * keep[..., None]).sum(1) / keep.sum(1, keepdim=True)
     target = torch.as_tensor(problem.hand_np.mean(axis=0), dtype=torch.float32)
-    t = target[None] - centre
-    return _Hypotheses(R0, t, q, torch.zeros(B), torch.ones(B, 5)), labels
+    return _Hypotheses(R0, target[None] - centre, q, torch.zeros(B), torch.ones(B, 5)), labels
 
 
 def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[InitDiagnostics]]:
     import torch
 
-    samples_cfg = (tuple(config.samples_per_capsule), config.samples_per_box_edge)
     hyp, labels = _initial_hypotheses(problem, config)
+    coarse = _Stage(
+        config.coarse_iterations, ("data", "coverage", "silhouette", "shape"), False, config.coarse_samples, 1.0, False
+    )
     coarse_points = problem.hand[torch.as_tensor(problem.coarse_index)]
-    coarse_use = ("data", "coverage", "silhouette", "shape")
-    coarse_loss, _ = _run_stage(
-        problem, hyp, config, config.coarse_iterations, coarse_points, coarse_use, False, samples_cfg, 1.0
-    )
+    coarse_loss, _ = _run_stage(problem, hyp, coarse_points, coarse, config)
     diagnostics = [InitDiagnostics(label, float(v)) for label, v in zip(labels, coarse_loss)]
-    order = torch.argsort(coarse_loss)[: config.keep]
-    fine = hyp.select(order)
-    fine_loss, out = _run_stage(
-        problem, fine, config, config.fine_iterations, problem.hand, _WEIGHTS, True, samples_cfg, config.lr_decay
-    )
+    # middle stage: the best few, joints free, every term, still on the coarse data
+    order = torch.argsort(coarse_loss)[: config.middle_keep]
+    middle_hyp = hyp.select(order)
+    middle = _Stage(config.middle_iterations, _TERMS, True, config.coarse_samples, 1.0, True)
+    middle_loss, _ = _run_stage(problem, middle_hyp, coarse_points, middle, config)
+    for k, index in enumerate(order.tolist()):
+        diagnostics[index].middle_loss = float(middle_loss[k])
+    # fine stage: the best of those on all the data
+    chosen = torch.argsort(middle_loss)[: config.keep]
+    fine_hyp = middle_hyp.select(chosen)
+    order = order[chosen]
+    samples = (tuple(config.samples_per_capsule), config.samples_per_box_edge)
+    fine = _Stage(config.fine_iterations, _TERMS, True, samples, config.lr_decay, True)
+    fine_loss, out = _run_stage(problem, fine_hyp, problem.hand, fine, config)
     for k, index in enumerate(order.tolist()):
         diagnostics[index].fine_loss = float(fine_loss[k])
-        diagnostics[index].terms = {name: float(out[name][k]) for name in _WEIGHTS}
-    winner = int(torch.argmin(fine_loss))
+        diagnostics[index].terms = {name: float(value[k]) for name, value in out.items()}
+    w = int(torch.argmin(fine_loss))
     with torch.no_grad():
-        R = fine.rotation()[winner].double().numpy()
         T = np.eye(4)
-        T[:3, :3] = R
-        T[:3, 3] = fine.t[winner].double().numpy()
-        state = fine.state(problem.model)
-        sdf = state.solids.sdf(problem.hand[None].expand(len(order), -1, -1))[winner]
-    # re-orthonormalise (float32 rotations drift slightly)
-    U, _, Vt = np.linalg.svd(T[:3, :3])
-    T[:3, :3] = U @ Vt
-    finger = fine.finger[winner].detach().double().numpy()
-    best = _Best(
-        scale=float(fine.log_scale[winner].exp()),
-        finger_length={name: float(v) for name, v in zip(FINGER_NAMES, finger)},
-        joint_angles=dict(zip(problem.model.joint_names, fine.q[winner].detach().double().numpy().tolist())),
-        T_model_hand=T,
-        residual_m=float(torch.sqrt((sdf**2).mean())),
-        loss=float(fine_loss[winner]),
-    )
+        T[:3, :3] = fine_hyp.rotation()[w].double().numpy()
+        T[:3, 3] = fine_hyp.t[w].double().numpy()
+        sdf = fine_hyp.state(problem.model).solids.sdf(problem.hand[None].expand(len(order), -1, -1))[w]
+        U, _, Vt = np.linalg.svd(T[:3, :3])  # re-orthonormalise (float32 rotations drift slightly)
+        T[:3, :3] = U @ Vt
+        best = _Best(
+            scale=float(fine_hyp.log_scale[w].exp()),
+            finger_length={name: float(v) for name, v in zip(FINGER_NAMES, fine_hyp.finger[w].tolist())},
+            joint_angles=dict(zip(problem.model.joint_names, fine_hyp.q[w].tolist())),
+            T_model_hand=T,
+            residual_m=float(torch.sqrt((sdf**2).mean())),
+            loss=float(fine_loss[w]),
+        )
     return best, diagnostics
