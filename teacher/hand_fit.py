@@ -99,6 +99,8 @@ class HandFitConfig(Section):
             nearest object point up to which that point's plane is trusted).
         object_tolerance_m: penetration and contact gaps up to this are not penalised (the
             noise of the fused object surface).
+        object_neighbours: object points whose planes give a point's signed distance (the
+            largest of them: see :func:`_object_sdf`).
         contact_m: fingertips whose surface ends within this of the object are pulled onto it.
         hand_length_range_m: the shape prior's bounds on the hand length (wrist to middle tip).
         finger_factor_range: bounds on the finger length factors.
@@ -140,6 +142,7 @@ class HandFitConfig(Section):
     silhouette_truncate_m: float = 0.02
     penetration_radius_m: float = 0.02
     object_lateral_m: float = 0.004
+    object_neighbours: int = 4
     contact_m: float = 0.008
     object_tolerance_m: float = 0.002
     hand_length_range_m: tuple[float, float] = (0.14, 0.23)
@@ -526,32 +529,52 @@ class _Correspondences:
             visible = exposed & open_side & (d > config.coverage_clearance_m)
             self.coverage = (visible & ~(forearm & (d > config.coverage_forearm_m))).float()
         if "penetration" in stage.terms:
-            self.obj_index = torch.as_tensor(obj_index.reshape(B, S))
-            o, n = problem.obj_np[obj_index], problem.obj_normals_np[obj_index]
-            trusted = _trusted(flat, o, n, config.penetration_radius_m, config.object_lateral_m).reshape(B, S)
-            self.near_object = (exposed & torch.as_tensor(trusted)).float()
+            self.obj_index, trusted = _object_neighbours(problem, flat, config.penetration_radius_m, config)
+            self.near_object = (exposed & torch.as_tensor(trusted.reshape(B, S))).float()
+            self.obj_index = self.obj_index.reshape(B, S, -1)
         if "contact" in stage.terms:
-            tips = _tips(state).detach().reshape(-1, 3).numpy()
-            tip_index = problem.obj_tree.query(tips, workers=config.threads)[1]
-            self.tip_index = torch.as_tensor(tip_index.reshape(B, 5))
-            o, n = problem.obj_np[tip_index], problem.obj_normals_np[tip_index]
-            radii = _tip_radii(state).detach().reshape(-1).numpy()
-            sd_tip = ((tips - o) * n).sum(-1) - radii
-            trusted = _trusted(tips, o, n, config.contact_m + radii, config.object_lateral_m)
-            self.tip_contact = torch.as_tensor((trusted & (sd_tip < config.contact_m)).reshape(B, 5)).float()
+            tips = _tips(state).detach()
+            radii = _tip_radii(state).detach()
+            reach = config.contact_m + radii.reshape(-1).numpy()
+            index, trusted = _object_neighbours(problem, tips.reshape(-1, 3).numpy(), reach, config)
+            self.tip_index = index.reshape(B, 5, -1)
+            gap = _object_sdf(problem, tips, self.tip_index) - radii
+            self.tip_contact = (torch.as_tensor(trusted.reshape(B, 5)) & (gap < config.contact_m)).float()
+
+
+def _object_neighbours(problem: _Problem, points: np.ndarray, radius_m: float, config: HandFitConfig):
+    """The k nearest object points of each point (tensor of indices) and where their planes are trusted."""
+    import torch
+
+    k = config.object_neighbours
+    d, index = problem.obj_tree.query(points, k=k, workers=config.threads)
+    index = index.reshape(len(points), k)
+    o, n = problem.obj_np[index[:, 0]], problem.obj_normals_np[index[:, 0]]
+    trusted = _trusted(points, o, n, radius_m, config.object_lateral_m)
+    return torch.as_tensor(index), trusted
+
+
+def _object_sdf(problem: _Problem, points, index):
+    """Signed distance (m) of points (..., 3) to the object from its k nearest points' planes (..., k).
+
+    The largest of the plane distances: a point counts as inside only when it is behind
+    every neighbouring plane, so convex edges and corners do not read as penetration.
+    """
+    o, n = problem.obj[index], problem.obj_normals[index]
+    return ((points[..., None, :] - o) * n).sum(-1).max(dim=-1).values
 
 
 def _trusted(points, o, n, radius_m, lateral_m) -> np.ndarray:
     """Where the plane of the nearest object point predicts the object's signed distance.
 
-    Trusted: the point is within ``radius_m`` of that object point and lies in a 45-degree
-    cone about its normal (or within ``lateral_m`` of the normal line). Off the cone the
+    Trusted: the point is within ``radius_m`` of that object point and lies in a cone of
+    half-angle atan(1/2) (27 degrees) about its normal (or within ``lateral_m`` of the normal line). Off the cone the
     nearest point is the rim of a hole (the surface hidden under the fingers) or an edge.
     """
     offset = points - o
     sd = (offset * n).sum(-1)
     lateral = np.linalg.norm(offset - sd[:, None] * n, axis=1)
-    return (np.linalg.norm(offset, axis=1) < radius_m) & (lateral <= np.maximum(lateral_m, np.abs(sd)))
+    return (np.linalg.norm(offset, axis=1) < radius_m) & (lateral <= np.maximum(lateral_m, 0.5 * np.abs(sd)))
 
 
 def _tips(state):
@@ -601,13 +624,11 @@ def _terms(problem: _Problem, hyp: _Hypotheses, state, samples, points, corr, co
     if "silhouette" in use:
         out["silhouette"] = _silhouette(problem, p, corr.exposed, config)
     if "penetration" in use:  # samples inside the object (nearest object point's plane)
-        o, n = problem.obj[corr.obj_index], problem.obj_normals[corr.obj_index]
-        depth = torch.relu(-((p - o) * n).sum(-1) - config.object_tolerance_m)
+        depth = torch.relu(-_object_sdf(problem, p, corr.obj_index) - config.object_tolerance_m)
         out["penetration"] = (corr.near_object * depth**2).mean(-1)
     if "contact" in use:  # fingertips ending near the object pulled onto its surface
         tips = _tips(state)
-        o, n = problem.obj[corr.tip_index], problem.obj_normals[corr.tip_index]
-        gap = ((tips - o) * n).sum(-1) - _tip_radii(state)
+        gap = _object_sdf(problem, tips, corr.tip_index) - _tip_radii(state)
         out["contact"] = (corr.tip_contact * torch.relu(gap.abs() - config.object_tolerance_m) ** 2).mean(-1)
     # priors: joint limits (barrier), natural posture and finger spread (weak), shape
     dq = hyp.q - problem.posture
