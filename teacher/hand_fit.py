@@ -74,6 +74,8 @@ class HandFitConfig(Section):
         init_rolls: rolls about the axis per direction (evenly spaced over a full turn).
         middle_keep: hypotheses carried from the coarse to the middle stage.
         keep: hypotheses carried from the middle to the fine stage.
+        distinct_rad: hypotheses carried on differ by at least this rotation (best first;
+            filled up with the best of the rest when fewer differ).
         coarse_iterations, middle_iterations, fine_iterations: Adam steps of each stage.
         coarse_points: hand points used in the coarse stage.
         coarse_samples: (rings, points per ring) and box grid of the coarse stage's samples.
@@ -119,6 +121,7 @@ class HandFitConfig(Section):
     init_rolls: int = 8
     middle_keep: int = 8
     keep: int = 3
+    distinct_rad: float = 0.5
     coarse_iterations: int = 30
     middle_iterations: int = 40
     fine_iterations: int = 150
@@ -520,18 +523,20 @@ class _Correspondences:
             self.point_capsules = state.solids.nearest_capsules(points[None].expand(B, -1, -1), 2)
         exposed, open_side = masks
         self.exposed = exposed.float()
-        d_obj, obj_index = problem.obj_tree.query(flat, workers=config.threads)
+        d_obj, obj_index = problem.obj_tree.query(flat, k=config.object_neighbours, workers=config.threads)
+        d_obj, obj_index = d_obj.reshape(len(flat), -1), obj_index.reshape(len(flat), -1)
         if "coverage" in stage.terms:
             hand_index = problem.hand_tree.query(flat, workers=config.threads)[1]
             self.hand_index = torch.as_tensor(hand_index.reshape(B, S))
-            d = torch.as_tensor(d_obj.reshape(B, S), dtype=torch.float32)
+            d = torch.as_tensor(d_obj[:, 0].reshape(B, S), dtype=torch.float32)
             forearm = torch.as_tensor(samples.part == "forearm")[None]
             visible = exposed & open_side & (d > config.coverage_clearance_m)
             self.coverage = (visible & ~(forearm & (d > config.coverage_forearm_m))).float()
         if "penetration" in stage.terms:
-            self.obj_index, trusted = _object_neighbours(problem, flat, config.penetration_radius_m, config)
+            o, n = problem.obj_np[obj_index[:, 0]], problem.obj_normals_np[obj_index[:, 0]]
+            trusted = _trusted(flat, o, n, config.penetration_radius_m, config.object_lateral_m)
             self.near_object = (exposed & torch.as_tensor(trusted.reshape(B, S))).float()
-            self.obj_index = self.obj_index.reshape(B, S, -1)
+            self.obj_index = torch.as_tensor(obj_index.reshape(B, S, -1))
         if "contact" in stage.terms:
             tips = _tips(state).detach()
             radii = _tip_radii(state).detach()
@@ -593,7 +598,7 @@ def _silhouette(problem: _Problem, p, exposed, config: HandFitConfig):
 
     total = torch.zeros(p.shape[0])
     for dt, fx, fy, cx, cy, R, t in problem.silhouettes:
-        pc = p @ R.T + t
+        pc = (p[..., None, :] * R).sum(-1) + t  # R @ p (a broadcast beats mm on skinny shapes)
         z = pc[..., 2].clamp(min=0.05)
         u = fx * pc[..., 0] / z + cx
         v = fy * pc[..., 1] / z + cy
@@ -724,6 +729,27 @@ def _initial_hypotheses(problem: _Problem, config: HandFitConfig) -> tuple[_Hypo
     return _Hypotheses(R0, target[None] - centre, q, torch.zeros(B), torch.ones(B, 5)), labels
 
 
+def _distinct(hyp: _Hypotheses, loss, count: int, min_angle_rad: float):
+    """Indices of up to ``count`` hypotheses, best loss first, each turned at least
+    ``min_angle_rad`` from those before (several restarts that reached one pose count once).
+    Filled up with the best of the rest when fewer are distinct.
+    """
+    import torch
+
+    with torch.no_grad():
+        R = hyp.rotation()
+    order = torch.argsort(loss).tolist()
+    chosen: list[int] = []
+    for i in order:
+        if len(chosen) == count:
+            break
+        cos = [(torch.trace(R[i].T @ R[j]) - 1.0) / 2.0 for j in chosen]
+        if all(float(c) < math.cos(min_angle_rad) for c in cos):
+            chosen.append(i)
+    chosen += [i for i in order if i not in chosen][: count - len(chosen)]
+    return torch.as_tensor(chosen)
+
+
 def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[InitDiagnostics]]:
     import torch
 
@@ -735,14 +761,14 @@ def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[Ini
     coarse_loss, _ = _run_stage(problem, hyp, coarse_points, coarse, config)
     diagnostics = [InitDiagnostics(label, float(v)) for label, v in zip(labels, coarse_loss)]
     # middle stage: the best few, joints free, every term, still on the coarse data
-    order = torch.argsort(coarse_loss)[: config.middle_keep]
+    order = _distinct(hyp, coarse_loss, config.middle_keep, config.distinct_rad)
     middle_hyp = hyp.select(order)
     middle = _Stage(config.middle_iterations, _TERMS, True, config.coarse_samples, 1.0, True)
     middle_loss, _ = _run_stage(problem, middle_hyp, coarse_points, middle, config)
     for k, index in enumerate(order.tolist()):
         diagnostics[index].middle_loss = float(middle_loss[k])
     # fine stage: the best of those on all the data
-    chosen = torch.argsort(middle_loss)[: config.keep]
+    chosen = _distinct(middle_hyp, middle_loss, config.keep, config.distinct_rad)
     fine_hyp = middle_hyp.select(chosen)
     order = order[chosen]
     samples = (tuple(config.samples_per_capsule), config.samples_per_box_edge)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import torch
@@ -115,6 +116,50 @@ def box_sdf(points: torch.Tensor, T_ref_box: torch.Tensor, half_extent: torch.Te
     return outside.clamp(min=0.0) + inside
 
 
+@lru_cache(maxsize=16)
+def _sample_template(per_capsule: tuple[int, int], per_box_edge: int, dtype: torch.dtype):
+    """Fixed parametric sample coordinates: capsule (axial u, direction) and box face points."""
+    n_u, n_t = per_capsule
+    u_c = torch.linspace(0.0, 1.0, n_u, dtype=dtype)
+    th = torch.arange(n_t, dtype=dtype) * (2 * math.pi / n_t)
+    uu, tt = torch.meshgrid(u_c, th, indexing="ij")
+    radial = torch.stack([torch.zeros_like(tt), torch.cos(tt), torch.sin(tt)], -1)  # (axis, e1, e2)
+    h = math.sqrt(0.5)
+    ring45 = torch.stack([torch.full_like(th, h), torch.cos(th) * h, torch.sin(th) * h], -1)
+    cap_dirs = torch.cat([ring45, torch.tensor([[1.0, 0.0, 0.0]], dtype=dtype)])  # far (u = 1) cap
+    n_cap = len(cap_dirs)
+    u_all = torch.cat([uu.reshape(-1), torch.ones(n_cap, dtype=dtype), torch.zeros(n_cap, dtype=dtype)])
+    mirror = torch.tensor([-1.0, 1.0, 1.0], dtype=dtype)
+    d_all = torch.cat([radial.reshape(-1, 3), cap_dirs, cap_dirs * mirror])
+    is_tip = np.concatenate([np.zeros(n_u * n_t, bool), np.ones(n_cap, bool), np.zeros(n_cap, bool)])
+    g = torch.linspace(-1.0, 1.0, per_box_edge, dtype=dtype)
+    ga, gb = (x.reshape(-1) for x in torch.meshgrid(g, g, indexing="ij"))
+    faces, face_normals = [], []
+    for k in range(3):
+        others = [i for i in range(3) if i != k]
+        for sign in (-1.0, 1.0):
+            coords = [None, None, None]
+            coords[k] = torch.full_like(ga, sign)
+            coords[others[0]], coords[others[1]] = ga, gb
+            faces.append(torch.stack(coords, -1))
+            n = torch.zeros(len(ga), 3, dtype=dtype)
+            n[:, k] = sign
+            face_normals.append(n)
+    return u_all, d_all, is_tip, torch.cat(faces), torch.cat(face_normals)
+
+
+@lru_cache(maxsize=16)
+def _sample_labels(n_box: int, per_capsule: tuple[int, int], parts: tuple[str, ...], links: tuple[str, ...]):
+    """Per-sample solid index, part name and fingertip flag (shared arrays: do not modify)."""
+    is_tip = _sample_template(per_capsule, 2, torch.float32)[2]
+    per_capsule = len(is_tip)
+    solid = np.concatenate([np.zeros(n_box, int), np.repeat(np.arange(1, len(parts) + 1), per_capsule)])
+    part = np.array(["palm"] * n_box + [p for p in parts for _ in range(per_capsule)])
+    distal = np.array([link.endswith("_distal") for link in links])
+    tip = np.concatenate([np.zeros(n_box, bool), (distal[:, None] & is_tip[None, :]).reshape(-1)])
+    return solid, part, tip
+
+
 @dataclass
 class SurfaceSamples:
     """Points on the hand's solids, in the ``ref`` frame.
@@ -199,63 +244,31 @@ class HandSolids:
                 ring at 45 degrees and its pole.
             per_box_edge: grid points along each box edge on every face.
         """
-        n_u, n_t = per_capsule
-        dtype, device = self.capsule_a.dtype, self.capsule_a.device
-        # Capsule template in (axial u in [0, 1], direction) form: cylinder rings plus caps.
-        u_c = torch.linspace(0.0, 1.0, n_u, dtype=dtype, device=device)
-        th = torch.arange(n_t, dtype=dtype, device=device) * (2 * math.pi / n_t)
-        uu, tt = torch.meshgrid(u_c, th, indexing="ij")
-        radial = torch.stack([torch.zeros_like(tt), torch.cos(tt), torch.sin(tt)], -1)  # (axis, e1, e2)
-        ring45 = torch.stack([torch.full_like(th, math.sqrt(0.5)), torch.cos(th) * 0.7071, torch.sin(th) * 0.7071], -1)
-        pole = torch.tensor([[1.0, 0.0, 0.0]], dtype=dtype, device=device)
-        cap_dirs = torch.cat([ring45, pole])  # directions on the far (u = 1) cap, axial component > 0
-        n_cap = len(cap_dirs)
-        u_all = torch.cat([uu.reshape(-1), torch.ones(n_cap, dtype=dtype), torch.zeros(n_cap, dtype=dtype)])
-        mirror = torch.tensor([-1.0, 1.0, 1.0], dtype=dtype, device=device)
-        d_all = torch.cat([radial.reshape(-1, 3), cap_dirs, cap_dirs * mirror])
-        is_tip = np.concatenate([np.zeros(n_u * n_t, bool), np.ones(n_cap, bool), np.zeros(n_cap, bool)])
+        u_all, d_all, _, unit, n_local = _sample_template(tuple(per_capsule), per_box_edge, self.capsule_a.dtype)
         # Orthonormal frame per capsule: axis, e1, e2 (e1 from a fixed helper, continuous in the pose).
-        axis = self.capsule_b - self.capsule_a
-        axis = axis / (axis.norm(dim=-1, keepdim=True) + _EPS)
-        helper = torch.tensor([0.0, 0.0, 1.0], dtype=dtype, device=device).expand_as(axis)
-        alt = torch.tensor([0.0, 1.0, 0.0], dtype=dtype, device=device).expand_as(axis)
-        helper = torch.where((axis * helper).sum(-1, keepdim=True).abs() > 0.9, alt, helper)
+        ab = self.capsule_b - self.capsule_a
+        axis = ab / (ab.norm(dim=-1, keepdim=True) + _EPS)
+        helper = torch.zeros_like(axis)
+        helper[..., 2] = 1.0
+        alt = torch.zeros_like(axis)
+        alt[..., 1] = 1.0
+        helper = torch.where(axis[..., 2:].abs() > 0.9, alt, helper)
         e1 = torch.cross(axis, helper, dim=-1)
         e1 = e1 / (e1.norm(dim=-1, keepdim=True) + _EPS)
         e2 = torch.cross(axis, e1, dim=-1)
-        basis = torch.stack([axis, e1, e2], dim=-2)  # (B, C, 3, 3), rows
-        normals_c = torch.einsum("kj,bcji->bcki", d_all, basis)  # (B, C, K, 3)
-        centres = (
-            self.capsule_a[:, :, None] + u_all[None, None, :, None] * (self.capsule_b - self.capsule_a)[:, :, None]
-        )
+        d = d_all[None, None]  # (1, 1, K, 3): components along (axis, e1, e2)
+        normals_c = d[..., 0:1] * axis[:, :, None] + d[..., 1:2] * e1[:, :, None] + d[..., 2:3] * e2[:, :, None]
+        centres = self.capsule_a[:, :, None] + u_all[None, None, :, None] * ab[:, :, None]
         points_c = centres + self.capsule_radius[:, :, None, None] * normals_c
         B, C, K = points_c.shape[:3]
         # Box: a grid on each of the six faces (corners shared are harmless).
-        g = torch.linspace(-1.0, 1.0, per_box_edge, dtype=dtype, device=device)
-        ga, gb = torch.meshgrid(g, g, indexing="ij")
-        ga, gb = ga.reshape(-1), gb.reshape(-1)
-        faces, face_normals = [], []
-        for k in range(3):
-            for sign in (-1.0, 1.0):
-                coords = [None, None, None]
-                others = [i for i in range(3) if i != k]
-                coords[k] = torch.full_like(ga, sign)
-                coords[others[0]], coords[others[1]] = ga, gb
-                faces.append(torch.stack(coords, -1))
-                n = torch.zeros(3, dtype=dtype, device=device)
-                n[k] = sign
-                face_normals.append(n.expand(len(ga), 3))
-        unit = torch.cat(faces)  # (F, 3) in [-1, 1]^3
-        n_local = torch.cat(face_normals)
         R, c = self.T_ref_box[:, :3, :3], self.T_ref_box[:, :3, 3]
-        points_b = (unit[None] * self.box_half[:, None, :]) @ R.transpose(1, 2) + c[:, None, :]
-        normals_b = n_local[None].expand(B, -1, -1) @ R.transpose(1, 2)
+        local = unit[None] * self.box_half[:, None, :]  # (B, F, 3)
+        points_b = (local[:, :, None, :] * R[:, None]).sum(-1) + c[:, None, :]
+        normals_b = (n_local[None, :, None, :] * R[:, None]).sum(-1)
         points = torch.cat([points_b, points_c.reshape(B, C * K, 3)], dim=1)
         normals = torch.cat([normals_b, normals_c.reshape(B, C * K, 3)], dim=1)
-        solid = np.concatenate([np.zeros(len(unit), int), np.repeat(np.arange(1, C + 1), K)])
-        part = np.array(["palm"] * len(unit) + [p for p in self.capsule_parts for _ in range(K)])
-        distal = np.array([link.endswith("_distal") for link in self.capsule_links])
-        tip = np.concatenate([np.zeros(len(unit), bool), (distal[:, None] & is_tip[None, :]).reshape(-1)])
+        solid, part, tip = _sample_labels(len(unit), tuple(per_capsule), self.capsule_parts, self.capsule_links)
         return SurfaceSamples(points, normals, solid, part, tip)
 
 
