@@ -38,9 +38,9 @@ class GroundTruth:
 
 def record(
     out_dir: Path,
-    object_name: str,
-    grasp: str,
-    seed: int,
+    object_name: str = "mug",
+    grasp: str = "side",
+    seed: int = 0,
     frames: int = 60,
     image_scale: float = 0.5,
     object_dirs: tuple[Path, ...] = (),

@@ -1,0 +1,162 @@
+"""The hand fit: the differentiable hand model against the numpy one, distances, and the fit itself."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from demograsp.camera import CameraIntrinsics
+from demograsp.errors import InputError
+from demograsp.hand import (
+    ADULT_HAND,
+    FINGER_NAMES,
+    forward_kinematics,
+    hand_length_m,
+    hand_shapes,
+    joint_limits,
+    link_poses,
+)
+from demograsp.hand.mesh import hand_mesh
+from demograsp.hand.torch_model import TorchHand, box_sdf, capsule_sdf, rodrigues
+from teacher.hand_fit import HandFitConfig, HandObservation, Silhouette, fit_hand
+from tests.teacher.hand_observations import keypoint_errors_mm
+
+TARGET_MM = 10.0  # issue 7, part 4: thumb tip, index tip and wrist each within 10 mm
+
+
+def _random_hands(rng, count):
+    model = TorchHand(dtype=torch.float64)
+    q = rng.uniform(model.lower.numpy(), model.upper.numpy(), size=(count, 22))
+    scale = rng.uniform(0.8, 1.15, count)
+    factors = rng.uniform(0.85, 1.2, (count, 5))
+    R = rodrigues(torch.as_tensor(rng.normal(size=(count, 3))))
+    t = rng.normal(size=(count, 3)) * 0.3
+    state = model.forward(R, torch.as_tensor(t), torch.as_tensor(q), torch.as_tensor(scale), torch.as_tensor(factors))
+    return model, q, scale, factors, R.numpy(), t, state
+
+
+def test_torch_kinematics_and_solids_equal_the_numpy_model():
+    model, q, scale, factors, R, t, state = _random_hands(np.random.default_rng(3), 4)
+    for b in range(len(q)):
+        geometry = ADULT_HAND.scaled(scale[b], dict(zip(FINGER_NAMES, factors[b])))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R[b], t[b]
+        joints = dict(zip(model.joint_names, q[b]))
+        poses = link_poses(geometry, joints, T)
+        for name, pose in poses.items():
+            np.testing.assert_allclose(state.links[name][b].numpy(), pose, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(state.keypoints[b].numpy(), forward_kinematics(geometry, joints, T), atol=1e-12)
+        shapes = hand_shapes(geometry)
+        box = shapes[0]
+        np.testing.assert_allclose(state.solids.T_ref_box[b].numpy(), poses["palm"] @ box.T_link_shape, atol=1e-12)
+        np.testing.assert_allclose(state.solids.box_half[b].numpy(), np.array(box.size_m) / 2, atol=1e-12)
+        for k, shape in enumerate(shapes[1:]):
+            a, e = shape.segment_in_link()
+            T_link = poses[shape.link]
+            np.testing.assert_allclose(
+                state.solids.capsule_a[b, k].numpy(), T_link[:3, :3] @ a + T_link[:3, 3], atol=1e-12
+            )
+            np.testing.assert_allclose(
+                state.solids.capsule_b[b, k].numpy(), T_link[:3, :3] @ e + T_link[:3, 3], atol=1e-12
+            )
+            assert state.solids.capsule_radius[b, k].item() == pytest.approx(shape.size_m[0], abs=1e-12)
+            assert state.solids.capsule_links[k] == shape.link
+
+
+def test_point_to_capsule_and_box_distances_match_hand_computed_values():
+    a = torch.tensor([[[0.0, 0.0, 0.0]]], dtype=torch.float64)
+    b = torch.tensor([[[0.1, 0.0, 0.0]]], dtype=torch.float64)
+    r = torch.tensor([[0.01]], dtype=torch.float64)
+    points = torch.tensor(
+        [[[0.05, 0.03, 0.0], [0.13, 0.04, 0.0], [0.05, 0.0, 0.005], [-0.02, 0.0, 0.0]]], dtype=torch.float64
+    )
+    d = capsule_sdf(points, a, b, r)[0, :, 0].numpy()
+    # beside the cylinder: 0.03 - r; beyond the b cap: |(0.03, 0.04)| - r; inside: 0.005 - r; behind a: 0.02 - r
+    np.testing.assert_allclose(d, [0.02, 0.04, -0.005, 0.01], atol=1e-9)
+    T = torch.eye(4, dtype=torch.float64)[None].clone()
+    T[0, :3, 3] = torch.tensor([1.0, 0.0, 0.0])
+    half = torch.tensor([[0.1, 0.05, 0.02]], dtype=torch.float64)
+    box_points = torch.tensor(
+        [[[1.2, 0.0, 0.0], [1.13, 0.09, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.015]]], dtype=torch.float64
+    )
+    np.testing.assert_allclose(box_sdf(box_points, T, half)[0].numpy(), [0.1, 0.05, -0.02, -0.005], atol=1e-6)
+
+
+def test_surface_samples_lie_on_their_solids_and_the_mesh_covers_the_hand():
+    model, q, scale, factors, R, t, state = _random_hands(np.random.default_rng(5), 2)
+    samples = state.solids.surface_samples((4, 6), 4)
+    own = state.solids.solid_sdf(samples.points)[:, np.arange(samples.points.shape[1]), samples.solid]
+    assert own.abs().max().item() < 1e-9
+    np.testing.assert_allclose(samples.normals.norm(dim=-1).numpy(), 1.0, atol=1e-9)
+    assert samples.tip.sum() == 5 * 7  # every fingertip cap: one 45-degree ring of 6 and the pole
+    # the tessellated hand: every vertex on the surface of one of the solids
+    geometry = ADULT_HAND.scaled(scale[0], dict(zip(FINGER_NAMES, factors[0])))
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R[0], t[0]
+    vertices, faces = hand_mesh(geometry, dict(zip(model.joint_names, q[0])), T)
+    assert faces.max() < len(vertices) and faces.shape[1] == 3
+    sdf = state.solids.solid_sdf(torch.as_tensor(vertices)[None].expand(2, -1, -1))[0].abs().min(-1).values
+    assert sdf.max().item() < 1e-9
+
+
+def test_fit_on_a_recorded_demo_meets_the_keypoint_target(hand_observation):
+    observation, truth = hand_observation
+    fit = fit_hand(observation)
+    errors = keypoint_errors_mm(fit.keypoints_model, truth)
+    print("hand fit errors (mm):", {k: round(v, 1) for k, v in errors.items()}, f"{fit.seconds:.1f} s")
+    assert errors["thumb_tip"] < TARGET_MM, errors
+    assert errors["index_tip"] < TARGET_MM, errors
+    assert errors["wrist"] < TARGET_MM, errors
+    # the result is self-consistent: keypoints are the geometry's FK, joints within limits
+    np.testing.assert_allclose(
+        fit.keypoints_model, forward_kinematics(fit.geometry, fit.joint_angles, fit.T_model_hand), atol=1e-12
+    )
+    limits = joint_limits(fit.geometry)
+    assert all(limits[j][0] <= v <= limits[j][1] for j, v in fit.joint_angles.items())
+    assert 0.14 <= hand_length_m(fit.geometry) <= 0.23
+    assert fit.residual_m < 0.005
+    assert len(fit.initialisations) == 40 and sum(d.fine_loss is not None for d in fit.initialisations) == 3
+    assert np.isfinite(fit.mesh_vertices_m).all() and fit.mesh_faces.max() < len(fit.mesh_vertices_m)
+
+
+def _observation(n=200, m=100):
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(n, 3))
+    return HandObservation(
+        rng.normal(size=(n, 3)) * 0.05, normals, rng.normal(size=(m, 3)) * 0.05, rng.normal(size=(m, 3))
+    )
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"hand_points_m": np.zeros((0, 3)), "hand_normals": np.zeros((0, 3))}, "hand_points_m has 0 points"),
+        ({"hand_points_m": np.full((200, 3), np.nan)}, "hand_points_m holds NaN"),
+        ({"object_points_m": np.zeros((0, 3)), "object_normals": np.zeros((0, 3))}, "object_points_m has 0 points"),
+        ({"object_normals": np.full((100, 3), np.inf)}, "object_normals holds NaN or infinite"),
+        ({"hand_points_m": np.zeros((200, 2))}, r"hand_points_m must be an \(N, 3\) array"),
+        ({"hand_normals": np.zeros((10, 3))}, "one normal"),
+    ],
+)
+def test_bad_observations_are_input_errors(change, match):
+    with pytest.raises(InputError, match=match):
+        fit_hand(dataclasses.replace(_observation(), **change))
+
+
+def test_bad_silhouettes_and_config_are_input_errors():
+    k = CameraIntrinsics.from_fov(40, 30, 58.0)
+    mask = np.zeros((30, 40), bool)
+    mask[10:20, 10:20] = True
+    bad_size = Silhouette(mask[:20], mask[:20], k, np.eye(4))
+    with pytest.raises(InputError, match="silhouette 0: masks must be"):
+        fit_hand(dataclasses.replace(_observation(), silhouettes=(bad_size,)))
+    mirrored = np.diag([1.0, 1.0, -1.0, 1.0])
+    with pytest.raises(InputError, match="not a rigid"):
+        fit_hand(dataclasses.replace(_observation(), silhouettes=(Silhouette(mask, mask, k, mirrored),)))
+    with pytest.raises(InputError, match="hand mask is empty"):
+        fit_hand(dataclasses.replace(_observation(), silhouettes=(Silhouette(mask & False, mask, k, np.eye(4)),)))
+    with pytest.raises(InputError, match="unknown joints"):
+        fit_hand(_observation(), HandFitConfig(natural_posture={"pinky_wiggle": 0.1}))
