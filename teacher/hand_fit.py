@@ -88,7 +88,9 @@ class HandFitConfig(Section):
             refreshed every this many fine steps.
         samples_per_capsule: (rings, points per ring) of the model surface samples.
         samples_per_box_edge: grid per palm-box face edge.
-        robust_m: scale of the Cauchy kernel of the data term.
+        robust_m: scale of the Cauchy kernel of the data term at the end of the fine stage.
+        robust_start_m: its scale in the coarse and middle stages, from which the fine stage
+            shrinks it geometrically (far points pull harder early on: faster convergence).
         coverage_truncate_m: coverage distances are capped here (unseen parts pull little).
         coverage_clearance_m: samples this close to the object count as occluded.
         crevice_m: samples from which a step this long along the normal ends inside another
@@ -133,11 +135,12 @@ class HandFitConfig(Section):
     lr_joints: float = 0.04
     lr_scale: float = 0.01
     lr_finger: float = 0.01
-    lr_decay: float = 0.1
+    lr_decay: float = 0.3
     correspondence_every: int = 5
     samples_per_capsule: tuple[int, int] = (5, 6)
     samples_per_box_edge: int = 5
     robust_m: float = 0.004
+    robust_start_m: float = 0.012
     coverage_truncate_m: float = 0.007
     coverage_clearance_m: float = 0.012
     crevice_m: float = 0.006
@@ -497,6 +500,7 @@ class _Stage:
     samples: tuple  # (per_capsule, per_box_edge) of the surface samples
     decay: float  # step sizes fall geometrically to this fraction
     refresh_self: bool  # recompute which samples are exposed at every refresh (joints move)
+    robust_m: tuple[float, float]  # Cauchy scale of the data term, first and last step (geometric between)
 
 
 def _self_masks(state, samples, config: HandFitConfig):
@@ -611,7 +615,9 @@ def _silhouette(problem: _Problem, p, exposed, config: HandFitConfig):
     return total / max(len(problem.silhouettes), 1)
 
 
-def _terms(problem: _Problem, hyp: _Hypotheses, state, samples, points, corr, config: HandFitConfig, use) -> dict:
+def _terms(
+    problem: _Problem, hyp: _Hypotheses, state, samples, points, corr, config: HandFitConfig, use, robust_m: float
+) -> dict:
     """Every term of ``use`` per hypothesis, (B,) tensors (unweighted)."""
     import torch
 
@@ -621,7 +627,7 @@ def _terms(problem: _Problem, hyp: _Hypotheses, state, samples, points, corr, co
     p = samples.points
     # data: hand points to the model surface (Cauchy-robust)
     sdf = state.solids.sdf_near(points[None].expand(B, -1, -1), corr.point_capsules)
-    sigma2 = config.robust_m**2
+    sigma2 = robust_m**2
     out["data"] = (sigma2 * torch.log1p(sdf**2 / sigma2)).mean(-1)
     if "coverage" in use:  # visible model samples to the nearest observed hand point (truncated)
         d = (p - problem.hand[corr.hand_index]).norm(dim=-1).clamp(max=config.coverage_truncate_m)
@@ -700,13 +706,14 @@ def _run_stage(problem: _Problem, hyp: _Hypotheses, points, stage: _Stage, confi
         optimiser.zero_grad()
         state = hyp.state(problem.model)
         samples = state.solids.surface_samples(*stage.samples)
-        _total(_terms(problem, hyp, state, samples, points, corr, config, use), config).sum().backward()
+        robust = stage.robust_m[0] * (stage.robust_m[1] / stage.robust_m[0]) ** (step / max(stage.iterations - 1, 1))
+        _total(_terms(problem, hyp, state, samples, points, corr, config, use, robust), config).sum().backward()
         optimiser.step()
     corr = refresh()
     with torch.no_grad():
         state = hyp.state(problem.model)
         samples = state.solids.surface_samples(*stage.samples)
-        out = _terms(problem, hyp, state, samples, points, corr, config, use)
+        out = _terms(problem, hyp, state, samples, points, corr, config, use, stage.robust_m[1])
         return _total(out, config), out
 
 
@@ -754,16 +761,16 @@ def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[Ini
     import torch
 
     hyp, labels = _initial_hypotheses(problem, config)
-    coarse = _Stage(
-        config.coarse_iterations, ("data", "coverage", "silhouette", "shape"), False, config.coarse_samples, 1.0, False
-    )
+    wide = (config.robust_start_m, config.robust_start_m)
+    coarse_terms = ("data", "coverage", "silhouette", "shape")
+    coarse = _Stage(config.coarse_iterations, coarse_terms, False, config.coarse_samples, 1.0, False, wide)
     coarse_points = problem.hand[torch.as_tensor(problem.coarse_index)]
     coarse_loss, _ = _run_stage(problem, hyp, coarse_points, coarse, config)
     diagnostics = [InitDiagnostics(label, float(v)) for label, v in zip(labels, coarse_loss)]
     # middle stage: the best few, joints free, every term, still on the coarse data
     order = _distinct(hyp, coarse_loss, config.middle_keep, config.distinct_rad)
     middle_hyp = hyp.select(order)
-    middle = _Stage(config.middle_iterations, _TERMS, True, config.coarse_samples, 1.0, True)
+    middle = _Stage(config.middle_iterations, _TERMS, True, config.coarse_samples, 1.0, True, wide)
     middle_loss, _ = _run_stage(problem, middle_hyp, coarse_points, middle, config)
     for k, index in enumerate(order.tolist()):
         diagnostics[index].middle_loss = float(middle_loss[k])
@@ -772,7 +779,8 @@ def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[Ini
     fine_hyp = middle_hyp.select(chosen)
     order = order[chosen]
     samples = (tuple(config.samples_per_capsule), config.samples_per_box_edge)
-    fine = _Stage(config.fine_iterations, _TERMS, True, samples, config.lr_decay, True)
+    robust = (config.robust_start_m, config.robust_m)
+    fine = _Stage(config.fine_iterations, _TERMS, True, samples, config.lr_decay, True, robust)
     fine_loss, out = _run_stage(problem, fine_hyp, problem.hand, fine, config)
     for k, index in enumerate(order.tolist()):
         diagnostics[index].fine_loss = float(fine_loss[k])
