@@ -77,6 +77,9 @@ class HandFitConfig(Section):
         distinct_rad: hypotheses carried on differ by at least this rotation (best first;
             filled up with the best of the rest when fewer differ).
         coarse_iterations, middle_iterations, fine_iterations: Adam steps of each stage.
+        variant_iterations: Adam steps of the finger re-curling trial (:func:`_finger_variants`).
+        finger_curls: alternative (MCP, PIP, DIP) flexions tried for each long finger.
+        thumb_curls: alternative (CMC abduction, CMC flexion, MCP, IP) tried for the thumb.
         coarse_points: hand points used in the coarse stage.
         coarse_samples: (rings, points per ring) and box grid of the coarse stage's samples.
         init_forearm_m: the forearm this far behind the wrist counts as seen when centring
@@ -126,7 +129,10 @@ class HandFitConfig(Section):
     distinct_rad: float = 0.5
     coarse_iterations: int = 30
     middle_iterations: int = 40
-    fine_iterations: int = 150
+    fine_iterations: int = 100
+    variant_iterations: int = 25
+    finger_curls: tuple[tuple[float, float, float], ...] = ((0.1, 0.1, 0.1), (1.1, 1.6, 1.0))
+    thumb_curls: tuple[tuple[float, float, float, float], ...] = ((-0.2, -0.2, 0.0, 0.1), (1.0, 0.5, 0.6, 1.3))
     coarse_points: int = 300
     coarse_samples: tuple[tuple[int, int], int] = ((3, 6), 3)
     init_forearm_m: float = 0.06
@@ -211,6 +217,8 @@ class InitDiagnostics:
         label: its axis tilt and roll.
         coarse_loss: loss after the coarse stage (pose and scale only).
         middle_loss: loss after the middle stage (None when not carried on).
+        fingers_recurled: fingers whose alternative curl beat this hypothesis's (only the
+            best after the middle stage tries them); the fine stage then runs both.
         fine_loss: final loss of the fine stage (None when not carried on).
         terms: the fine stage's final value of every term (unweighted).
     """
@@ -218,6 +226,7 @@ class InitDiagnostics:
     label: str
     coarse_loss: float
     middle_loss: float | None = None
+    fingers_recurled: tuple[str, ...] = ()
     fine_loss: float | None = None
     terms: dict[str, float] = field(default_factory=dict)
 
@@ -527,7 +536,8 @@ class _Correspondences:
             self.point_capsules = state.solids.nearest_capsules(points[None].expand(B, -1, -1), 2)
         exposed, open_side = masks
         self.exposed = exposed.float()
-        d_obj, obj_index = problem.obj_tree.query(flat, k=config.object_neighbours, workers=config.threads)
+        k = config.object_neighbours if "penetration" in stage.terms else 1
+        d_obj, obj_index = problem.obj_tree.query(flat, k=k, workers=config.threads)
         d_obj, obj_index = d_obj.reshape(len(flat), -1), obj_index.reshape(len(flat), -1)
         if "coverage" in stage.terms:
             hand_index = problem.hand_tree.query(flat, workers=config.threads)[1]
@@ -736,6 +746,70 @@ def _initial_hypotheses(problem: _Problem, config: HandFitConfig) -> tuple[_Hypo
     return _Hypotheses(R0, target[None] - centre, q, torch.zeros(B), torch.ones(B, 5)), labels
 
 
+def _concat(a: _Hypotheses, b: _Hypotheses) -> _Hypotheses:
+    import torch
+
+    with torch.no_grad():
+        return _Hypotheses(
+            torch.cat([a.rotation(), b.rotation()]),
+            torch.cat([a.t, b.t]),
+            torch.cat([a.q, b.q]),
+            torch.cat([a.log_scale, b.log_scale]),
+            torch.cat([a.finger, b.finger]),
+        )
+
+
+def _finger_variants(problem: _Problem, base: _Hypotheses, points, config: HandFitConfig):
+    """Re-curl fingers stuck in a wrong basin: each finger's alternatives, optimised briefly.
+
+    One batch: the base hypothesis and, per finger, the base with that finger's joints set
+    to each alternative (``config.finger_curls``, ``config.thumb_curls``) and its length
+    factor reset to 1. A finger takes the alternative whose loss beats the base's.
+
+    Returns:
+        (the fingers changed, the base with them changed: one hypothesis).
+    """
+    import torch
+
+    names = problem.model.joint_names
+    with torch.no_grad():
+        q0, f0 = base.q[0].clone(), base.finger[0].clone()
+        rows, fingers, which = [q0], [f0], [None]
+        for k, finger in enumerate(FINGER_NAMES):
+            joints = [names.index(j) for j in ADULT_HAND.finger(finger).joint_names]
+            curls = config.thumb_curls if finger == "thumb" else config.finger_curls
+            for curl in curls:
+                q, f = q0.clone(), f0.clone()
+                q[joints[-len(curl) :]] = torch.tensor(curl, dtype=q.dtype)
+                f[k] = 1.0
+                rows.append(q)
+                fingers.append(f)
+                which.append(k)
+        B = len(rows)
+        hyp = _Hypotheses(
+            base.rotation().expand(B, -1, -1).clone(),
+            base.t.expand(B, -1),
+            torch.stack(rows),
+            base.log_scale.expand(B),
+            torch.stack(fingers),
+        )
+    wide = (config.robust_start_m, config.robust_start_m)
+    stage = _Stage(config.variant_iterations, _TERMS, True, config.coarse_samples, 1.0, True, wide)
+    loss, _ = _run_stage(problem, hyp, points, stage, config)
+    changed = []
+    with torch.no_grad():
+        q, f = hyp.q[0].clone(), hyp.finger[0].clone()
+        for k, finger in enumerate(FINGER_NAMES):
+            rows_k = [i for i, w in enumerate(which) if w == k]
+            j = min(rows_k, key=lambda i: float(loss[i]))
+            if float(loss[j]) < float(loss[0]):
+                joints = [names.index(n) for n in ADULT_HAND.finger(finger).joint_names]
+                q[joints], f[k] = hyp.q[j, joints], hyp.finger[j, k]
+                changed.append(finger)
+        out = _Hypotheses(hyp.rotation()[:1], hyp.t[:1], q[None], hyp.log_scale[:1], f[None])
+    return tuple(changed), out
+
+
 def _distinct(hyp: _Hypotheses, loss, count: int, min_angle_rad: float):
     """Indices of up to ``count`` hypotheses, best loss first, each turned at least
     ``min_angle_rad`` from those before (several restarts that reached one pose count once).
@@ -774,17 +848,22 @@ def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[Ini
     middle_loss, _ = _run_stage(problem, middle_hyp, coarse_points, middle, config)
     for k, index in enumerate(order.tolist()):
         diagnostics[index].middle_loss = float(middle_loss[k])
-    # fine stage: the best of those on all the data
+    # fingers caught in the wrong basin (curled vs straight): try each one's alternatives on the best
     chosen = _distinct(middle_hyp, middle_loss, config.keep, config.distinct_rad)
-    fine_hyp = middle_hyp.select(chosen)
-    order = order[chosen]
+    best = int(chosen[0])
+    recurled, fingers_hyp = _finger_variants(problem, middle_hyp.select(torch.tensor([best])), coarse_points, config)
+    diagnostics[int(order[best])].fingers_recurled = recurled
+    # fine stage: the best of those (and the best with its fingers re-curled) on all the data
+    fine_hyp = _concat(fingers_hyp, middle_hyp.select(chosen)) if recurled else middle_hyp.select(chosen)
+    order = torch.cat([order[chosen[:1]], order[chosen]]) if recurled else order[chosen]
     samples = (tuple(config.samples_per_capsule), config.samples_per_box_edge)
     robust = (config.robust_start_m, config.robust_m)
     fine = _Stage(config.fine_iterations, _TERMS, True, samples, config.lr_decay, True, robust)
     fine_loss, out = _run_stage(problem, fine_hyp, problem.hand, fine, config)
-    for k, index in enumerate(order.tolist()):
-        diagnostics[index].fine_loss = float(fine_loss[k])
-        diagnostics[index].terms = {name: float(value[k]) for name, value in out.items()}
+    for k, index in reversed(list(enumerate(order.tolist()))):  # a re-curled copy reports over its original
+        if diagnostics[index].fine_loss is None or float(fine_loss[k]) < diagnostics[index].fine_loss:
+            diagnostics[index].fine_loss = float(fine_loss[k])
+            diagnostics[index].terms = {name: float(value[k]) for name, value in out.items()}
     w = int(torch.argmin(fine_loss))
     with torch.no_grad():
         T = np.eye(4)
