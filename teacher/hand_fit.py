@@ -152,10 +152,10 @@ class HandFitConfig(Section):
     crevice_m: float = 0.006
     coverage_forearm_m: float = 0.10
     silhouette_truncate_m: float = 0.02
-    penetration_radius_m: float = 0.02
+    penetration_radius_m: float = 0.01
     object_lateral_m: float = 0.004
     object_neighbours: int = 4
-    contact_m: float = 0.008
+    contact_m: float = 0.004
     object_tolerance_m: float = 0.002
     hand_length_range_m: tuple[float, float] = (0.14, 0.23)
     finger_factor_range: tuple[float, float] = (0.8, 1.25)
@@ -167,7 +167,7 @@ class HandFitConfig(Section):
     w_posture: float = 2e-7
     w_abduction: float = 2e-5
     w_shape: float = 1.0
-    w_finger_prior: float = 2e-6
+    w_finger_prior: float = 1e-5
     w_penetration: float = 10.0
     w_contact: float = 0.5
 
@@ -793,8 +793,9 @@ def _finger_variants(problem: _Problem, base: _Hypotheses, points, config: HandF
             base.log_scale.expand(B),
             torch.stack(fingers),
         )
-    wide = (config.robust_start_m, config.robust_start_m)
-    stage = _Stage(config.variant_iterations, _TERMS, True, config.coarse_samples, 1.0, True, wide)
+    # judged with the fine stage's sharp kernel: the wide one hardly tells the curls apart
+    robust = (config.robust_start_m, config.robust_m)
+    stage = _Stage(config.variant_iterations, _TERMS, True, config.coarse_samples, 1.0, True, robust)
     loss, _ = _run_stage(problem, hyp, points, stage, config)
     changed = []
     with torch.no_grad():
