@@ -683,6 +683,41 @@ def _total(out: dict, config: HandFitConfig):
     return sum(getattr(config, f"w_{name}") * value for name, value in out.items())
 
 
+class _Adam:
+    """Adam (Kingma & Ba) on a few parameter groups ``{"params": [...], "lr": ...}``.
+
+    Written out because ``torch.optim`` imports torch._dynamo on first use (about a second).
+    """
+
+    def __init__(self, groups, betas=(0.9, 0.999), eps=1e-8):
+        import torch
+
+        self.param_groups = groups
+        self.betas, self.eps, self.steps = betas, eps, 0
+        self._m = [[torch.zeros_like(p) for p in g["params"]] for g in groups]
+        self._v = [[torch.zeros_like(p) for p in g["params"]] for g in groups]
+
+    def zero_grad(self):
+        for g in self.param_groups:
+            for p in g["params"]:
+                p.grad = None
+
+    def step(self):
+        import torch
+
+        self.steps += 1
+        b1, b2 = self.betas
+        c1, c2 = 1.0 - b1**self.steps, 1.0 - b2**self.steps
+        with torch.no_grad():
+            for g, ms, vs in zip(self.param_groups, self._m, self._v):
+                for p, m, v in zip(g["params"], ms, vs):
+                    if p.grad is None:
+                        continue
+                    m.mul_(b1).add_(p.grad, alpha=1.0 - b1)
+                    v.mul_(b2).addcmul_(p.grad, p.grad, value=1.0 - b2)
+                    p.sub_(g["lr"] * (m / c1) / ((v / c2).sqrt() + self.eps))
+
+
 def _run_stage(problem: _Problem, hyp: _Hypotheses, points, stage: _Stage, config: HandFitConfig):
     """Adam on the stage's terms; returns the final (B,) loss and terms."""
     import torch
@@ -694,7 +729,7 @@ def _run_stage(problem: _Problem, hyp: _Hypotheses, points, stage: _Stage, confi
     ]
     if stage.learn_joints:
         groups += [{"params": [hyp.q], "lr": config.lr_joints}, {"params": [hyp.finger], "lr": config.lr_finger}]
-    optimiser = torch.optim.Adam(groups)
+    optimiser = _Adam(groups)
     base_lr = [g["lr"] for g in groups]
     use = tuple(t for t in _TERMS if t in stage.terms and (t != "silhouette" or problem.silhouettes))
     masks = corr = None
