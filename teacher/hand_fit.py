@@ -196,7 +196,8 @@ class HandObservation:
     Attributes:
         hand_points_m: (N, 3) fused hand surface points (may hold part of the forearm, and
             holes where the object hid the hand).
-        hand_normals: (N, 3) their unit normals (outward).
+        hand_normals: (N, 3) their unit normals, outward (towards the cameras that saw them);
+            the coverage term matches a model sample only to points facing its way.
         object_points_m: (M, 3) fused object surface points.
         object_normals: (M, 3) their outward unit normals.
         silhouettes: optional keyframes with masks and cameras.
@@ -293,7 +294,7 @@ def _validate(observation: HandObservation, config: HandFitConfig):
             raise InputError(f"hand fit: silhouette {k}: T_camera_model is not a rigid 4x4 transform")
         if not np.any(s.hand_mask):
             raise InputError(f"hand fit: silhouette {k}: the hand mask is empty")
-    return hand, obj, obj_n
+    return hand, hand_n, obj, obj_n
 
 
 def fit_hand(observation: HandObservation, config: HandFitConfig = HandFitConfig()) -> HandFit:
@@ -312,11 +313,11 @@ def fit_hand(observation: HandObservation, config: HandFitConfig = HandFitConfig
     import torch
 
     started = time.perf_counter()
-    hand, obj, obj_n = _validate(observation, config)
+    hand, hand_n, obj, obj_n = _validate(observation, config)
     previous_threads = torch.get_num_threads()
     torch.set_num_threads(config.threads)
     try:
-        problem = _Problem.build(hand, obj, obj_n, observation.silhouettes, config)
+        problem = _Problem.build(hand, hand_n, obj, obj_n, observation.silhouettes, config)
         best, diagnostics = _optimise(problem, config)
     finally:
         torch.set_num_threads(previous_threads)
@@ -363,6 +364,7 @@ class _Problem:
 
     model: object  # TorchHand
     hand: object  # (N, 3) tensor
+    hand_normals: object  # (N, 3) tensor, unit
     hand_tree: object
     coarse_index: np.ndarray
     obj: object  # (M, 3) tensor
@@ -378,7 +380,7 @@ class _Problem:
     length_fingers_m: float
 
     @classmethod
-    def build(cls, hand, obj, obj_n, silhouettes, config: HandFitConfig) -> _Problem:
+    def build(cls, hand, hand_n, obj, obj_n, silhouettes, config: HandFitConfig) -> _Problem:
         import torch
         from scipy.ndimage import distance_transform_edt
         from scipy.spatial import cKDTree
@@ -387,7 +389,9 @@ class _Problem:
 
         rng = np.random.default_rng(config.seed)
         if len(hand) > config.max_hand_points:
-            hand = hand[np.sort(rng.choice(len(hand), config.max_hand_points, replace=False))]
+            keep = np.sort(rng.choice(len(hand), config.max_hand_points, replace=False))
+            hand, hand_n = hand[keep], hand_n[keep]
+        hand_n = hand_n / np.maximum(np.linalg.norm(hand_n, axis=1, keepdims=True), 1e-12)
         coarse = np.sort(rng.choice(len(hand), min(config.coarse_points, len(hand)), replace=False))
         obj_n = obj_n / np.maximum(np.linalg.norm(obj_n, axis=1, keepdims=True), 1e-12)
         model = TorchHand(ADULT_HAND, torch.float32)
@@ -414,6 +418,7 @@ class _Problem:
         return cls(
             model=model,
             hand=torch.as_tensor(hand, dtype=torch.float32),
+            hand_normals=torch.as_tensor(hand_n, dtype=torch.float32),
             hand_tree=cKDTree(hand),
             coarse_index=coarse,
             obj=torch.as_tensor(obj, dtype=torch.float32),
@@ -641,6 +646,9 @@ def _terms(
     out["data"] = (sigma2 * torch.log1p(sdf**2 / sigma2)).mean(-1)
     if "coverage" in use:  # visible model samples to the nearest observed hand point (truncated)
         d = (p - problem.hand[corr.hand_index]).norm(dim=-1).clamp(max=config.coverage_truncate_m)
+        # a point whose normal opposes the sample's is the other side of a thin part: no match
+        agree = (samples.normals * problem.hand_normals[corr.hand_index]).sum(-1).detach() > 0.0
+        d = torch.where(agree, d, torch.full_like(d, config.coverage_truncate_m))
         out["coverage"] = (corr.coverage * d**2).sum(-1) / corr.coverage.sum(-1).clamp(min=1.0)
     if "silhouette" in use:
         out["silhouette"] = _silhouette(problem, p, corr.exposed, config)
