@@ -24,6 +24,7 @@ __all__ = [
     "RobotConfig",
     "GraspingConfig",
     "OracleConfig",
+    "AppearanceConfig",
     "DemonstratorConfig",
     "ServiceConfig",
     "SimConfig",
@@ -193,6 +194,66 @@ class OracleConfig(Section):
     min_tilt_lever: float = 0.3
 
 
+class AppearanceConfig(Section):
+    """How a demonstration looks: the ranges its hand, light and background are drawn from.
+
+    Attributes:
+        hand_length_m: drawn hand lengths (wrist to middle fingertip).
+        hand_length_allowed_m: accepted ``--hand-length``.
+        finger_length: per-finger length factors (finger proportions) are drawn from this range.
+        skin_palette: skin colours from the lightest (tone 0) to the darkest (tone 1); a tone
+            between two entries mixes them.
+        sleeve_probability: share of demonstrations with a sleeve (else a bare forearm).
+        light_elevation_deg: of the drawn light direction above the horizon (azimuth uniform).
+        light_ambient, light_diffuse, light_specular: TinyRenderer coefficient ranges.
+        light_tint: each channel of the light colour is 1 minus up to this much.
+        shadow_probability: share of demonstrations rendered with shadows.
+        background_weights: relative odds of the drawn background kinds.
+        wall_distance_m: camera to the wall (plain or textured).
+        wall_yaw_deg: the wall is turned up to this much about the vertical.
+        table_edge_distance_m: camera to the near edge of a textured table.
+        table_drop_m: the table top lies this far below the camera.
+        clutter_count: boxes of a cluttered background (lowest, highest + 1).
+        clutter_distance_m: camera to the clutter boxes.
+    """
+
+    hand_length_m: tuple[float, float] = (0.16, 0.21)
+    hand_length_allowed_m: tuple[float, float] = (0.12, 0.26)
+    finger_length: tuple[float, float] = (0.9, 1.1)
+    skin_palette: tuple[tuple[float, float, float], ...] = (
+        (0.97, 0.84, 0.75),
+        (0.92, 0.74, 0.62),
+        (0.87, 0.66, 0.53),
+        (0.76, 0.54, 0.39),
+        (0.60, 0.40, 0.27),
+        (0.42, 0.27, 0.18),
+        (0.27, 0.17, 0.11),
+    )
+    sleeve_probability: float = Field(0.7, ge=0, le=1)
+    light_elevation_deg: tuple[float, float] = (10.0, 85.0)
+    light_ambient: tuple[float, float] = (0.3, 0.75)
+    light_diffuse: tuple[float, float] = (0.15, 0.7)
+    light_specular: tuple[float, float] = (0.0, 0.35)
+    light_tint: float = Field(0.2, ge=0, le=1)
+    shadow_probability: float = Field(0.3, ge=0, le=1)
+    background_weights: dict[str, float] = {"plain": 1.0, "clutter": 1.0, "textured": 1.0}
+    wall_distance_m: tuple[float, float] = (1.0, 2.5)
+    wall_yaw_deg: float = 20.0
+    table_edge_distance_m: tuple[float, float] = (0.85, 1.3)
+    table_drop_m: tuple[float, float] = (0.15, 0.4)
+    clutter_count: tuple[int, int] = (3, 7)
+    clutter_distance_m: tuple[float, float] = (1.0, 1.5)
+
+    @model_validator(mode="after")
+    def _known_backgrounds(self):
+        from sim.demonstrator.looks import BACKGROUND_KINDS
+
+        unknown = sorted(set(self.background_weights) - set(BACKGROUND_KINDS))
+        if unknown or not any(w > 0 for w in self.background_weights.values()):
+            raise ValueError(f"background_weights: kinds are {BACKGROUND_KINDS}, one weight > 0 ({unknown} unknown)")
+        return self
+
+
 class DemonstratorConfig(Section):
     """Simulated human demonstrations.
 
@@ -200,11 +261,13 @@ class DemonstratorConfig(Section):
         frames_typical: the paper's demonstrations have this many frames (outside: a warning).
         frames_allowed: accepted range of ``--frames``.
         camera_distance_range_m: accepted camera-to-object distances.
+        appearance: what the hand, light and background are drawn from.
     """
 
     frames_typical: tuple[int, int] = (100, 400)
     frames_allowed: tuple[int, int] = (2, 2000)
     camera_distance_range_m: tuple[float, float] = (0.25, 2.0)
+    appearance: AppearanceConfig = AppearanceConfig()
 
 
 class ServiceConfig(Section):

@@ -6,7 +6,65 @@ import argparse
 import json
 from pathlib import Path
 
-__all__ = ["add_record_demo_command"]
+__all__ = ["add_record_demo_command", "add_appearance_args", "appearance_choice"]
+
+
+def appearance_choice(args: argparse.Namespace):
+    """The :class:`~sim.demonstrator.appearance.AppearanceChoice` the appearance flags make.
+
+    Raises:
+        InputError: a malformed flag value (the message names the flag).
+    """
+    from sim.demonstrator.appearance import (
+        AppearanceChoice,
+        parse_colour,
+        parse_finger_lengths,
+        parse_light,
+        parse_skin,
+    )
+
+    direction, strength = parse_light(args.light) if args.light else (None, None)
+    sleeve = args.sleeve
+    return AppearanceChoice(
+        classic=args.classic_look,
+        hand_length_m=args.hand_length,
+        finger_length=parse_finger_lengths(args.finger_lengths) if args.finger_lengths else None,
+        skin_tone=parse_skin(args.skin) if args.skin is not None else None,
+        sleeve_rgba=parse_colour(sleeve) if sleeve not in (None, "none") else None,
+        bare_forearm=sleeve == "none",
+        light_direction=direction,
+        light_strength=strength,
+        shadow={"on": True, "off": False}[args.shadow] if args.shadow else None,
+        background=args.background,
+    )
+
+
+def add_appearance_args(p: argparse.ArgumentParser) -> None:
+    """The flags that fix parts of a demonstration's look (by default all drawn from --seed)."""
+    from sim.demonstrator.looks import BACKGROUND_KINDS, COLOUR_NAMES, SKIN_TONES
+
+    g = p.add_argument_group(
+        "appearance", "drawn from --seed unless fixed here; recorded in gt/info.json, never in meta.json"
+    )
+    g.add_argument("--hand-length", type=float, metavar="M", help="hand length, wrist to middle fingertip (m)")
+    g.add_argument(
+        "--finger-lengths", metavar="T,I,M,R,L", help="finger length factors (thumb .. little), e.g. 1,1,1,1,1"
+    )
+    g.add_argument("--skin", metavar="TONE", help=f"skin tone 0 (lightest) .. 1 (darkest) or {', '.join(SKIN_TONES)}")
+    g.add_argument(
+        "--sleeve",
+        metavar="COLOUR",
+        help=f"sleeve colour ({', '.join(COLOUR_NAMES)}, #rrggbb or R,G,B) or 'none' for a bare forearm",
+    )
+    g.add_argument("--light", metavar="X,Y,Z[,S]", help="light direction (world frame) and diffuse strength S (0-2)")
+    g.add_argument("--shadow", choices=("on", "off"), help="render shadows or not")
+    g.add_argument("--background", choices=BACKGROUND_KINDS, help="what stands behind the object")
+    g.add_argument(
+        "--classic-look",
+        action="store_true",
+        help="the fixed look of earlier builds (adult hand, one skin colour, bare forearm, default light, "
+        "no background); other appearance flags still apply",
+    )
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -16,6 +74,7 @@ def _run(args: argparse.Namespace) -> int:
     from sim.demonstrator.recorder import DemoConfig, record_demo
 
     config = DemoConfig(
+        appearance=appearance_choice(args),
         object_name=args.object,
         object_dirs=list(args.object_dir),
         grasp=args.grasp,
@@ -88,8 +147,10 @@ def add_record_demo_command(sub: argparse._SubParsersAction) -> None:
         default=1.0,
         help="keep only the first F of the sequence, 0 < F <= 1 (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=0, help="start angle, wobble, clutter and noise seed (default: 0)")
-    p.add_argument("--clutter", action="store_true", help="a few random boxes 1.0-1.5 m behind the object")
+    p.add_argument(
+        "--seed", type=int, default=0, help="start angle, wobble, noise and appearance seed (default: %(default)s)"
+    )
+    p.add_argument("--clutter", action="store_true", help="same as --background clutter (random boxes behind)")
     p.add_argument("--no-noise", action="store_true", help="exact depth (no sensor noise model)")
     p.add_argument(
         "--write-masks",
@@ -103,4 +164,5 @@ def add_record_demo_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing demonstration folder at --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_appearance_args(p)
     p.set_defaults(func=_run)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from demograsp.geometry import pose_matrix, quaternion_xyzw
-from demograsp.hand import ADULT_HAND, HandGeometry, hand_urdf, keypoint_links
+from demograsp.hand import ADULT_HAND, SKIN_RGBA, HandGeometry, hand_urdf, keypoint_links
 
 __all__ = ["HandBody"]
 
@@ -46,13 +46,23 @@ class HandBody:
         self._keypoint_link_ids = [self._link_index[name] for name in keypoint_links()]
 
     @classmethod
-    def load(cls, client: int, geometry: HandGeometry = ADULT_HAND, T_world_hand: np.ndarray | None = None) -> HandBody:
-        """Generate the URDF, load it with a fixed base and return the hand."""
+    def load(
+        cls,
+        client: int,
+        geometry: HandGeometry = ADULT_HAND,
+        T_world_hand: np.ndarray | None = None,
+        rgba=SKIN_RGBA,
+        forearm_rgba=None,
+    ) -> HandBody:
+        """Generate the URDF, load it with a fixed base and return the hand.
+
+        ``rgba`` is the skin colour; ``forearm_rgba`` a sleeve's (None: bare skin).
+        """
         import pybullet as p
 
         with tempfile.TemporaryDirectory(prefix="demograsp_hand_") as tmp:
             path = Path(tmp) / "hand.urdf"
-            path.write_text(hand_urdf(geometry))
+            path.write_text(hand_urdf(geometry, rgba, forearm_rgba))
             body = p.loadURDF(str(path), useFixedBase=True, physicsClientId=client)
         hand = cls(client, body, geometry)
         hand.set_pose(np.eye(4) if T_world_hand is None else T_world_hand)

@@ -20,7 +20,7 @@ import numpy as np
 
 from demograsp.errors import InputError, UnreachableError
 from demograsp.grasp_kinds import GRASP_KIND_HELP
-from demograsp.hand import FINGER_NAMES, KEYPOINT_NAMES
+from demograsp.hand import ADULT_HAND, FINGER_NAMES, KEYPOINT_NAMES
 from sim.demonstrator.hand_body import HandBody
 
 __all__ = ["GraspConfig", "HandGrasp", "GraspKind", "GRASP_KINDS", "grasp_kind", "pose_grasp", "finger_distances"]
@@ -367,9 +367,11 @@ def pose_grasp(
     """
     kind = grasp_kind(kind_name)
     axes = _object_frame(np.asarray(vertices_object, dtype=float))
+    # The placements are laid out for the adult palm; smaller and larger hands scale them.
+    palm_scale = hand.geometry.palm_length_m / ADULT_HAND.palm_length_m
     best: HandGrasp | None = None
     for R, centre, palm_point in kind.placements(axes):
-        grasp = _try_placement(hand, object_id, kind, R, centre, palm_point, axes, config)
+        grasp = _try_placement(hand, object_id, kind, R, centre, palm_scale * palm_point, axes, config)
         if grasp is None or grasp.min_distance_m < -config.max_penetration_m:
             continue
         if len(grasp.fingers_in_contact) < config.min_fingers or "thumb" not in grasp.fingers_in_contact:

@@ -4,8 +4,11 @@ As in the paper's recordings, the demonstrator holds the object in one grasp (``
 or ``top``, see :mod:`sim.demonstrator.hand_grasp`) about ``camera_distance_m`` in front of a static
 RGB-D camera at the same height and turns hand and object once around a vertical axis
 through the object (with a little wobble and tremor). The hold is kinematic: hand and
-object move rigidly together. Every frame is rendered with TinyRenderer (depth noise on
-by default) and written as a SPEC demonstration folder with ground truth in ``gt/``.
+object move rigidly together (:class:`sim.demonstrator.stage.HeldObjectStage`). The hand's
+size and colours, the light and the background are drawn from the seed unless fixed
+(:mod:`sim.demonstrator.appearance`). Every frame is rendered with TinyRenderer (depth
+noise on by default) and written as a SPEC demonstration folder with ground truth in
+``gt/`` (which records the appearance; meta.json does not).
 
 World frame: z up; the camera sits at (0, 0, camera_height_m) looking along +x.
 """
@@ -23,6 +26,7 @@ from demograsp.errors import InputError
 from demograsp.geometry import rotation_about, translation
 from demograsp.progress import NullProgress, Progress
 from sim.config import SimConfig
+from sim.demonstrator.appearance import AppearanceChoice
 
 __all__ = [
     "DemoConfig",
@@ -41,8 +45,9 @@ class DemoConfig:
         grasp: grasp kind, a key of ``sim.demonstrator.hand_grasp.GRASP_KINDS``.
         frames: frames of the whole turn (before ``fraction``).
         fraction: keep the first ``fraction`` of the sequence, 0 < fraction <= 1.
-        seed: seeds the start angle, wobble phases, clutter and depth noise.
-        clutter: a few random boxes 1.0-1.5 m behind the object.
+        seed: seeds the start angle, wobble phases, depth noise and (in a sub-stream) the appearance.
+        clutter: shorthand for ``appearance.background = "clutter"`` (random boxes behind the object).
+        appearance: what of the hand, light and background is fixed (the rest is drawn from ``seed``).
         depth_noise: apply the sensor's depth-noise model.
         write_masks: also write the optional top-level mask/ (gt/mask/ is always written).
         camera_distance_m: camera to the turning axis.
@@ -59,6 +64,7 @@ class DemoConfig:
     fraction: float = 1.0
     seed: int = 0
     clutter: bool = False
+    appearance: AppearanceChoice = field(default_factory=AppearanceChoice)
     depth_noise: bool = True
     write_masks: bool = False
     camera_distance_m: float = 0.5
@@ -90,12 +96,27 @@ class DemoConfig:
         if not d_lo <= self.camera_distance_m <= d_hi:
             raise InputError(f"camera distance {self.camera_distance_m} m: must be {d_lo}-{d_hi} m")
         grasp_kind(self.grasp)
+        self.appearance_choice().validate(limits.appearance)
         warnings = []
         if not typical[0] <= self.frames <= typical[1]:
             warnings.append(
                 f"--frames {self.frames} is outside the paper's {typical[0]}-{typical[1]} frames per demonstration"
             )
         return warnings
+
+    def appearance_choice(self) -> AppearanceChoice:
+        """The appearance choice with ``clutter`` folded in.
+
+        Raises:
+            InputError: ``clutter`` together with another background.
+        """
+        from dataclasses import replace
+
+        if not self.clutter:
+            return self.appearance
+        if self.appearance.background not in (None, "clutter"):
+            raise InputError(f"--clutter and --background {self.appearance.background}: choose one background")
+        return replace(self.appearance, background="clutter")
 
     def frames_kept(self) -> int:
         """How many frames ``fraction`` keeps (at least one)."""
@@ -123,16 +144,6 @@ class DemoSummary:
         return asdict(self)
 
 
-def _camera_pose(height_m: float) -> np.ndarray:
-    """T_world_camera of an optical frame at (0, 0, height) looking along +x, image up = world up."""
-    T = np.eye(4)
-    T[:3, 0] = (0.0, -1.0, 0.0)  # image right
-    T[:3, 1] = (0.0, 0.0, -1.0)  # image down
-    T[:3, 2] = (1.0, 0.0, 0.0)  # forward
-    T[:3, 3] = (0.0, 0.0, height_m)
-    return T
-
-
 def _trajectory(config: DemoConfig, centre_object: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
     """T_world_object per frame: one turn about a vertical axis through the object centre."""
     pivot = np.array([config.camera_distance_m, 0.0, config.camera_height_m])
@@ -157,23 +168,6 @@ def _trajectory(config: DemoConfig, centre_object: np.ndarray, rng: np.random.Ge
     return poses
 
 
-def _add_clutter(client: int, config: DemoConfig, rng: np.random.Generator) -> list[int]:
-    """Static boxes of random size and colour 1.0-1.5 m in front of the camera."""
-    import pybullet as p
-
-    bodies = []
-    for _ in range(int(rng.integers(3, 7))):
-        half = rng.uniform(0.04, 0.18, size=3)
-        distance = rng.uniform(1.0, 1.5)
-        position = [distance, rng.uniform(-0.55, 0.55) * distance, config.camera_height_m + rng.uniform(-0.4, 0.3)]
-        colour = [*rng.uniform(0.15, 0.95, size=3), 1.0]
-        visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=colour, physicsClientId=client)
-        collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=client)
-        yaw = p.getQuaternionFromEuler([0.0, 0.0, rng.uniform(0, math.pi)])
-        bodies.append(p.createMultiBody(0.0, collision, visual, position, yaw, physicsClientId=client))
-    return bodies
-
-
 def record_demo(
     config: DemoConfig,
     out_dir: Path,
@@ -189,42 +183,37 @@ def record_demo(
         FormatError: the object's URDF or mesh cannot be read.
         UnreachableError: the hand cannot hold this object with this grasp kind.
     """
-    import pybullet as p
-
     import demograsp
     from demograsp.camera import HSR_HEAD_INTRINSICS
     from demograsp.demo_folder import MASK_HAND, MASK_OBJECT, DemoFolderWriter
     from demograsp.hand import KEYPOINT_NAMES
-    from sim.demonstrator.hand_body import HandBody
-    from sim.demonstrator.hand_grasp import pose_grasp
-    from sim.world.objects import load_object, object_mesh, resolve_object, set_object_pose
-    from sim.world.render import render
+    from sim.demonstrator.appearance import draw_appearance
+    from sim.demonstrator.stage import HeldObjectStage
+    from sim.world.objects import resolve_object
 
     warnings = config.validate(sim)
     spec = resolve_object(config.object_name, config.object_dirs)
-    mesh = object_mesh(spec)
+    appearance = draw_appearance(
+        config.seed, config.appearance_choice(), sim.demonstrator.appearance, sim.camera.light_direction
+    )
     intrinsics = HSR_HEAD_INTRINSICS if config.image_scale == 1.0 else HSR_HEAD_INTRINSICS.scaled(config.image_scale)
     kept = config.frames_kept()
     writer = DemoFolderWriter(out_dir, intrinsics, overwrite=overwrite, write_masks=config.write_masks)
     progress = progress if progress is not None else NullProgress()
     rng = np.random.default_rng(config.seed)
     noise = sim.camera.noise.model_copy(update={"enabled": sim.camera.noise.enabled and config.depth_noise})
-    client = p.connect(p.DIRECT)
+    stage = HeldObjectStage(
+        spec, config.grasp, appearance, config.camera_height_m, intrinsics, noise, sim.demonstrator.appearance
+    )
     started = time.perf_counter()
     try:
-        with writer:
-            # The grasp is found with the object at the world origin, then both move together.
-            object_id = load_object(client, spec, np.eye(4))
-            hand = HandBody.load(client)
-            grasp = pose_grasp(hand, object_id, np.asarray(mesh.vertices), config.grasp)
-            if config.clutter:
-                _add_clutter(client, config, rng)
-            T_world_camera = _camera_pose(config.camera_height_m)
-            T_camera_world = np.linalg.inv(T_world_camera)
-            centre = (mesh.bounds[0] + mesh.bounds[1]) / 2.0
+        with writer, stage:
+            grasp = stage.grasp
+            T_world_camera = stage.T_world_camera
+            T_camera_world = stage.T_camera_world
+            centre = (stage.mesh.bounds[0] + stage.mesh.bounds[1]) / 2.0
             poses = _trajectory(config, centre, rng)[:kept]
-            keypoints_object = hand.keypoints_world()  # object frame == world frame at this point
-            joint_names = hand.joint_names
+            joint_names = stage.hand.joint_names
             q = np.array([grasp.joint_positions[name] for name in joint_names])
             gt = {
                 name: []
@@ -238,15 +227,10 @@ def record_demo(
                 )
             }
             for T_world_object in poses:
-                T_world_hand = T_world_object @ grasp.T_object_hand
-                set_object_pose(client, object_id, T_world_object)
-                hand.set_pose(T_world_hand)
-                frame = render(client, T_world_camera, intrinsics, noise=noise, rng=rng)
-                mask = np.zeros(frame.segmentation.shape, dtype=np.uint8)
-                mask[frame.segmentation == hand.body_id] = MASK_HAND
-                mask[frame.segmentation == object_id] = MASK_OBJECT
+                T_world_hand = stage.place(T_world_object)
+                frame, mask = stage.render(rng)
                 writer.add_frame(frame.rgb, frame.depth_m, mask)
-                kp_camera = hand.keypoints_world() @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
+                kp_camera = stage.hand.keypoints_world() @ T_camera_world[:3, :3].T + T_camera_world[:3, 3]
                 gt["T_world_object"].append(T_world_object)
                 gt["T_camera_object"].append(T_camera_world @ T_world_object)
                 gt["T_world_hand"].append(T_world_hand)
@@ -266,7 +250,7 @@ def record_demo(
             arrays["hand_joint_angles"] = np.tile(q, (len(poses), 1))
             arrays["T_world_camera"] = T_world_camera
             arrays["T_object_hand"] = grasp.T_object_hand
-            arrays["keypoints_object"] = keypoints_object
+            arrays["keypoints_object"] = stage.keypoints_object
             writer.write_gt(
                 arrays,
                 {
@@ -276,6 +260,7 @@ def record_demo(
                     "keypoint_names": list(KEYPOINT_NAMES),
                     "fingers_in_contact": grasp.fingers_in_contact,
                     "min_hand_object_distance_m": grasp.min_distance_m,
+                    "appearance": {**appearance.to_dict(), "background_built": stage.background},
                     "mask_values": {"background": 0, "hand": MASK_HAND, "object": MASK_OBJECT},
                     "units": "metres, radians, pixels (u = column, v = row); poses 4x4 T_<to>_<from>",
                     "note": "simulation ground truth: for evaluation only, never read by the teacher",
@@ -298,7 +283,6 @@ def record_demo(
                     "frames_total": config.frames,
                     "fraction": config.fraction,
                     "seed": config.seed,
-                    "clutter": config.clutter,
                     "masks": config.write_masks,
                     "software": f"demograsp {demograsp.__version__}",
                     "notes": config.notes or f"simulated human demonstration: {config.grasp} grasp, one turn",
@@ -306,7 +290,6 @@ def record_demo(
             )
     finally:
         progress.close()
-        p.disconnect(client)
     return DemoSummary(
         out_dir=str(out_dir),
         object_name=spec.name,

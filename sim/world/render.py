@@ -105,11 +105,19 @@ def render(
     near_m: float = 0.05,
     far_m: float = 5.0,
     light_direction=(0.4, -0.3, 1.0),
+    light_color=(1.0, 1.0, 1.0),
+    light_ambient: float = 0.6,
+    light_diffuse: float = 0.35,
+    light_specular: float = 0.05,
+    shadow: bool = False,
 ) -> RGBDFrame:
     """Render RGB, metric depth and segmentation from ``T_world_camera`` (optical frame).
 
     Works in DIRECT mode (TinyRenderer). ``noise`` (None = exact depth) is applied to the
-    depth only; pass ``rng`` for reproducible noise.
+    depth only; pass ``rng`` for reproducible noise. The light (direction in the world
+    frame, colour, ambient/diffuse/specular coefficients, shadows) defaults to PyBullet's
+    own defaults; every value is passed on each call because PyBullet keeps the last
+    values a client was given.
     """
     import pybullet as p
 
@@ -122,7 +130,12 @@ def render(
         viewMatrix=view.T.reshape(-1).tolist(),  # column-major
         projectionMatrix=proj.T.reshape(-1).tolist(),
         renderer=p.ER_TINY_RENDERER,
-        lightDirection=list(light_direction),
+        lightDirection=[float(v) for v in light_direction],
+        lightColor=[float(v) for v in light_color],
+        lightAmbientCoeff=float(light_ambient),
+        lightDiffuseCoeff=float(light_diffuse),
+        lightSpecularCoeff=float(light_specular),
+        shadow=int(bool(shadow)),
         flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
         physicsClientId=client,
     )
