@@ -25,6 +25,7 @@ __all__ = [
     "GraspingConfig",
     "OracleConfig",
     "AppearanceConfig",
+    "TrainingDataConfig",
     "DemonstratorConfig",
     "ServiceConfig",
     "SimConfig",
@@ -254,6 +255,37 @@ class AppearanceConfig(Section):
         return self
 
 
+class TrainingDataConfig(Section):
+    """Training images for the learned parts (``demograsp sim make-training-data``).
+
+    Attributes:
+        frames_per_shape: frames rendered per posed grasp (each in a free pose, with its own light).
+        camera_height_m: of the camera (at the origin, looking along +x like the recorder's).
+        camera_distance_m: camera to the held object.
+        offset_fraction: the object is off the optical axis by up to this share of its distance
+            (sideways; two thirds of it up or down).
+        tilt_deg: the hand tilts the object up to this much (plus any yaw).
+        texture_probability: share of textured primitives (the random URDFs have no texture coordinates).
+        attempts: shapes tried for one sample before it is given up (a shape may not be graspable).
+        primitives_per_kind: generated boxes, cylinders, spheres and capsules in the split.
+        size_range_m: longest side of the training shapes.
+        validation_share: shapes held out for validation.
+        background_weights: odds of the background kinds in training images (also the empty one).
+    """
+
+    frames_per_shape: int = Field(6, ge=1)
+    camera_height_m: float = 1.2
+    camera_distance_m: tuple[float, float] = (0.35, 0.7)
+    offset_fraction: float = Field(0.15, ge=0)
+    tilt_deg: float = Field(30.0, ge=0)
+    texture_probability: float = Field(0.4, ge=0, le=1)
+    attempts: int = Field(5, ge=1)
+    primitives_per_kind: int = Field(50, ge=0)
+    size_range_m: tuple[float, float] = (0.05, 0.20)
+    validation_share: float = Field(0.1, gt=0, lt=1)
+    background_weights: dict[str, float] = {"plain": 1.0, "clutter": 1.0, "textured": 1.0, "none": 0.25}
+
+
 class DemonstratorConfig(Section):
     """Simulated human demonstrations.
 
@@ -262,12 +294,14 @@ class DemonstratorConfig(Section):
         frames_allowed: accepted range of ``--frames``.
         camera_distance_range_m: accepted camera-to-object distances.
         appearance: what the hand, light and background are drawn from.
+        training: training images of held training shapes.
     """
 
     frames_typical: tuple[int, int] = (100, 400)
     frames_allowed: tuple[int, int] = (2, 2000)
     camera_distance_range_m: tuple[float, float] = (0.25, 2.0)
     appearance: AppearanceConfig = AppearanceConfig()
+    training: TrainingDataConfig = TrainingDataConfig()
 
 
 class ServiceConfig(Section):

@@ -152,14 +152,16 @@ class HeldObjectStage:
         self.hand.set_pose(T_world_hand)
         return T_world_hand
 
-    def render(self, rng: np.random.Generator) -> tuple[RGBDFrame, np.ndarray]:
-        """Render the current pose; returns the frame and its mask (0 background, 1 hand, 2 object)."""
+    def render(self, rng: np.random.Generator, light: dict | None = None) -> tuple[RGBDFrame, np.ndarray]:
+        """Render the current pose; returns the frame and its mask (0 background, 1 hand, 2 object).
+
+        ``light`` (keyword arguments of :func:`sim.world.render.render`) replaces the appearance's light.
+        """
         from demograsp.demo_folder import MASK_HAND, MASK_OBJECT
         from sim.world.render import render
 
-        frame = render(
-            self.client, self.T_world_camera, self.intrinsics, noise=self.noise, rng=rng, **self.appearance.light()
-        )
+        light = light if light is not None else self.appearance.light()
+        frame = render(self.client, self.T_world_camera, self.intrinsics, noise=self.noise, rng=rng, **light)
         mask = np.zeros(frame.segmentation.shape, dtype=np.uint8)
         mask[frame.segmentation == self.hand.body_id] = MASK_HAND
         mask[frame.segmentation == self.object_id] = MASK_OBJECT

@@ -19,7 +19,7 @@ import numpy as np
 from demograsp.geometry import rpy_matrix
 from sim.world.spec import ObjectSpec, load_mesh_file
 
-__all__ = ["BuiltinObject", "BUILTIN_OBJECTS", "builtin_specs", "cache_dir"]
+__all__ = ["BuiltinObject", "BUILTIN_OBJECTS", "builtin_specs", "cache_dir", "derived_urdf"]
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ def _fmt(values) -> str:
     return " ".join(f"{float(v):.6g}" for v in values)
 
 
-def _derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
+def derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
     """URDF text for one built-in: upright, frame at bottom centre, hand-size, real inertia."""
     visual = data_dir / recipe.visual_mesh
     R = rpy_matrix(recipe.rpy_upright)
@@ -92,7 +92,7 @@ def _derived_urdf(name: str, recipe: BuiltinObject, data_dir: Path) -> str:
     ex, ey, ez = extents
     ixx, iyy, izz = m * (ey**2 + ez**2) / 12, m * (ex**2 + ez**2) / 12, m * (ex**2 + ey**2) / 12
     return f"""<?xml version="1.0"?>
-<!-- derived by demograsp sim/builtins.py from pybullet_data/{recipe.visual_mesh}; do not edit -->
+<!-- derived by demograsp (sim/world) from {visual}; do not edit -->
 <robot name="{name}">
   <link name="base_link">
     <contact><lateral_friction value="{recipe.friction}"/><rolling_friction value="0.0005"/>
@@ -115,7 +115,7 @@ def _write_all(target: Path) -> tuple[tuple[str, Path], ...]:
     target.mkdir(parents=True, exist_ok=True)
     written = []
     for name, recipe in BUILTIN_OBJECTS.items():
-        text = _derived_urdf(name, recipe, data_dir)
+        text = derived_urdf(name, recipe, data_dir)
         path = target / f"{name}.urdf"
         if not path.is_file() or path.read_text() != text:
             # write-then-rename so concurrent test workers never read half a file
