@@ -22,7 +22,9 @@ _MISSING = (
 )
 
 # name -> (module, function adding the subcommand to ``demograsp teacher``)
-TEACHER_COMMANDS: dict[str, tuple[str, str]] = {}
+TEACHER_COMMANDS: dict[str, tuple[str, str]] = {
+    "train-segmenter": ("teacher.segmenter_training", "add_train_segmenter_command"),
+}
 
 
 def _not_built(args: argparse.Namespace) -> int:

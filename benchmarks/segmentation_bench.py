@@ -1,0 +1,220 @@
+"""Segmentation benchmark: the shipped segmenter on demonstrations of evaluation objects.
+
+Usage: python benchmarks/segmentation_bench.py [--objects a,b] [--seeds 0,1] [--grasps side,top]
+       [--frames 60] [--weights teacher/weights/segmenter.pt] [--json out/segmentation_bench.json]
+
+For every object (default: the built-ins mug, duck, block, lego and the YCB objects
+YcbMustardBottle, YcbPowerDrill, YcbCrackerBox, YcbTomatoSoupCan from ../shared/objects/ycb;
+none of them is ever in the segmenter's training data, see teacher/data/split.json), every
+grasp kind and every seed, a demonstration is recorded with ``demograsp sim record-demo``
+(default, i.e. drawn, appearance: hand size, skin, sleeve, light, background; depth noise
+on; ``--frames`` frames over one whole turn), and the segmenter labels every frame. IoU of
+the object and of the hand (with forearm) against gt/mask are summed over all frames of an
+object (intersection / union of all its pixels) and also averaged per frame. Time per
+640x480 frame is measured for single-frame ``predict`` and batched ``predict_many``.
+Object/grasp pairs the simulated hand cannot hold are listed as skipped.
+
+Prints a table per object and writes everything (seeds, sizes, machine) as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+DEFAULT_OBJECTS = "mug,duck,block,lego,YcbMustardBottle,YcbPowerDrill,YcbCrackerBox,YcbTomatoSoupCan"
+
+
+def record(out: Path, name: str, grasp: str, seed: int, frames: int, object_dirs: list[Path]) -> dict | None:
+    """Record one demonstration with the real command; None when the hand cannot hold the object so."""
+    command = [sys.executable, "-m", "demograsp.cli", "sim", "record-demo", "--out", str(out), "--object", name]
+    command += ["--grasp", grasp, "--seed", str(seed), "--frames", str(frames), "--json"]
+    for d in object_dirs:
+        command += ["--object-dir", str(d)]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT)
+    if result.returncode != 0:
+        return {"error": result.stderr.strip().splitlines()[-1] if result.stderr.strip() else "failed"}
+    return json.loads(result.stdout)
+
+
+def evaluate(segmenter, folder) -> dict:
+    import numpy as np
+
+    inter = np.zeros(3)
+    union = np.zeros(3)
+    per_frame = {1: [], 2: []}
+    rgbs = [folder.color(k) for k in range(folder.frame_count)]
+    depths = [folder.depth_m(k) for k in range(folder.frame_count)]
+    truths = [folder.gt_mask(k) for k in range(folder.frame_count)]
+    t0 = time.perf_counter()
+    batched = segmenter.predict_many(rgbs, depths)
+    batched_s = (time.perf_counter() - t0) / len(rgbs)
+    single = []
+    for rgb, depth in zip(rgbs[:10], depths[:10]):
+        t0 = time.perf_counter()
+        segmenter.predict(rgb, depth)
+        single.append(time.perf_counter() - t0)
+    for (labels, _), truth in zip(batched, truths):
+        for c in range(3):
+            i, u = ((labels == c) & (truth == c)).sum(), ((labels == c) | (truth == c)).sum()
+            inter[c] += i
+            union[c] += u
+            if c and u:
+                per_frame[c].append(i / u)
+    return {
+        "frames": len(rgbs),
+        "intersection": inter.tolist(),
+        "union": union.tolist(),
+        "per_frame_iou_hand": [round(float(v), 4) for v in per_frame[1]],
+        "per_frame_iou_object": [round(float(v), 4) for v in per_frame[2]],
+        "ms_per_frame_batched": round(1000 * batched_s, 2),
+        "ms_per_frame_single": [round(1000 * s, 2) for s in single],
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default=DEFAULT_OBJECTS, help="comma-separated names (default: %(default)s)")
+    parser.add_argument("--seeds", default="0,1", help="comma-separated record-demo seeds (default: %(default)s)")
+    parser.add_argument("--grasps", default="side,top", help="grasp kinds (default: %(default)s)")
+    parser.add_argument("--frames", type=int, default=60, help="frames per demonstration (default: %(default)s)")
+    parser.add_argument("--weights", type=Path, default=None, help="segmenter weights (default: the shipped ones)")
+    parser.add_argument("--json", type=Path, default=Path("out/segmentation_bench.json"), help="where to write JSON")
+    parser.add_argument("--keep", type=Path, default=None, help="keep the recorded demonstrations in this folder")
+    args = parser.parse_args()
+
+    import numpy as np
+    import torch
+
+    from demograsp.demo_folder import read_demo_folder
+    from demograsp.paths import ycb_dir
+    from teacher.segmentation import Segmenter
+
+    names = [n for n in args.objects.split(",") if n]
+    seeds = [int(s) for s in args.seeds.split(",") if s]
+    grasps = [g for g in args.grasps.split(",") if g]
+    ycb = ycb_dir()
+    dirs = [ycb] if ycb else []
+    if ycb is None:
+        skipped_ycb = [n for n in names if n.startswith("Ycb")]
+        names = [n for n in names if not n.startswith("Ycb")]
+        print(f"note: ../shared/objects/ycb is absent: {', '.join(skipped_ycb)} skipped", file=sys.stderr)
+    segmenter = Segmenter.load(args.weights)
+    work = args.keep or Path(tempfile.mkdtemp(prefix="segbench_"))
+    work.mkdir(parents=True, exist_ok=True)
+    runs, skipped = [], []
+    started = time.perf_counter()
+    for name in names:
+        for grasp in grasps:
+            for seed in seeds:
+                out = work / f"{name}_{grasp}_{seed}"
+                summary = record(out, name, grasp, seed, args.frames, dirs)
+                if "error" in summary:
+                    skipped.append({"object": name, "grasp": grasp, "seed": seed, "why": summary["error"]})
+                    print(f"  {name} {grasp} seed {seed}: skipped ({summary['error'][:90]})", file=sys.stderr)
+                    continue
+                folder = read_demo_folder(out)
+                info, _ = folder.gt()
+                result = evaluate(segmenter, folder)
+                result.update(object=name, grasp=grasp, seed=seed, appearance=info["appearance"])
+                runs.append(result)
+                i, u = result["intersection"], result["union"]
+                iou_o, iou_h = i[2] / max(u[2], 1), i[1] / max(u[1], 1)
+                print(
+                    f"  {name} {grasp} seed {seed}: IoU object {iou_o:.3f} hand {iou_h:.3f} "
+                    f"({info['appearance']['background']}, skin {info['appearance']['skin_tone']:.2f}, "
+                    f"hand {info['appearance']['hand_length_m']:.3f} m)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    total_s = time.perf_counter() - started
+    rows = []
+    for name in names:
+        mine = [r for r in runs if r["object"] == name]
+        if not mine:
+            continue
+        inter = np.sum([r["intersection"] for r in mine], axis=0)
+        union = np.sum([r["union"] for r in mine], axis=0)
+        rows.append(
+            {
+                "object": name,
+                "demos": len(mine),
+                "frames": sum(r["frames"] for r in mine),
+                "iou_object": round(float(inter[2] / max(union[2], 1)), 4),
+                "iou_hand": round(float(inter[1] / max(union[1], 1)), 4),
+                "mean_frame_iou_object": round(float(np.mean([v for r in mine for v in r["per_frame_iou_object"]])), 4),
+                "mean_frame_iou_hand": round(float(np.mean([v for r in mine for v in r["per_frame_iou_hand"]])), 4),
+                "worst_frame_iou_object": round(float(min(v for r in mine for v in r["per_frame_iou_object"])), 4),
+            }
+        )
+    single = [v for r in runs for v in r["ms_per_frame_single"]]
+    batched = [r["ms_per_frame_batched"] for r in runs]
+    machine = {
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "threads": segmenter.config.threads,
+    }
+    print(f"\nmachine: {machine['cpus']} CPUs, {machine['platform']}, torch {machine['torch']}")
+    print(
+        f"segmentation of demonstrations of evaluation objects: seeds {seeds}, grasps {grasps}, "
+        f"{args.frames} frames per demonstration (every frame evaluated), drawn appearance, depth noise on"
+    )
+    print(f"{'object':<18} {'demos':>5} {'frames':>6} {'IoU obj':>8} {'IoU hand':>8} {'frame obj':>9} {'worst':>6}")
+    for r in rows:
+        print(
+            f"{r['object']:<18} {r['demos']:5d} {r['frames']:6d} {r['iou_object']:8.3f} {r['iou_hand']:8.3f} "
+            f"{r['mean_frame_iou_object']:9.3f} {r['worst_frame_iou_object']:6.3f}"
+        )
+    if rows:
+        print(
+            f"{'mean of objects':<18} {'':5} {'':6} {statistics.mean(r['iou_object'] for r in rows):8.3f} "
+            f"{statistics.mean(r['iou_hand'] for r in rows):8.3f}"
+        )
+    if single:
+        print(
+            f"time per 640x480 frame: {statistics.median(single):.1f} ms single (median of {len(single)}), "
+            f"{statistics.median(batched):.1f} ms batched (median over demonstrations)"
+        )
+    for s in skipped:
+        print(f"skipped: {s['object']} {s['grasp']} seed {s['seed']}: {s['why'][:100]}")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(
+        json.dumps(
+            {
+                "benchmark": "segmentation",
+                "machine": machine,
+                "weights": str(args.weights or "teacher/weights/segmenter.pt"),
+                "weights_sha256": segmenter.manifest.get("weights_sha256"),
+                "seeds": seeds,
+                "grasps": grasps,
+                "frames_per_demo": args.frames,
+                "summary": rows,
+                "ms_per_frame_single_median": statistics.median(single) if single else None,
+                "ms_per_frame_batched_median": statistics.median(batched) if batched else None,
+                "skipped": skipped,
+                "runs": runs,
+                "total_s": round(total_s, 1),
+            },
+            indent=1,
+        )
+    )
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""The segmenter: shipped weights, predictions on a rendered demonstration frame, errors, training."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from demograsp.demo_folder import MASK_HAND, MASK_OBJECT, read_demo_folder
+from demograsp.errors import FormatError, InputError, NotFoundError
+from teacher.segmentation import WEIGHTS_PATH, CropBox, Segmenter, SegmenterConfig, crop_box, refine_with_depth
+from teacher.segmenter_training import iou
+
+
+@pytest.fixture(scope="module")
+def segmenter() -> Segmenter:
+    return Segmenter.load()
+
+
+def _demo_frame(tmp_path_factory, name, grasp, seed, object_dirs=()):
+    """One 640x480 frame of a simulated demonstration of an evaluation object (drawn appearance)."""
+    from sim.demonstrator.recorder import DemoConfig, record_demo
+
+    out = tmp_path_factory.mktemp("demo") / name
+    record_demo(
+        DemoConfig(object_name=name, object_dirs=list(object_dirs), grasp=grasp, frames=8, fraction=0.125, seed=seed),
+        out,
+    )
+    folder = read_demo_folder(out)
+    return folder.color(0), folder.depth_m(0), folder.gt_mask(0)
+
+
+def test_the_shipped_weights_are_what_the_manifest_says(segmenter):
+    manifest = json.loads(WEIGHTS_PATH.with_suffix(".json").read_text())
+    assert manifest["weights_sha256"] == hashlib.sha256(WEIGHTS_PATH.read_bytes()).hexdigest()
+    assert WEIGHTS_PATH.stat().st_size == manifest["weights_bytes"] < 20 * 2**20
+    assert manifest["seed"] == 0 and manifest["data"]["task"] == "segmentation"
+    assert {"training", "segmenter", "data", "validation", "machine"} <= set(manifest)
+    assert set(manifest["data"]["evaluation_objects_excluded"]) >= {"mug", "duck", "block", "lego"}
+    assert manifest["validation"]["full_resolution"]["iou_object"] > 0.5
+    assert all(p.device.type == "cpu" for p in segmenter.net.parameters())
+
+
+@pytest.mark.parametrize("name,grasp,seed", [("mug", "side", 5), ("duck", "top", 6)])
+def test_a_demonstration_frame_of_an_evaluation_object_is_segmented(segmenter, tmp_path_factory, name, grasp, seed):
+    rgb, depth, truth = _demo_frame(tmp_path_factory, name, grasp, seed)
+    labels, confidence = segmenter.predict(rgb, depth)
+    assert labels.shape == truth.shape and labels.dtype == np.uint8
+    assert set(np.unique(labels)) <= {0, MASK_HAND, MASK_OBJECT}
+    assert 0.0 < confidence <= 1.0
+    assert iou(labels, truth, MASK_OBJECT) > 0.7
+    assert iou(labels, truth, MASK_HAND) > 0.7
+
+
+@pytest.mark.shared
+def test_a_ycb_demonstration_frame_is_segmented(segmenter, tmp_path_factory, ycb_dir):
+    rgb, depth, truth = _demo_frame(tmp_path_factory, "YcbMustardBottle", "side", 7, [ycb_dir])
+    (labels, _), (again, _) = segmenter.predict_many([rgb, rgb], [depth, depth])
+    assert np.array_equal(labels, again)
+    assert iou(labels, truth, MASK_OBJECT) > 0.7 and iou(labels, truth, MASK_HAND) > 0.7
+
+
+def test_an_empty_scene_has_no_hand_and_no_object(segmenter):
+    rgb = np.full((120, 160, 3), 200, dtype=np.uint8)
+    depth = np.full((120, 160), 2.0, dtype=np.float32)
+    labels, confidence = segmenter.predict(rgb, depth)
+    assert labels.shape == (120, 160) and (labels == 0).mean() > 0.95
+
+
+@pytest.mark.parametrize(
+    "rgb,depth,match",
+    [
+        (np.zeros((48, 64, 3), np.float32), np.ones((48, 64), np.float32), "rgb must be uint8"),
+        (np.zeros((48, 64), np.uint8), np.ones((48, 64), np.float32), r"rgb must be uint8 of shape \(H, W, 3\)"),
+        (np.zeros((48, 64, 3), np.uint8), np.ones((48, 60), np.float32), r"depth must be \(H, W\) = \(48, 64\)"),
+        (np.zeros((48, 64, 3), np.uint8), np.ones((48, 64), np.uint16), "depth must be float metres"),
+        (np.zeros((8, 8, 3), np.uint8), np.ones((8, 8), np.float32), "too small"),
+    ],
+)
+def test_bad_frames_are_input_errors(segmenter, rgb, depth, match):
+    with pytest.raises(InputError, match=match):
+        segmenter.predict(rgb, depth)
+
+
+def test_bad_batches_are_input_errors(segmenter):
+    rgb, depth = np.zeros((48, 64, 3), np.uint8), np.ones((48, 64), np.float32)
+    with pytest.raises(InputError, match="2 colour images but 1 depth"):
+        segmenter.predict_many([rgb, rgb], [depth])
+    with pytest.raises(InputError, match="same size"):
+        segmenter.predict_many([rgb, np.zeros((50, 64, 3), np.uint8)], [depth, np.ones((50, 64), np.float32)])
+
+
+def test_the_crop_holds_the_nearest_things():
+    depth = np.full((480, 640), 1.8, dtype=np.float32)
+    depth[200:300, 250:330] = 0.5  # the hand and object
+    depth[400:, :] = 0.0  # no readings
+    box = crop_box(depth, SegmenterConfig())
+    assert box.near_m == pytest.approx(0.5)
+    assert box.u0 < 250 and box.u0 + box.side > 330 and box.v0 < 200 and box.v0 + box.side > 300
+    assert box.side < 160
+
+
+def test_depth_settles_the_boundary_against_the_background():
+    import torch
+
+    depth = np.full((40, 40), 1.5, dtype=np.float32)
+    depth[10:30, 10:30] = 0.5  # the object, 20 x 20 pixels
+    depth[10:30, 10] = 0.0  # a column the sensor lost at the edge
+    logits = torch.zeros(3, 40, 40)
+    logits[0] = 1.0
+    logits[2] = 0.5  # of hand and object, the object is the likelier everywhere
+    logits[2, 12:28, 12:32] = 2.0  # the network: two pixels short on three sides, two over on the right
+    box = CropBox(0.0, 0.0, 40.0, 0.5, 1.0)
+    refined = refine_with_depth(logits, depth, box, SegmenterConfig())
+    truth = np.zeros((40, 40), np.uint8)
+    truth[10:30, 11:30] = MASK_OBJECT
+    assert np.array_equal(refined, truth)  # the lost column stays background, as the network said
+    plain = refine_with_depth(logits, depth, box, SegmenterConfig(depth_refine=False))
+    assert np.array_equal(plain, logits.argmax(0).numpy())
+
+
+def test_weights_that_do_not_match_their_manifest_are_refused(tmp_path):
+    with pytest.raises(NotFoundError, match="train-segmenter"):
+        Segmenter.load(tmp_path / "none.pt")
+    shutil.copy(WEIGHTS_PATH, tmp_path / "seg.pt")
+    manifest = json.loads(WEIGHTS_PATH.with_suffix(".json").read_text())
+    (tmp_path / "seg.json").write_text(json.dumps({**manifest, "weights_sha256": "0" * 64}))
+    with pytest.raises(FormatError, match="not the manifest's"):
+        Segmenter.load(tmp_path / "seg.pt")
+
+
+def test_train_segmenter_makes_its_data_by_subprocess_and_is_reproducible(tmp_path, monkeypatch, capsys):
+    from teacher.segmenter_training import add_train_segmenter_command
+
+    monkeypatch.setenv("DEMOGRASP_CACHE", str(tmp_path / "cache"))
+    parser = argparse.ArgumentParser()
+    add_train_segmenter_command(parser.add_subparsers())
+    tiny = ["--steps", "2", "--batch-size", "2", "--seed", "3", "--json"]
+    args = parser.parse_args(
+        ["train-segmenter", "--count", "2", "--val-count", "1", "--out", str(tmp_path / "a"), *tiny]
+    )
+    assert args.func(args) == 0
+    data = next((tmp_path / "cache" / "training_data").iterdir())
+    made = json.loads((data / "manifest.json").read_text())
+    assert made["task"] == "segmentation" and made["frames"] == {"train": 2, "val": 1}
+    args = parser.parse_args(["train-segmenter", "--data", str(data), "--out", str(tmp_path / "b"), *tiny])
+    assert args.func(args) == 0
+    capsys.readouterr()
+    a, b = (json.loads((tmp_path / d / "segmenter.json").read_text()) for d in ("a", "b"))
+    assert a["weights_sha256"] == b["weights_sha256"]  # same seed, same data: the same weights
+    assert a["data"]["made_by"].startswith("demograsp sim make-training-data")
+    trained = Segmenter.load(tmp_path / "b" / "segmenter.pt")
+    labels, _ = trained.predict(np.zeros((60, 80, 3), np.uint8), np.ones((60, 80), np.float32))
+    assert labels.shape == (60, 80)
