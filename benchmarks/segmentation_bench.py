@@ -91,7 +91,12 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=60, help="frames per demonstration (default: %(default)s)")
     parser.add_argument("--weights", type=Path, default=None, help="segmenter weights (default: the shipped ones)")
     parser.add_argument("--json", type=Path, default=Path("out/segmentation_bench.json"), help="where to write JSON")
-    parser.add_argument("--keep", type=Path, default=None, help="keep the recorded demonstrations in this folder")
+    parser.add_argument(
+        "--demos",
+        type=Path,
+        default=None,
+        help="keep the recorded demonstrations in this folder, and reuse those already there",
+    )
     args = parser.parse_args()
 
     import numpy as np
@@ -111,15 +116,16 @@ def main() -> int:
         names = [n for n in names if not n.startswith("Ycb")]
         print(f"note: ../shared/objects/ycb is absent: {', '.join(skipped_ycb)} skipped", file=sys.stderr)
     segmenter = Segmenter.load(args.weights)
-    work = args.keep or Path(tempfile.mkdtemp(prefix="segbench_"))
+    work = args.demos or Path(tempfile.mkdtemp(prefix="segbench_"))
     work.mkdir(parents=True, exist_ok=True)
     runs, skipped = [], []
     started = time.perf_counter()
     for name in names:
         for grasp in grasps:
             for seed in seeds:
-                out = work / f"{name}_{grasp}_{seed}"
-                summary = record(out, name, grasp, seed, args.frames, dirs)
+                out = work / f"{name}_{grasp}_{seed}_{args.frames}"
+                reuse = (out / "meta.json").is_file()
+                summary = {"reused": True} if reuse else record(out, name, grasp, seed, args.frames, dirs)
                 if "error" in summary:
                     skipped.append({"object": name, "grasp": grasp, "seed": seed, "why": summary["error"]})
                     print(f"  {name} {grasp} seed {seed}: skipped ({summary['error'][:90]})", file=sys.stderr)
