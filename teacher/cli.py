@@ -19,7 +19,9 @@ __all__ = ["register", "TEACHER_COMMANDS"]
 _MISSING = "the teacher service (teaching over zenoh) is not built yet; `demograsp teach DEMO_DIR` works locally"
 
 # name -> (module, function adding the subcommand to ``demograsp teacher``)
-TEACHER_COMMANDS: dict[str, tuple[str, str]] = {}
+TEACHER_COMMANDS: dict[str, tuple[str, str]] = {
+    "train-segmenter": ("teacher.segmenter_training", "add_train_segmenter_command"),
+}
 
 
 def _not_built(args: argparse.Namespace) -> int:
