@@ -44,7 +44,8 @@ def _toml(values: dict, prefix: str = "") -> str:
     scalars = {k: v for k, v in values.items() if not isinstance(v, dict)}
     tables = {k: v for k, v in values.items() if isinstance(v, dict)}
     lines = [f"[{prefix}]"] if prefix and scalars else []
-    lines += [f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
+    # TOML has no null: an unset value (None) is shown as a comment, so the dump reads back as the defaults
+    lines += [f"# {k} = (unset)" if v is None else f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
     for key, table in tables.items():
         sub = _toml(table, f"{prefix}.{key}" if prefix else key)
         if sub:

@@ -15,6 +15,7 @@ from demograsp.config import Section
 from teacher.fusion import FusionConfig
 from teacher.grasp import GraspConfig
 from teacher.hand_fit import HandFitConfig
+from teacher.merge import MergeConfig
 from teacher.record import RecordConfig
 
 __all__ = ["TeacherConfig"]
@@ -36,4 +37,5 @@ class TeacherConfig(Section):
     hand_fit: HandFitConfig = HandFitConfig()
     grasp: GraspConfig = GraspConfig()
     record: RecordConfig = RecordConfig()
+    merge: MergeConfig = MergeConfig()
     silhouette_frames: int = Field(6, ge=0, le=64)

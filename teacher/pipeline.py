@@ -61,6 +61,7 @@ class TeachResult:
     version: int | None = None
     record_id: str | None = None
     warnings: list[str] = field(default_factory=list)
+    alignment: object | None = None  # set when the demonstration joined a stored record
 
     def summary(self) -> dict:
         """The figures the CLI prints (and --json carries)."""
@@ -79,6 +80,13 @@ class TeachResult:
             "completion": self.record.provenance.get("completion", {}),
             "version": self.version,
             "record_id": self.record_id,
+            "joined_stored_record": None
+            if self.alignment is None
+            else {
+                "fitness": round(self.alignment.fitness, 3),
+                "rmse_m": round(self.alignment.rmse_m, 5),
+                "T_stored_new": np.round(self.alignment.T_stored_new, 6).reshape(-1).tolist(),
+            },
             "warnings": self.warnings,
         }
 
@@ -354,6 +362,23 @@ def _voxel_pick(points: np.ndarray, voxel: float) -> np.ndarray:
     return np.sort(first)
 
 
+def _join_stored(record, stored, config: TeacherConfig):
+    """The new record with its grasps in the stored record's object frame, and the alignment."""
+    import dataclasses
+
+    from teacher.merge import align_to_stored, regrasp
+
+    g, s = record.geometry, stored.geometry
+    alignment = align_to_stored(g.points_m, g.normals, s.points_m, s.normals, record.name, config.merge)
+    T_camera0_stored = None
+    if record.T_camera0_object is not None:
+        T_camera0_stored = record.T_camera0_object @ np.linalg.inv(alignment.T_stored_new)
+    joined = dataclasses.replace(
+        record, geometry=s, grasps=regrasp(record, alignment.T_stored_new), T_camera0_object=T_camera0_stored
+    )
+    return joined, alignment
+
+
 def teach(
     demo_dir: Path,
     name: str,
@@ -377,6 +402,9 @@ def teach(
     result = Teacher(config, show_progress).run(demo_dir, name, use_masks, completion)
     library = Library(root)
     try:
+        head = library.checkout()
+        if name in head:  # a second demonstration of a known object: its grasp joins the stored record
+            result.record, result.alignment = _join_stored(result.record, head.record(name), config)
         info = library.add(result.record, message=f"teach {name} from {Path(demo_dir).name}")
         result.version = info.number
         result.record_id = library.checkout(info.number).record_id(name)
