@@ -362,23 +362,6 @@ def _voxel_pick(points: np.ndarray, voxel: float) -> np.ndarray:
     return np.sort(first)
 
 
-def _join_stored(record, stored, config: TeacherConfig):
-    """The new record with its grasps in the stored record's object frame, and the alignment."""
-    import dataclasses
-
-    from teacher.merge import align_to_stored, regrasp
-
-    g, s = record.geometry, stored.geometry
-    alignment = align_to_stored(g.points_m, g.normals, s.points_m, s.normals, record.name, config.merge)
-    T_camera0_stored = None
-    if record.T_camera0_object is not None:
-        T_camera0_stored = record.T_camera0_object @ np.linalg.inv(alignment.T_stored_new)
-    joined = dataclasses.replace(
-        record, geometry=s, grasps=regrasp(record, alignment.T_stored_new), T_camera0_object=T_camera0_stored
-    )
-    return joined, alignment
-
-
 def teach(
     demo_dir: Path,
     name: str,
@@ -389,25 +372,12 @@ def teach(
     config: TeacherConfig = TeacherConfig(),
     show_progress: bool = False,
 ) -> TeachResult:
-    """Teach and store: the record becomes a new library version (or nothing is written at all)."""
-    from library.format import LIBRARY_INFO_PATH
-    from library.store import Library
+    """Teach and store into a library folder: a new version (or nothing is written at all)."""
+    from teacher.store import LocalStore, commit
 
-    root = Path(library_dir).expanduser()
-    # A bad library fails before any work, and a failed teaching creates no library folder.
-    if (root / LIBRARY_INFO_PATH).is_file():
-        Library(root, create=False).close()
-    elif root.exists() and (not root.is_dir() or any(root.iterdir())):
-        raise InputError(f"--library {root}: exists and is not a library; choose another folder")
-    result = Teacher(config, show_progress).run(demo_dir, name, use_masks, completion)
-    library = Library(root)
+    store = LocalStore(library_dir)  # checked before any work
     try:
-        head = library.checkout()
-        if name in head:  # a second demonstration of a known object: its grasp joins the stored record
-            result.record, result.alignment = _join_stored(result.record, head.record(name), config)
-        info = library.add(result.record, message=f"teach {name} from {Path(demo_dir).name}")
-        result.version = info.number
-        result.record_id = library.checkout(info.number).record_id(name)
+        result = Teacher(config, show_progress).run(demo_dir, name, use_masks, completion)
+        return commit(result, store, config, f"teach {name} from {Path(demo_dir).name}")
     finally:
-        library.close()
-    return result
+        store.close()
