@@ -16,18 +16,16 @@ from demograsp.transport import add_transport_args
 
 __all__ = ["register", "TEACHER_COMMANDS"]
 
-_MISSING = "the teacher service (teaching over zenoh) is not built yet; `demograsp teach DEMO_DIR` works locally"
-
 # name -> (module, function adding the subcommand to ``demograsp teacher``)
 TEACHER_COMMANDS: dict[str, tuple[str, str]] = {
     "train-segmenter": ("teacher.segmenter_training", "add_train_segmenter_command"),
 }
 
 
-def _not_built(args: argparse.Namespace) -> int:
-    from demograsp.errors import NotBuiltError
+def _serve(args: argparse.Namespace) -> int:
+    from teacher.teach_cli import run_serve
 
-    raise NotBuiltError(_MISSING)
+    return run_serve(args)
 
 
 def _teach(args: argparse.Namespace) -> int:
@@ -65,17 +63,50 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="store the fused surface without shape completion (the paper's ablation)",
     )
     teach.add_argument("--quiet", action="store_true", help="no progress bars")
+    teach.add_argument(
+        "--remote",
+        action="store_true",
+        help="upload to a running `demograsp teacher serve` (found with the transport flags) instead "
+        "of teaching here; the result reads the same",
+    )
     add_config_flag(teach)
     add_json_flag(teach)
+    add_transport_args(teach)
     teach.set_defaults(func=_teach)
 
     _, group = add_group(sub, "teacher", "the teacher service and the training of its learned parts")
     serve = group.add_parser(
         "serve",
-        help="answer teach requests over zenoh (not built yet)",
-        description="Serve the `teach` queryable. " + _MISSING,
+        help="answer teach requests over zenoh: demonstrations uploaded in chunks, taught one at a time",
+        description="Serve the `teach` queryable: a demonstration arrives in bounded chunks, is taught (one at a "
+        "time, a bounded queue waiting), and becomes a new version of the library: a local folder (--library) or "
+        "the one `demograsp library serve` serves over zenoh (the default).",
     )
+    serve.add_argument(
+        "--library",
+        type=Path,
+        default=None,
+        help="write into this library folder (default: through the library service over zenoh)",
+    )
+    serve.add_argument("--cache", type=Path, default=None, help="local mirror of a served library (default: per-user)")
+    serve.add_argument(
+        "--chunk-bytes", type=int, default=8 * 1024 * 1024, help="the most one upload chunk may carry (default: 8 MiB)"
+    )
+    serve.add_argument("--work-dir", type=Path, default=None, help="where uploads are held while they arrive")
+    serve.add_argument(
+        "--upload-timeout",
+        type=float,
+        default=30.0,
+        help="drop an upload after this many seconds without a chunk (default: %(default)s)",
+    )
+    serve.add_argument(
+        "--max-queued",
+        type=int,
+        default=1,
+        help="demonstrations that may wait while one is taught (default: %(default)s)",
+    )
+    add_config_flag(serve)
     add_transport_args(serve)
-    serve.set_defaults(func=_not_built)
+    serve.set_defaults(func=_serve)
     for module, func in TEACHER_COMMANDS.values():
         getattr(importlib.import_module(module), func)(group)

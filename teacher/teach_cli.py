@@ -60,6 +60,78 @@ def summary_table(summary: dict) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
+def _remote(args: argparse.Namespace, name: str) -> int:
+    from demograsp.errors import InputError
+    from demograsp.transport import open_session, zenoh_config_from_args
+    from teacher.remote import upload_and_teach
+
+    if args.library is not None or args.debug_dir is not None:
+        raise InputError("--remote teaches on the teacher's machine: --library and --debug-dir do not apply")
+    with open_session(zenoh_config_from_args(args)) as session:
+        summary = upload_and_teach(
+            args.demo_dir,
+            name,
+            session,
+            args.namespace,
+            masks=args.masks,
+            completion=not args.no_completion,
+            show=not (args.quiet or args.json),
+        )
+    print(json.dumps(summary, indent=2) if args.json else summary_table(summary))
+    return 0
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    """``demograsp teacher serve``."""
+    import logging
+    import signal
+    import threading
+
+    from demograsp.config import load_config
+    from demograsp.errors import InputError
+    from demograsp.paths import user_data_dir
+    from demograsp.transport import zenoh_config_from_args
+    from teacher.config import TeacherConfig
+    from teacher.service import TeachServeConfig, serve
+    from teacher.store import LocalStore, RemoteStore
+
+    if args.upload_timeout <= 0 or not 0 <= args.max_queued <= 16:
+        raise InputError("--upload-timeout must be > 0 and --max-queued 0 to 16")
+    if not 4096 <= args.chunk_bytes <= 48 * 1024 * 1024:
+        raise InputError("--chunk-bytes must be 4096 to 48 MiB (a chunk travels in one 64 MiB message)")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    teacher_config = load_config(TeacherConfig, "teacher", args.config)
+    zconf = zenoh_config_from_args(args)
+    if args.library is not None:
+        store = LocalStore(args.library)
+    else:
+        cache = args.cache or user_data_dir() / "teacher_cache"
+
+        def store(session):
+            return RemoteStore(session, cache, args.namespace)
+
+    config = TeachServeConfig(
+        chunk_bytes=args.chunk_bytes,
+        namespace=args.namespace,
+        upload_timeout_s=args.upload_timeout,
+        max_queued=args.max_queued,
+        work_dir=args.work_dir or user_data_dir() / "teacher_uploads",
+    )
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    stats = serve(
+        store,
+        config,
+        zconf,
+        stop=stop,
+        on_ready=lambda: print("teacher: ready", flush=True),
+        teacher_config=teacher_config,
+    )
+    print(json.dumps(stats))
+    return 0
+
+
 def run_teach(args: argparse.Namespace) -> int:
     from demograsp.config import load_config
     from library.format import default_library_dir
@@ -67,6 +139,8 @@ def run_teach(args: argparse.Namespace) -> int:
     from teacher.pipeline import teach
 
     name = _name(args)
+    if args.remote:
+        return _remote(args, name)
     config = load_config(TeacherConfig, "teacher", args.config)
     library = args.library or default_library_dir()
     result = teach(

@@ -54,6 +54,10 @@ def test_user_mistake_exits_2_without_traceback():
     assert "--rate" in out.stderr and "Traceback" not in out.stderr
 
 
-def test_unbuilt_command_says_so():
-    out = subprocess.run([sys.executable, "-m", "demograsp.cli", "teach", "/tmp"], capture_output=True, text=True)
-    assert out.returncode == 3 and "not built yet" in out.stderr and "Traceback" not in out.stderr
+def test_a_missing_demonstration_folder_is_a_clear_error():
+    out = subprocess.run(
+        [sys.executable, "-m", "demograsp.cli", "teach", "/nonexistent/demo", "--name", "x"],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2 and "does not exist" in out.stderr and "Traceback" not in out.stderr

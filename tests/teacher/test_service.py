@@ -1,0 +1,205 @@
+"""`demograsp teacher serve` over real zenoh sessions on loopback: chunked uploads, killed uploads,
+two clients at once, and malformed requests."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from demograsp import keys
+from demograsp.protocol import ErrorReport
+from demograsp.transport import make_zenoh_config, open_session
+from library.store import Library
+from teacher.messages import encode_begin, encode_chunk
+from teacher.remote import demonstration_files, upload_and_teach
+
+NS = "teachtest"
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demos") / "mug"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "sim",
+            "record-demo",
+            "--object",
+            "mug",
+            "--grasp",
+            "side",
+            "--frames",
+            "40",
+            "--image-scale",
+            "0.5",
+            "--write-masks",
+            "--seed",
+            "21",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    return out
+
+
+def _drain(proc):
+    threading.Thread(target=proc.stdout.read, daemon=True).start()
+
+
+@pytest.fixture
+def teacher(tmp_path, free_port):
+    endpoint = f"tcp/127.0.0.1:{free_port}"
+    lib, work = tmp_path / "lib", tmp_path / "uploads"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "demograsp.cli",
+            "teacher",
+            "serve",
+            "--library",
+            str(lib),
+            "--work-dir",
+            str(work),
+            "--chunk-bytes",
+            str(256 * 1024),
+            "--upload-timeout",
+            "2",
+            "--max-queued",
+            "1",
+            "--listen",
+            endpoint,
+            "--no-multicast",
+            "--namespace",
+            NS,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    line = proc.stdout.readline()
+    while line and "teacher: ready" not in line:
+        line = proc.stdout.readline()
+    assert "teacher: ready" in line, "the teacher service did not start"
+    _drain(proc)
+    session = open_session(make_zenoh_config(connect=[endpoint], multicast=False))
+    yield proc, session, lib, work, endpoint
+    session.close()
+    proc.terminate()
+    proc.wait(timeout=30)
+
+
+def test_a_chunked_upload_is_taught_and_reads_like_a_local_teach(teacher, demo):
+    proc, session, lib, work, _ = teacher
+    summary = upload_and_teach(demo, "mug", session, NS, masks=True, show=False)
+    assert summary["version"] == 1 and summary["name"] == "mug" and summary["mask_source"] == "user"
+    assert set(summary) >= {"frames_used", "timings_s", "grasp_kind", "opening_m", "record_id"}
+    with Library(lib) as library:
+        assert library.checkout().record("mug").grasps[0].kind == summary["grasp_kind"]
+    assert not list(work.glob("upload-*"))  # nothing of the upload left behind
+    assert proc.poll() is None
+
+
+def test_an_upload_killed_half_way_leaves_nothing_and_the_teacher_keeps_serving(teacher, demo):
+    proc, session, lib, work, endpoint = teacher
+    # A client that begins, sends one chunk and is killed.
+    client = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            f"""
+import sys, time
+from pathlib import Path
+from demograsp import keys
+from demograsp.transport import make_zenoh_config, open_session
+from teacher.messages import decode_reply, encode_begin, encode_chunk
+from teacher.remote import demonstration_files
+files = demonstration_files(Path({str(demo)!r}), True)
+s = open_session(make_zenoh_config(connect=[{endpoint!r}], multicast=False))
+key = keys.teach_query({NS!r})
+reply = list(s.get(key, payload=encode_begin("mug", [(r, p.stat().st_size) for r, p in files], True), timeout=10))
+_, ack = decode_reply(reply[0].ok.payload.to_bytes())
+rel, path = files[0]
+data = path.read_bytes()
+list(s.get(key, payload=encode_chunk(ack["upload_id"], [(rel, 0, len(data))], data), timeout=10))
+print("half-way", flush=True)
+time.sleep(60)
+""",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert "half-way" in client.stdout.readline()
+    assert len(list(work.glob("upload-*"))) == 1
+    client.kill()
+    client.wait()
+    deadline = time.monotonic() + 20
+    while list(work.glob("upload-*")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not list(work.glob("upload-*")), "the abandoned upload was not removed"
+    assert not lib.exists() or Library(lib).head().number == 0
+    assert upload_and_teach(demo, "mug", session, NS, masks=True, show=False)["version"] == 1  # still serving
+
+
+def test_two_clients_at_once_are_both_taught_one_after_the_other(teacher, demo):
+    proc, session, lib, work, endpoint = teacher
+    results, errors = [], []
+
+    def client(name):
+        s = open_session(make_zenoh_config(connect=[endpoint], multicast=False))
+        try:
+            results.append(upload_and_teach(demo, name, s, NS, masks=True, show=False))
+        except Exception as exc:  # noqa: BLE001
+            errors.append(exc)
+        finally:
+            s.close()
+
+    threads = [threading.Thread(target=client, args=(n,)) for n in ("mug_a", "mug_b")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=600)
+    assert not errors, errors
+    assert sorted(r["version"] for r in results) == [1, 2]
+    with Library(lib) as library:
+        assert library.checkout().names() == ["mug_a", "mug_b"]
+
+
+def test_malformed_requests_get_errors_and_the_teacher_keeps_serving(teacher, demo, hostile):
+    proc, session, lib, work, _ = teacher
+    key = keys.teach_query(NS)
+    errors = []
+    session.declare_subscriber(keys.errors("teacher", NS), lambda s: errors.append(s.payload.to_bytes()))
+    files = demonstration_files(demo, True)
+    begin = encode_begin("mug", [(r, p.stat().st_size) for r, p in files], True)
+    bad = [
+        encode_begin("mug", [("gt/frames.npz", 10)]),  # never gt/
+        encode_begin("mug", [("../../etc/passwd", 10), ("intrinsic.json", 1), ("color/000000.png", 1)]),
+        encode_begin("bad name", [(r, p.stat().st_size) for r, p in files]),
+        encode_chunk("0" * 32, [("color/000000.png", 0, 3)], b"abc"),  # no such upload
+        *hostile(begin, count=40),
+    ]
+    for payload in bad:
+        replies = list(session.get(key, payload=payload, timeout=30))
+        assert len(replies) == 1 and proc.poll() is None
+    refused = [list(session.get(key, payload=p, timeout=30))[0] for p in bad[:4]]
+    kinds = [ErrorReport.from_bytes(r.err.payload.to_bytes()).kind for r in refused]
+    assert kinds == ["format", "format", "input", "not_found"]
+    deadline = time.monotonic() + 10
+    while len(errors) < 4 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert len(errors) >= 4
+    summary = upload_and_teach(demo, "mug", session, NS, masks=True, show=False)
+    assert summary["version"] == 1
+    assert json.dumps(summary)  # JSON-able, as `teach --remote --json` prints it
