@@ -7,22 +7,34 @@ hand masks of a few keyframes and the object it holds. Everything is in the *mod
 (the camera frame of the demonstration's first frame), metres and radians.
 
 Method (after the paper's ICP refinement of a MANO hand, with the contact and collision
-terms of Hasson et al. 2019):
+terms of Hasson et al. 2019), all in one batch of hypotheses, by torch autograd and Adam:
 
 1. Initialisations: the hand's distal axis from the forearm side of the hand points (those
-   far from the object) towards the object, plus tilted variants, each at several rolls
-   about that axis (so both palm senses), at a natural grasp posture and adult size,
-   translated so that the model's visible part is centred on the points.
-2. Coarse stage, all hypotheses in one batch: pose and scale by Adam on the data term.
-3. Fine stage, the best few: pose, joints and shape by Adam on all terms:
-   data (hand points to the model surface, Cauchy-robust), coverage (model surface samples
-   that should be visible to the nearest hand point, truncated; samples next to the object
-   and the forearm beyond the cut excluded), silhouette (projected samples onto the hand
-   or object masks, via their distance transforms), joint-limit barrier + a weak pull to
-   the natural posture, shape prior (hand length within bounds, finger factors near 1),
-   no-penetration (samples inside the object, signed distance from the nearest object
-   point and its normal) and contact (fingertips near the object pulled onto it).
-4. The hypothesis with the lowest final loss wins.
+   far from the object) to the side near the object, plus variants tilted 26 degrees, each
+   at eight rolls about it (both palm senses included): 40 hypotheses at the natural grasp
+   posture and adult size, each moved so the model's part the cut keeps sits on the points.
+2. Coarse stage, all of them: pose and scale on data, coverage, silhouette and shape terms.
+3. Middle stage, the best eight with distinct rotations: joints and finger lengths free too,
+   every term (below), still on a subset of the points.
+4. Finger re-curling: for the best, each finger's alternative curls (open, closed) are tried
+   briefly; fingers whose alternative scores better are switched (a copy).
+5. Fine stage, the best three (and the re-curled copy): every term on all points, the data
+   kernel's scale shrinking from wide to sharp and the step sizes decaying.
+6. The hypothesis with the lowest final loss wins.
+
+Terms (per hypothesis; weights in :class:`HandFitConfig`):
+
+* data: hand points to the model surface (analytic capsule/box distances), Cauchy-robust;
+* coverage: model surface samples that should be visible to the nearest hand point facing
+  the same way, truncated; samples near the object (hidden in the grasp), in crevices
+  between fingers and on the forearm beyond the pipeline's cut are left out;
+* silhouette: samples projected into each keyframe, the distance transform of its hand-or-
+  object mask (the object may hide the hand) read with ``grid_sample``, in metres;
+* joint limits (soft barrier), a weak pull to a natural grasp posture and a stronger one on
+  finger spread; shape: hand length within bounds, finger length factors near 1;
+* no-penetration: samples behind the planes of their nearest object points (the object's
+  signed distance from points + normals, trusted within 1 cm and a cone about the normal);
+* contact: fingertips whose surface ends within a few mm of the object pulled onto it.
 """
 
 from __future__ import annotations
@@ -286,6 +298,9 @@ def _validate(observation: HandObservation, config: HandFitConfig):
     obj_n = _checked("object_normals", observation.object_normals)
     if len(hand_n) != len(hand) or len(obj_n) != len(obj):
         raise InputError("hand fit: every hand and object point needs one normal (lengths differ)")
+    for name, normals in (("hand_normals", hand_n), ("object_normals", obj_n)):
+        if len(normals) and np.linalg.norm(normals, axis=1).min() < 1e-6:
+            raise InputError(f"hand fit: {name} holds zero-length normals; give unit outward normals")
     for k, s in enumerate(observation.silhouettes):
         shape = (s.intrinsics.height, s.intrinsics.width)
         if np.shape(s.hand_mask) != shape or np.shape(s.object_mask) != shape:
@@ -321,10 +336,10 @@ def fit_hand(observation: HandObservation, config: HandFitConfig = HandFitConfig
         best, diagnostics = _optimise(problem, config)
     finally:
         torch.set_num_threads(previous_threads)
-    return _result(best, diagnostics, hand, started)
+    return _result(best, diagnostics, started)
 
 
-def _result(best, diagnostics, hand_points: np.ndarray, started: float) -> HandFit:
+def _result(best: _Best, diagnostics: list[InitDiagnostics], started: float) -> HandFit:
     from demograsp.hand.mesh import hand_mesh
 
     geometry = ADULT_HAND.scaled(best.scale, best.finger_length)

@@ -139,6 +139,7 @@ def _observation(n=200, m=100):
         ({"object_normals": np.full((100, 3), np.inf)}, "object_normals holds NaN or infinite"),
         ({"hand_points_m": np.zeros((200, 2))}, r"hand_points_m must be an \(N, 3\) array"),
         ({"hand_normals": np.zeros((10, 3))}, "one normal"),
+        ({"object_normals": np.zeros((100, 3))}, "object_normals holds zero-length normals"),
     ],
 )
 def test_bad_observations_are_input_errors(change, match):
