@@ -118,7 +118,11 @@ def test_fit_on_a_recorded_demo_meets_the_keypoint_target(hand_observation):
     assert all(limits[j][0] <= v <= limits[j][1] for j, v in fit.joint_angles.items())
     assert 0.14 <= hand_length_m(fit.geometry) <= 0.23
     assert fit.residual_m < 0.005
-    assert len(fit.initialisations) == 40 and sum(d.fine_loss is not None for d in fit.initialisations) == 3
+    config = HandFitConfig()
+    assert len(fit.initialisations) == config.init_rolls * (1 + config.init_tilt_directions)
+    assert sum(d.middle_loss is not None for d in fit.initialisations) == config.middle_keep
+    assert sum(d.fine_loss is not None for d in fit.initialisations) == config.keep
+    assert fit.loss == min(d.fine_loss for d in fit.initialisations if d.fine_loss is not None)
     assert np.isfinite(fit.mesh_vertices_m).all() and fit.mesh_faces.max() < len(fit.mesh_vertices_m)
 
 
