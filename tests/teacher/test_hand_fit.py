@@ -118,7 +118,11 @@ def test_fit_on_a_recorded_demo_meets_the_keypoint_target(hand_observation):
     assert all(limits[j][0] <= v <= limits[j][1] for j, v in fit.joint_angles.items())
     assert 0.14 <= hand_length_m(fit.geometry) <= 0.23
     assert fit.residual_m < 0.005
-    assert len(fit.initialisations) == 40 and sum(d.fine_loss is not None for d in fit.initialisations) == 3
+    config = HandFitConfig()
+    assert len(fit.initialisations) == config.init_rolls * (1 + config.init_tilt_directions)
+    assert sum(d.middle_loss is not None for d in fit.initialisations) == config.middle_keep
+    assert sum(d.fine_loss is not None for d in fit.initialisations) == config.keep
+    assert fit.loss == min(d.fine_loss for d in fit.initialisations if d.fine_loss is not None)
     assert np.isfinite(fit.mesh_vertices_m).all() and fit.mesh_faces.max() < len(fit.mesh_vertices_m)
 
 
@@ -139,6 +143,7 @@ def _observation(n=200, m=100):
         ({"object_normals": np.full((100, 3), np.inf)}, "object_normals holds NaN or infinite"),
         ({"hand_points_m": np.zeros((200, 2))}, r"hand_points_m must be an \(N, 3\) array"),
         ({"hand_normals": np.zeros((10, 3))}, "one normal"),
+        ({"object_normals": np.zeros((100, 3))}, "object_normals holds zero-length normals"),
     ],
 )
 def test_bad_observations_are_input_errors(change, match):
