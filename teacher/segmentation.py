@@ -38,7 +38,6 @@ __all__ = [
     "crop_box",
     "refine_with_depth",
     "sample_crops",
-    "normalise_exposure",
     "network_input",
     "build_segnet",
     "Segmenter",
@@ -58,7 +57,7 @@ class SegmenterConfig(Section):
 
     Attributes:
         input_size_px: side of the square network input.
-        channels: feature channels of the encoder's levels (each halves the resolution).
+        channels: feature channels of the encoder's four levels (each halves the resolution).
         head_channels: channels of the full-input-resolution refinement layer.
         near_percentile: the crop's "nearest" depth is this percentile of the valid readings
             (robust to single noisy pixels).
@@ -67,7 +66,6 @@ class SegmenterConfig(Section):
         crop_margin: the foreground's bounding box grows by this share of its size on each side.
         min_crop_px: smallest crop side (pixels of the frame).
         depth_scale_m: network depth input = (depth - nearest) / depth_scale_m.
-        exposure_target: the crop's bright end is scaled to this (0-1; 0 = no auto-exposure).
         depth_refine: at full resolution, let the depth settle the boundary against the background
             (:func:`refine_with_depth`).
         depth_gate_m: a reading this far behind the foreground's depth range is background.
@@ -77,7 +75,7 @@ class SegmenterConfig(Section):
     """
 
     input_size_px: int = 160
-    channels: tuple[int, ...] = (16, 24, 48, 96, 128)
+    channels: tuple[int, int, int, int] = (16, 32, 64, 96)
     head_channels: int = 8
     near_percentile: float = 1.0
     foreground_range_m: float = 0.5
@@ -85,7 +83,6 @@ class SegmenterConfig(Section):
     crop_margin: float = 0.12
     min_crop_px: int = 64
     depth_scale_m: float = 0.5
-    exposure_target: float = 0.8
     depth_refine: bool = True
     depth_gate_m: float = 0.05
     grow_px: int = 5
@@ -113,7 +110,7 @@ class SegmenterTrainingConfig(Section):
         count, val_count: frames of data made when ``--data`` is not given.
     """
 
-    steps: int = Field(3200, ge=1)
+    steps: int = Field(3000, ge=1)
     batch_size: int = Field(16, ge=1)
     learning_rate: float = Field(4e-3, gt=0)
     weight_decay: float = Field(1e-4, ge=0)
@@ -204,30 +201,7 @@ def network_input(rgb, depth, near_m, config: SegmenterConfig):
     return torch.cat([rgb / 255.0 - 0.5, rel, valid], dim=1)
 
 
-def normalise_exposure(x, boxes, config: SegmenterConfig):
-    """Scale each crop's RGB so the bright end (95th percentile of the brightest channel) of its
-    foreground (readings within the crop's foreground depth range) is ``exposure_target``: an
-    auto-exposure, so a dim scene's hand and object are told apart as well as a bright one's.
-    """
-    import torch
-
-    if config.exposure_target <= 0:
-        return x
-    rgb = x[:, :3] + 0.5
-    bright = rgb.max(dim=1).values
-    far = torch.tensor([(b.far_m - b.near_m) / config.depth_scale_m for b in boxes], dtype=x.dtype).view(-1, 1, 1)
-    foreground = (x[:, 4] > 0) & (x[:, 3] <= far)
-    gains = []
-    for k in range(len(boxes)):
-        values = bright[k][foreground[k]]
-        values = values if values.numel() >= 50 else bright[k].flatten()
-        level = float(torch.quantile(values, 0.95))
-        gains.append(min(max(config.exposure_target / max(level, 1e-3), 0.5), 4.0))
-    gain = torch.tensor(gains, dtype=x.dtype).view(-1, 1, 1, 1)
-    return torch.cat([(rgb * gain).clamp(0.0, 1.0) - 0.5, x[:, 3:]], dim=1)
-
-
-def sample_crops(rgb, depth, boxes, config: SegmenterConfig, jitter=None, labels=None, exposure: bool = True):
+def sample_crops(rgb, depth, boxes, config: SegmenterConfig, jitter=None, labels=None):
     """Resample crops of a batch of frames to the network's input size.
 
     Args:
@@ -235,7 +209,6 @@ def sample_crops(rgb, depth, boxes, config: SegmenterConfig, jitter=None, labels
         boxes: one :class:`CropBox` per frame (in the frames' pixel coordinates).
         jitter: optional (B, 4) training jitter, see :func:`crop_grid`.
         labels: optional (B, 1, H, W) float tensor of labels, resampled by nearest neighbour.
-        exposure: apply :func:`normalise_exposure` (training applies it after its colour jitter).
 
     Returns:
         (network input (B, 5, N, N), labels (B, N, N) long or None).
@@ -250,8 +223,6 @@ def sample_crops(rgb, depth, boxes, config: SegmenterConfig, jitter=None, labels
     depth_c = F.grid_sample(depth, grid, mode="nearest", padding_mode="zeros", align_corners=False)
     near = torch.tensor([b.near_m for b in boxes], dtype=torch.float32)
     x = network_input(rgb_c, depth_c, near, config)
-    if exposure:
-        x = normalise_exposure(x, boxes, config)
     if labels is None:
         return x, None
     lab = F.grid_sample(labels, grid, mode="nearest", padding_mode="zeros", align_corners=False)
@@ -265,42 +236,40 @@ def _conv(cin: int, cout: int, stride: int = 1):
 
 
 def build_segnet(config: SegmenterConfig = SegmenterConfig()):
-    """The network: a U-Net with one encoder level per entry of ``config.channels`` (each two 3x3
-    convolutions, the first strided, so the deepest level sees the whole crop), bilinear
+    """The network: a four-level U-Net (each level two 3x3 convolutions, the first strided), bilinear
     upsampling with skip connections, and a refinement layer at the input resolution.
     """
     import torch
     import torch.nn as nn
     import torch.nn.functional as F
 
-    channels = tuple(config.channels)
+    c0, c1, c2, c3 = config.channels
     cin = 5
 
     class _SegNet(nn.Module):
         def __init__(self):
             super().__init__()
-            widths = (cin,) + channels
-            self.encoder = nn.ModuleList(
-                nn.Sequential(_conv(widths[i], widths[i + 1], 2), _conv(widths[i + 1], widths[i + 1]))
-                for i in range(len(channels))
-            )
-            self.decoder = nn.ModuleList(
-                _conv(channels[i + 1] + channels[i], channels[i]) for i in range(len(channels) - 1)
-            )
-            self.refine = _conv(channels[0] + cin, config.head_channels)
+            self.e0 = nn.Sequential(_conv(cin, c0, 2), _conv(c0, c0))
+            self.e1 = nn.Sequential(_conv(c0, c1, 2), _conv(c1, c1))
+            self.e2 = nn.Sequential(_conv(c1, c2, 2), _conv(c2, c2))
+            self.e3 = nn.Sequential(_conv(c2, c3, 2), _conv(c3, c3), _conv(c3, c3))
+            self.d2 = _conv(c3 + c2, c2)
+            self.d1 = _conv(c2 + c1, c1)
+            self.d0 = _conv(c1 + c0, c0)
+            self.refine = _conv(c0 + cin, config.head_channels)
             self.head = nn.Conv2d(config.head_channels, len(LABELS), 1)
 
         def forward(self, x):
             def up(a, like):
                 return F.interpolate(a, size=like.shape[-2:], mode="bilinear", align_corners=False)
 
-            skips = []
-            y = x
-            for level in self.encoder:
-                y = level(y)
-                skips.append(y)
-            for i in reversed(range(len(self.decoder))):
-                y = self.decoder[i](torch.cat([up(y, skips[i]), skips[i]], 1))
+            x0 = self.e0(x)
+            x1 = self.e1(x0)
+            x2 = self.e2(x1)
+            x3 = self.e3(x2)
+            y = self.d2(torch.cat([up(x3, x2), x2], 1))
+            y = self.d1(torch.cat([up(y, x1), x1], 1))
+            y = self.d0(torch.cat([up(y, x0), x0], 1))
             return self.head(self.refine(torch.cat([up(y, x), x], 1)))
 
     return _SegNet()
@@ -440,8 +409,8 @@ class Segmenter:
         c0, c1 = max(int(math.floor(box.u0)) - 1, 0), min(int(math.ceil(box.u0 + box.side)) + 1, w)
         if r1 <= r0 or c1 <= c0:
             r0, r1, c0, c1 = 0, h, 0, w
-        rgb_t = torch.from_numpy(np.array(rgb[r0:r1, c0:c1])).permute(2, 0, 1)[None].float()
-        depth_t = torch.from_numpy(np.array(depth[r0:r1, c0:c1]))[None, None]
+        rgb_t = torch.from_numpy(np.ascontiguousarray(rgb[r0:r1, c0:c1])).permute(2, 0, 1)[None].float()
+        depth_t = torch.from_numpy(np.ascontiguousarray(depth[r0:r1, c0:c1]))[None, None]
         local = CropBox(box.u0 - c0, box.v0 - r0, box.side, box.near_m, box.far_m)
         return sample_crops(rgb_t, depth_t, [local], self.config)[0]
 

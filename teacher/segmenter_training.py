@@ -133,7 +133,7 @@ def _batch(frames: dict, index, seg, cfg, rng, augment: bool = True):
     import numpy as np
     import torch
 
-    from teacher.segmentation import CropBox, normalise_exposure, sample_crops
+    from teacher.segmentation import CropBox, sample_crops
 
     size = cfg.pre_crop_px
     side = size / cfg.pre_crop
@@ -155,7 +155,7 @@ def _batch(frames: dict, index, seg, cfg, rng, augment: bool = True):
         )
         near = np.array([box.near_m for box in boxes]) + rng.uniform(-cfg.near_jitter_m, cfg.near_jitter_m, b)
         boxes = [CropBox(box.u0, box.v0, box.side, float(n)) for box, n in zip(boxes, near)]
-    x, y = sample_crops(rgb, depth, boxes, seg, jitter, labels, exposure=False)
+    x, y = sample_crops(rgb, depth, boxes, seg, jitter, labels)
     if augment:
         # colour: per-channel gain and offset, a global contrast change, pixel noise
         j = cfg.colour_jitter
@@ -163,7 +163,7 @@ def _batch(frames: dict, index, seg, cfg, rng, augment: bool = True):
         offset = torch.from_numpy(rng.uniform(-j / 2, j / 2, (b, 3, 1, 1))).float()
         noise = torch.from_numpy(rng.normal(0.0, 0.015, x[:, :3].shape)).float()
         x = torch.cat([(x[:, :3] + 0.5) * gain + offset - 0.5 + noise, x[:, 3:]], dim=1)
-    return normalise_exposure(x, boxes, seg), y
+    return x, y
 
 
 def _validate_full(net, seg, data_dir: Path, manifest: dict, limit: int | None = None) -> dict:

@@ -18,9 +18,10 @@ from typing import Protocol
 
 import numpy as np
 
-from demograsp.errors import NotFoundError
+from demograsp import keys
+from demograsp.errors import InputError, NotFoundError
 
-__all__ = ["Proposal", "GraspSource", "OracleSource", "BaselineSource", "GRASP_SOURCES", "make_source"]
+__all__ = ["Proposal", "GraspSource", "OracleSource", "BaselineSource", "GrasperSource", "GRASP_SOURCES", "make_source"]
 
 
 @dataclass
@@ -89,9 +90,52 @@ class BaselineSource:
         return [Proposal(T, o, label) for T, o, label in antipodal_grasps(frame, self.config)]
 
 
-def _grasper(world, sim_config, **options):
-    from sim.evaluation.processes import GrasperSource
+class GrasperSource:
+    """Grasp candidates from the grasper service (``grasp`` queryable): the DemoGrasp pipeline.
 
+    It sends the frame alone (and the trial's target name); it never looks at the world.
+    """
+
+    name = "demograsp"
+    reads_ground_truth = False
+    needs_frame = True
+
+    def __init__(
+        self, world, sim_config, endpoint: str, namespace: str = keys.DEFAULT_NAMESPACE, timeout_s: float = 120.0
+    ):
+        from demograsp.transport import make_zenoh_config, open_session
+
+        self.session = open_session(make_zenoh_config(connect=[endpoint], multicast=False))
+        self.namespace = namespace
+        self.timeout_s = timeout_s
+        self.last_result = None
+
+    def propose(self, frame, target: str):
+        from demograsp.protocol import ErrorReport, GraspResult
+
+        selector = f"{keys.grasp_query(self.namespace)}?target={target}"
+        replies = list(self.session.get(selector, payload=frame.to_bytes(), timeout=self.timeout_s))
+        if not replies:
+            raise InputError(f"the grasper did not answer within {self.timeout_s:g} s")
+        reply = replies[0]
+        if reply.err is not None:
+            report = ErrorReport.from_bytes(reply.err.payload.to_bytes())
+            if report.kind == "not_found":  # the library does not hold the target: no grasp
+                return []
+            raise InputError(f"the grasper refused the frame: {report.why}")
+        result = GraspResult.from_bytes(reply.ok.payload.to_bytes())
+        self.last_result = result
+        return [
+            Proposal(np.asarray(o.T_base_palm), float(o.opening_m), f"{o.name} {o.grasp_source}")
+            for o in result.objects
+            if o.name == target
+        ]
+
+    def close(self) -> None:
+        self.session.close()
+
+
+def _grasper(world, sim_config, **options):
     return GrasperSource(world, sim_config, **options)
 
 
