@@ -50,6 +50,9 @@ class FusionConfig(Section):
         lost_fitness, lost_rmse_m: a registration below this fitness or above this RMSE has
             lost track; the frame is re-localised against the whole model.
         relocalise_voxel_m: voxel of the FPFH features used to re-localise.
+        relocalise_max_deg: a re-localisation this far from the predicted pose is not believed
+            (a symmetric object matched the wrong way round); the bound grows by the tracked
+            turn per frame for every frame since the last tracked one.
         loop_fraction: after a full turn, this share of the sequence at each end is
             registered across (loop closure).
         loop_min_turn_deg: loop closure only when the tracked turn reaches this angle.
@@ -73,6 +76,7 @@ class FusionConfig(Section):
     lost_fitness: float = 0.5
     lost_rmse_m: float = 0.005
     relocalise_voxel_m: float = 0.008
+    relocalise_max_deg: float = Field(45.0, gt=0)
     loop_fraction: float = Field(0.12, ge=0, le=0.5)
     loop_min_turn_deg: float = 300.0
     model_weight_threshold: float = 0.5
@@ -316,6 +320,35 @@ def _relocalise(source_points: np.ndarray, model: _Model, config: FusionConfig) 
     return result.transformation if result.fitness > 0.2 else None
 
 
+def _predict(poses: np.ndarray, good: list[int], t: int) -> np.ndarray:
+    """The pose of frame ``t`` if the hand keeps turning as it did between the last two tracked
+    frames (constant velocity, per frame); the last pose when only one is known.
+    """
+    from scipy.spatial.transform import Rotation
+
+    if len(good) < 2:
+        return poses[good[-1]]
+    a, b = good[-2], good[-1]
+    step = poses[b] @ np.linalg.inv(poses[a])  # motion from a to b, in the camera frame
+    rate = (t - b) / max(b - a, 1)
+    rotvec = Rotation.from_matrix(step[:3, :3]).as_rotvec() * rate
+    moved = np.eye(4)
+    moved[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+    moved[:3, 3] = step[:3, 3] * rate
+    return moved @ poses[b]
+
+
+def _relocalise_bound_deg(poses: np.ndarray, good: list[int], t: int, config: FusionConfig) -> float:
+    """How far from the prediction a re-localisation may be: the config's bound, plus the tracked
+    turn per frame for each frame since the last tracked one (the prediction's doubt grows).
+    """
+    if len(good) < 2:
+        return 180.0
+    a, b = good[-2], good[-1]
+    per_frame = _rotation_deg(poses[b] @ np.linalg.inv(poses[a])) / max(b - a, 1)
+    return config.relocalise_max_deg + per_frame * (t - b - 1)
+
+
 def _rotation_deg(T: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(T[:3, :3]) - 1) / 2, -1, 1))))
 
@@ -359,7 +392,7 @@ def track_and_fuse(
     frames: list[_Frame | None] = [None] * n
     t0 = time.perf_counter()
     first = None
-    last_good = None
+    good: list[int] = []
     since_refresh = 0
     for t in range(n):
         frame = _Frame(color[t], depth_mm[t], labels[t], intrinsics, config)
@@ -373,16 +406,20 @@ def track_and_fuse(
             status[t] = "first"
             _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
             model.refresh()
-            last_good = t
+            good.append(t)
             continue
-        T_pred = poses[last_good]
+        T_pred = _predict(poses, good, t)
         result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
         ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
         T_model_camera = result.transformation.numpy()
         how = "tracked"
         if not ok:
             guess = _relocalise(frame.points, model, config)
-            if guess is not None:
+            # a symmetric object can be matched upside down: a re-localisation far from where the
+            # steady turn puts the frame is not believed
+            if guess is not None and _rotation_deg(np.linalg.inv(guess) @ np.linalg.inv(T_pred)) <= (
+                _relocalise_bound_deg(poses, good, t, config)
+            ):
                 result = _icp(frame.points, model, guess, config)
                 ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
                 T_model_camera = result.transformation.numpy()
@@ -394,7 +431,7 @@ def track_and_fuse(
         poses[t] = np.linalg.inv(T_model_camera)
         status[t] = how
         _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
-        last_good = t
+        good.append(t)
         since_refresh += 1
         if since_refresh >= config.model_refresh_frames:
             model.refresh()
