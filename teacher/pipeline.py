@@ -104,8 +104,11 @@ class _Stages:
         return progress_bar(total, name, unit="frame" if total else "step", enabled=self.show)
 
     def run(self, name: str, fn, *args, total: int | None = None, **kwargs):
+        import open3d as o3d
+
         t0 = time.perf_counter()
-        with self.bar(total, name) as bar:
+        # Open3D's warnings go to stdout (they would break --json) and say nothing a user can act on
+        with self.bar(total, name) as bar, o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
             out = fn(*args, progress=bar, **kwargs) if total else fn(*args, **kwargs)
             if not total:
                 bar.update(1)
@@ -120,10 +123,16 @@ def _labels(frames: DemoFrames, config: TeacherConfig, progress) -> tuple[np.nda
         return frames.masks, 1.0, "user"
     from teacher.segmentation import Segmenter
 
-    segmenter = Segmenter.load(config.segmentation.weights)
-    labels, confidence = segmenter.predict_many(
-        frames.color, frames.depth_mm.astype(np.float32) / 1000.0, progress=progress
-    )
+    segmenter = Segmenter.load(config.segmenter_weights)
+    labels = np.zeros(frames.depth_mm.shape, dtype=np.uint8)
+    confidence = np.zeros(frames.count)
+    step = config.segmenter_batch
+    for start in range(0, frames.count, step):
+        stop = min(start + step, frames.count)
+        depth_m = frames.depth_mm[start:stop].astype(np.float32) / 1000.0
+        for k, (frame_labels, conf) in enumerate(segmenter.predict_many(frames.color[start:stop], depth_m, step)):
+            labels[start + k], confidence[start + k] = frame_labels, conf
+        progress.update(stop - start)
     return labels, float(np.mean(confidence)), "segmenter"
 
 
