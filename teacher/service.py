@@ -214,9 +214,11 @@ class TeachService:
                 query.reply(query.key_expr, encode_progress("teaching", 0, 1))
                 result = Teacher(self.teacher_config).run(upload.folder, upload.name, upload.masks, upload.completion)
                 commit(result, self.store, self.teacher_config, f"teach {upload.name} (uploaded)")
+                self._forget(upload)  # before the reply: whoever reads it finds nothing of the upload left
                 query.reply(query.key_expr, encode_result(result.summary()))
                 self.taught += 1
             except Exception as exc:  # noqa: BLE001 - every failure is an error reply; the service lives on
+                self._forget(upload)
                 report = self.errors.report(f"teaching {upload.name}", exc)
                 try:
                     query.reply_err(report.to_bytes())
@@ -224,7 +226,6 @@ class TeachService:
                     log.exception("teacher: could not send the error reply")
             finally:
                 query.drop()
-                self._forget(upload)
 
     def _forget(self, upload: _Upload) -> None:
         with self.lock:

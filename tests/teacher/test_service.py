@@ -36,7 +36,7 @@ def demo(tmp_path_factory):
             "--grasp",
             "side",
             "--frames",
-            "40",
+            "80",
             "--image-scale",
             "0.5",
             "--write-masks",
@@ -203,3 +203,90 @@ def test_malformed_requests_get_errors_and_the_teacher_keeps_serving(teacher, de
     summary = upload_and_teach(demo, "mug", session, NS, masks=True, show=False)
     assert summary["version"] == 1
     assert json.dumps(summary)  # JSON-able, as `teach --remote --json` prints it
+
+
+def _start(argv, marker):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "demograsp.cli", *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    line = proc.stdout.readline()
+    while line and marker not in line:
+        line = proc.stdout.readline()
+    assert marker in line, f"{argv[0]} did not start"
+    _drain(proc)
+    return proc
+
+
+def test_a_newly_taught_object_is_grasped_without_a_restart(demo, tmp_path, free_port):
+    """Library, grasper and teacher services running: teach over zenoh, the grasper finds it on the next frames."""
+    from demograsp.protocol import GraspResult
+    from sim.world.world import SimWorld, WorldConfig
+
+    endpoint = f"tcp/127.0.0.1:{free_port}"
+    common = ["--no-multicast", "--namespace", NS]
+    procs = [
+        _start(
+            ["library", "serve", "--library", str(tmp_path / "lib"), "--listen", endpoint, *common], "serving version"
+        )
+    ]
+    try:
+        procs.append(
+            _start(
+                ["grasper", "serve", "--connect", endpoint, "--cache", str(tmp_path / "gcache"), *common],
+                "grasper: ready",
+            )
+        )
+        procs.append(
+            _start(
+                [
+                    "teacher",
+                    "serve",
+                    "--connect",
+                    endpoint,
+                    "--cache",
+                    str(tmp_path / "tcache"),
+                    "--work-dir",
+                    str(tmp_path / "uploads"),
+                    *common,
+                ],
+                "teacher: ready",
+            )
+        )
+        frames = []
+        for seed in (3, 4, 5):
+            with SimWorld.create(WorldConfig(objects=["mug"], seed=seed, area=1)) as world:
+                frames.append(world.capture().to_bytes())
+        session = open_session(make_zenoh_config(connect=[endpoint], multicast=False))
+        try:
+
+            def ask(frame):
+                deadline = time.monotonic() + 60  # the peers find each other through the library's endpoint
+                while True:
+                    replies = list(session.get(keys.grasp_query(NS), payload=frame, timeout=30))
+                    if replies or time.monotonic() > deadline:
+                        return GraspResult.from_bytes(replies[0].ok.payload.to_bytes())
+                    time.sleep(0.2)
+
+            assert [o.name for o in ask(frames[0]).objects] == []  # nothing taught yet
+            summary = upload_and_teach(demo, "mug", session, NS, masks=True, show=False)
+            taught_at = time.monotonic()
+            assert summary["version"] == 1
+            deadline = taught_at + 60
+            result = ask(frames[0])
+            while result.library_version != 1 and time.monotonic() < deadline:
+                time.sleep(0.2)
+                result = ask(frames[0])
+            assert result.library_version == 1, "the grasper did not pick up the new version"
+            # a record fused from one short demonstration (no completion) is not found in every
+            # scene (benchmarks/grasper_bench.py measures how often): in one of three here
+            results = [result] + [ask(frame) for frame in frames[1:]]
+            assert all(r.library_version == 1 for r in results)
+            assert any("mug" in [o.name for o in r.objects] for r in results)
+            assert all(p.poll() is None for p in procs)
+        finally:
+            session.close()
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
