@@ -3,8 +3,13 @@
 A detection brings one or more poses that explain the data about equally (symmetric
 objects: the two ends of a bottle, the turns of a can). Each pose carries each of the
 record's grasps, and each grasp also turned half about the approach axis (the HSR's two
-fingers are alike). A candidate is kept when
+fingers are alike). A demonstrated grasp whose approach climbs (a person's forearm often
+comes from below; the robot's arm would go through the table) is also offered tilted
+about its closing axis through the pinch point, so the fingers meet the object where the
+person's did while the approach levels out; each degree of tilt costs utility. A candidate
+is kept when
 
+- its approach climbs no more than ``max_approach_up_deg`` above the horizontal;
 - its opening is within the gripper's range (:data:`demograsp.hsr.gripper.MAX_OPENING_M`);
 - the palm and both fingers (boxes at the opening), at the grasp and at the pre-grasp,
   stay above the support plane and clear of every other cluster, and do not cut into the
@@ -221,22 +226,36 @@ class GraspChooser:
         c = self.config
         model = detection.model
         flips = (False, True) if c.flip_palm else (False,)
+        max_up = np.sin(np.radians(c.max_approach_up_deg))
         out = []
         for k, pose in enumerate(detection.poses):
             own = transform(pose.T_base_object, model.dense)
             for grasp in model.grasps:
                 if not 0.0 < grasp.opening_m <= MAX_OPENING_M:
                     continue
-                for flip in flips:
+                for flip, tilt in [(f, t) for f in flips for t in c.tilts_deg]:
                     T = pose.T_base_object @ grasp.T_object_palm
                     if flip:
                         T = T @ _HALF_TURN_Z
-                    if not self._clear(T, grasp.opening_m, plane, others_tree, own):
+                    if tilt:
+                        T = T @ _tilt(tilt, fingertip_depth(grasp.opening_m))
+                    if T[2, 2] > max_up or not self._clear(T, grasp.opening_m, plane, others_tree, own):
                         continue
-                    utility = pose.verdict.score - c.posture_weight * posture_distance(T)
+                    utility = (
+                        pose.verdict.score
+                        - c.posture_weight * posture_distance(T)
+                        - c.tilt_weight * np.radians(abs(tilt))
+                    )
                     out.append(
                         Candidate(
-                            k, grasp.source, pose.T_base_object, T, grasp.opening_m, pose.verdict.score, utility, None
+                            k,
+                            f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}",
+                            pose.T_base_object,
+                            T,
+                            grasp.opening_m,
+                            pose.verdict.score,
+                            utility,
+                            None,
                         )
                     )
         return _distinct(sorted(out, key=lambda cand: -cand.utility), c)
@@ -254,6 +273,16 @@ class GraspChooser:
                 continue
             unchecked.append(cand)
         return (reachable + unchecked)[: c.max_per_object]
+
+
+def _tilt(deg: float, depth_m: float) -> np.ndarray:
+    """hand_palm_link turned ``deg`` about its closing (y) axis through the pinch point ``depth_m`` along z."""
+    a = np.radians(deg)
+    R = np.eye(4)
+    R[[0, 0, 2, 2], [0, 2, 0, 2]] = np.cos(a), np.sin(a), -np.sin(a), np.cos(a)
+    to, back = np.eye(4), np.eye(4)
+    to[2, 3], back[2, 3] = depth_m, -depth_m
+    return to @ R @ back
 
 
 def _distinct(ranked: list[Candidate], config: ChooseConfig) -> list[Candidate]:

@@ -171,6 +171,9 @@ class VerifyConfig(Section):
         probe_points: cluster points (evenly picked) checked for being explained, and for colour.
         min_fit: the posed model may leave at most 1 - this of its visible pixels in seen free space.
         min_coverage: at least this fraction of the cluster must be explained.
+        min_coverage_partial: the same for a record that holds only the surface its
+            demonstration saw (taught without shape completion: where the fingers were, it
+            has a hole, so part of the real object is left unexplained).
         chroma_tolerance: a seen and a stored colour agree when their chromaticities (r, g over
             r+g+b) are this close.
         min_brightness: darker colours (r+g+b) say little about hue and are not compared.
@@ -190,6 +193,7 @@ class VerifyConfig(Section):
     probe_points: int = Field(400, ge=10)
     min_fit: float = Field(0.7, ge=0, le=1)
     min_coverage: float = Field(0.9, ge=0, le=1)
+    min_coverage_partial: float = Field(0.75, ge=0, le=1)
     chroma_tolerance: float = Field(0.05, gt=0)
     min_brightness: float = Field(60.0, ge=0)
     min_colour_points: int = Field(20, ge=1)
@@ -246,6 +250,11 @@ class ChooseConfig(Section):
         own_penetration_points: at most this many of the object's own model points inside the palm or a finger.
         flip_palm: also offer each grasp turned half about the approach axis (the gripper is symmetric).
         posture_weight: score given up per radian the wrist must wind from the nearest usual posture.
+        max_approach_up_deg: a grasp whose approach climbs more than this above the horizontal
+            is not offered (the arm would come from under the object, through the table).
+        tilts_deg: each grasp is also offered turned by these angles about its closing axis
+            through the pinch point (the fingers keep their contacts; the approach tilts).
+        tilt_weight: score given up per radian of such a turn.
         max_per_object: at most this many grasps per object in a result.
         same_m, same_deg: a candidate this close to a better one (palm position and turn) repeats it.
         ik_checks: whole-body IK runs per object at most (best candidates first).
@@ -265,6 +274,9 @@ class ChooseConfig(Section):
     own_penetration_points: int = Field(3, ge=0)
     flip_palm: bool = True
     posture_weight: float = Field(0.05, ge=0)
+    max_approach_up_deg: float = Field(10.0, ge=-90, le=90)
+    tilts_deg: tuple[float, ...] = (0.0, -15.0, 15.0, -30.0, 30.0, -45.0, 45.0, -60.0, 60.0)
+    tilt_weight: float = Field(0.1, ge=0)
     max_per_object: int = Field(6, ge=1)
     same_m: float = Field(0.01, ge=0)
     same_deg: float = Field(10.0, ge=0)

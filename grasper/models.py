@@ -54,6 +54,8 @@ class ObjectModel:
             its +z (the library's convention: a record stands on z = 0) and the likeliest other
             stable poses of its convex hull.
         grasps: the record's grasps.
+        partial: the record holds only the surface its demonstration saw (taught, shape
+            completion not run); the render check expects less of a cluster explained.
     """
 
     name: str
@@ -68,6 +70,7 @@ class ObjectModel:
     symmetries: list[np.ndarray]
     up_axes: np.ndarray
     grasps: list[ModelGrasp]
+    partial: bool = False
     _tree: object = field(default=None, repr=False)
 
     @property
@@ -104,6 +107,12 @@ def _symmetries(record, dense: np.ndarray, centre: np.ndarray, config: GrasperCo
             if np.max(np.abs(axis)) < np.cos(np.radians(10.0)):
                 out.append(_turn_about(axis, np.pi, centre))
     return out
+
+
+def _partial(record) -> bool:
+    """A taught record whose shape was not completed: the fused surface only."""
+    completion = (record.provenance or {}).get("completion")
+    return isinstance(completion, dict) and not completion.get("ran", False)
 
 
 def _resting_up(points: np.ndarray, config: GrasperConfig) -> np.ndarray:
@@ -171,6 +180,7 @@ def build_model(record, record_id: str, config: GrasperConfig = GrasperConfig(),
         _symmetries(record, dense, centre, config),
         _resting_up(dense, config),
         grasps,
+        partial=_partial(record),
     )
     _ = model.tree  # built here, off the frame worker's thread
     return model

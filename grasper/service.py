@@ -28,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from demograsp import keys
-from demograsp.errors import FormatError, NotFoundError
+from demograsp.errors import DemoGraspError, FormatError
 from grasper.config import GrasperConfig
 
 __all__ = ["ServeConfig", "serve", "PROCESS", "TARGET_PARAMETER"]
@@ -131,6 +131,7 @@ class _Planners:
         planner = self._build(view, self.current)
         with self._lock:
             self._next = planner
+        log.info("grasper: library version %d prepared", planner.version)
 
     def swap(self) -> bool:
         """Put the next planner in place, if there is one; whether it did."""
@@ -158,6 +159,12 @@ def _default_build(config: GrasperConfig):
         return GraspPlanner(view, config, cache=cache, ik_cache=ik_cache)
 
     return build
+
+
+class NotLoadedError(DemoGraspError):
+    """No library version has arrived yet: retrying may help (kind ``busy``)."""
+
+    error_kind = "busy"
 
 
 def _reload_loop(feed, planners: _Planners, errors, stop: threading.Event, poll_s: float) -> None:
@@ -237,7 +244,7 @@ def serve(planner, config: ServeConfig, zenoh_config, *, stop: threading.Event |
             if planners.swap():  # between frames: a new library version takes over here
                 stats["reloads"] = planners.reloads
             if planners.current is None:
-                raise NotFoundError("no library version loaded yet (is `demograsp library serve` running?)")
+                raise NotLoadedError("no library version loaded yet (is `demograsp library serve` running?); try again")
             return planners.current.plan(frame, target)
 
         def answer(query) -> None:

@@ -117,7 +117,7 @@ def verify(
     score = fit * coverage * colour
     accepted = (
         fit >= config.min_fit
-        and coverage >= config.min_coverage
+        and coverage >= (config.min_coverage_partial if getattr(model, "partial", False) else config.min_coverage)
         and colour >= config.min_colour
         and score >= config.min_score
     )

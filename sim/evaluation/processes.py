@@ -106,7 +106,8 @@ def start_services(library: Path, namespace: str = keys.DEFAULT_NAMESPACE, timeo
             env=env,
         )
         services.processes.append(grasper)
-        _wait_ready(grasper, "grasper: ready", "grasper", timeout_s)
+        # ready once its first library version is prepared (matching models built), not before
+        _wait_ready(grasper, "grasper: library version", "grasper", timeout_s)
     except BaseException:
         services.stop()
         raise

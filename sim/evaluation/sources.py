@@ -111,15 +111,23 @@ class GrasperSource:
         self.last_result = None
 
     def propose(self, frame, target: str):
+        import time
+
         from demograsp.protocol import ErrorReport, GraspResult
 
         selector = f"{keys.grasp_query(self.namespace)}?target={target}"
-        replies = list(self.session.get(selector, payload=frame.to_bytes(), timeout=self.timeout_s))
-        if not replies:
-            raise InputError(f"the grasper did not answer within {self.timeout_s:g} s")
-        reply = replies[0]
-        if reply.err is not None:
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            replies = list(self.session.get(selector, payload=frame.to_bytes(), timeout=self.timeout_s))
+            if not replies:
+                raise InputError(f"the grasper did not answer within {self.timeout_s:g} s")
+            reply = replies[0]
+            if reply.err is None:
+                break
             report = ErrorReport.from_bytes(reply.err.payload.to_bytes())
+            if report.kind == "busy" and time.monotonic() < deadline:  # e.g. no library version loaded yet
+                time.sleep(0.5)
+                continue
             if report.kind == "not_found":  # the library does not hold the target: no grasp
                 return []
             raise InputError(f"the grasper refused the frame: {report.why}")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from demograsp.errors import FormatError, InputError, NotFoundError
-from demograsp.hsr.gripper import MAX_OPENING_M
+from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
 from demograsp.protocol import GraspResult, SceneFrame
 from grasper.metrics import add_s, diameter
 from tests.grasper.conftest import BUILTINS
@@ -57,15 +57,22 @@ def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records
     result = planner.plan(shots["mug"].frame)
     kinds = {f"{g.kind}#{i}" for i, g in enumerate(records["mug"].grasps)}
     for o in result.objects:
-        assert o.grasp_source in kinds
+        source, *tilt = o.grasp_source.split(" tilt")  # "side#0", or "side#0 tilt-15": turned about closing
+        assert source in kinds
         assert 0 < o.opening_m <= MAX_OPENING_M
         back = o.T_base_palm[:3, 3] - o.T_base_pregrasp[:3, 3]
         assert np.allclose(back, 0.1 * o.T_base_palm[:3, 2], atol=1e-9)  # 0.1 m back along the approach axis
         assert np.allclose(o.T_camera_object, np.linalg.inv(shots["mug"].frame.T_base_camera) @ o.T_base_object)
-        # the palm's pose relative to the object is one of the record's grasps (possibly turned half about z)
+        # the palm's pose relative to the object is one of the record's grasps (possibly turned half
+        # about z); a tilted one keeps the pinch point and the closing axis
         T_object_palm = np.linalg.inv(o.T_base_object) @ o.T_base_palm
-        stored = records["mug"].grasps[int(o.grasp_source.split("#")[1])].T_object_palm
-        assert np.allclose(T_object_palm[:3, 3], stored[:3, 3], atol=1e-6)
+        stored = records["mug"].grasps[int(source.split("#")[1])]
+        depth = fingertip_depth(stored.opening_m)
+        pinch = T_object_palm[:3, 3] + depth * T_object_palm[:3, 2]
+        assert np.allclose(pinch, stored.T_object_palm[:3, 3] + depth * stored.T_object_palm[:3, 2], atol=1e-6)
+        assert abs(abs(T_object_palm[:3, 1] @ stored.T_object_palm[:3, 1]) - 1) < 1e-6
+        if not tilt:
+            assert np.allclose(T_object_palm[:3, 3], stored.T_object_palm[:3, 3], atol=1e-6)
     assert result.objects, "the mug has at least one grasp"
 
 
