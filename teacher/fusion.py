@@ -58,6 +58,14 @@ class FusionConfig(Section):
         loop_min_turn_deg: loop closure only when the tracked turn reaches this angle.
         model_weight_threshold: TSDF weight a voxel must exceed to be part of the tracking model.
         surface_weight_threshold: TSDF weight a voxel must exceed to be part of the fused surfaces.
+        consensus_frames: frames (evenly spread over the fused ones) that vote on each fused
+            object point's label (:func:`object_consensus`).
+        consensus_tolerance_m: a frame sees a point when its depth there is within this of the
+            point's; only such frames vote.
+        consensus_min_share: an object point stays when at least this share of the frames
+            that see it labelled it object (a hand part the segmenter called object in a
+            few frames is voted out by the others: hand and object move together, so the
+            model frame alone cannot tell them apart).
     """
 
     voxel_size_m: float = Field(0.003, gt=0.0005, le=0.02)
@@ -81,6 +89,9 @@ class FusionConfig(Section):
     loop_min_turn_deg: float = 300.0
     model_weight_threshold: float = 0.5
     surface_weight_threshold: float = 1.5
+    consensus_frames: int = Field(60, ge=1)
+    consensus_tolerance_m: float = Field(0.006, gt=0)
+    consensus_min_share: float = Field(0.5, ge=0, le=1)
 
 
 @dataclass
@@ -463,6 +474,48 @@ def track_and_fuse(
     timings["fusion"] = time.perf_counter() - t2
     del o3d
     return Fusion(track, object_volume, hand_volume, config, timings)
+
+
+def object_consensus(
+    points_model: np.ndarray,
+    labels: np.ndarray,
+    depth_mm: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    track: Track,
+    config: FusionConfig,
+) -> np.ndarray:
+    """Which fused object points the frames agree are object: a boolean mask.
+
+    Each point (model frame) is projected into up to ``consensus_frames`` fused frames; a
+    frame whose depth at that pixel is within ``consensus_tolerance_m`` of the point sees it
+    and votes its label there. A point stays when the object votes reach
+    ``consensus_min_share`` of the votes; points no frame sees (under the fingers) stay.
+    """
+    used = np.flatnonzero(track.used)
+    if len(used) == 0 or len(points_model) == 0:
+        return np.ones(len(points_model), dtype=bool)
+    pick = used[_spread(len(used), config.consensus_frames)]
+    h, w = depth_mm.shape[1:]
+    votes_object = np.zeros(len(points_model), np.int32)
+    votes_all = np.zeros(len(points_model), np.int32)
+    for t in pick:
+        T = track.T_camera_model[t]
+        p = points_model @ T[:3, :3].T + T[:3, 3]
+        z = p[:, 2]
+        ok = z > 1e-3
+        u = np.full(len(p), -1, np.int64)
+        v = np.full(len(p), -1, np.int64)
+        u[ok] = np.floor(intrinsics.fx * p[ok, 0] / z[ok] + intrinsics.cx).astype(np.int64)
+        v[ok] = np.floor(intrinsics.fy * p[ok, 1] / z[ok] + intrinsics.cy).astype(np.int64)
+        ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        idx = np.flatnonzero(ok)
+        measured = depth_mm[t][v[idx], u[idx]].astype(np.float64) / 1000.0
+        sees = (measured > 0) & (np.abs(measured - z[idx]) <= config.consensus_tolerance_m)
+        label = labels[t][v[idx], u[idx]]
+        seen = idx[sees & (label > 0)]
+        votes_all[seen] += 1
+        votes_object[seen] += label[sees & (label > 0)] == MASK_OBJECT
+    return (votes_all == 0) | (votes_object >= config.consensus_min_share * votes_all)
 
 
 def _close_loop(track: Track, frames, config: FusionConfig) -> int:

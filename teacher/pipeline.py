@@ -198,6 +198,7 @@ class Teacher:
         _check_masks(labels, frames.root)
         fusion = stages.run("fuse", _fuse, frames, labels, cfg, total=frames.count)
         obj_points, obj_normals, obj_colors = _cloud_arrays(fusion.object_cloud())
+        obj_points, obj_normals, obj_colors = _consensus(fusion, labels, frames, obj_points, obj_normals, obj_colors)
         if len(obj_points) < 50:
             raise InputError(
                 f"{frames.root}: the object could not be reconstructed ({len(obj_points)} surface points); "
@@ -248,6 +249,7 @@ class Teacher:
             _record,
             name,
             frames,
+            labels,
             fusion,
             T_model_object,
             obj_points,
@@ -304,9 +306,18 @@ def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, confi
     return fit_hand(observation, config.hand_fit)
 
 
+def _consensus(fusion, labels, frames: DemoFrames, points, normals, colors):
+    """The fused object points the frames agree are object (:func:`teacher.fusion.object_consensus`)."""
+    from teacher.fusion import object_consensus
+
+    keep = object_consensus(points, labels, frames.depth_mm, frames.intrinsics, fusion.track, fusion.config)
+    return points[keep], normals[keep], (colors[keep] if colors is not None else None)
+
+
 def _record(
     name,
     frames,
+    labels,
     fusion,
     T_model_object,
     obj_points,
@@ -323,9 +334,19 @@ def _record(
 
     rc = config.record
     T_object_model = np.linalg.inv(T_model_object)
+    from teacher.fusion import object_consensus
+
     mesh = fusion.object_mesh()
-    vertices = transform_points(T_object_model, mesh.vertex.positions.numpy())
+    vertices_model = mesh.vertex.positions.numpy()
     faces = mesh.triangle.indices.numpy().astype(np.int64)
+    # the surface where the frames agree it is object (as the cloud); faces of dropped vertices go
+    keep = object_consensus(vertices_model, labels, frames.depth_mm, frames.intrinsics, fusion.track, fusion.config)
+    faces = faces[keep[faces].all(axis=1)]
+    used = np.unique(faces)
+    remap = np.full(len(vertices_model), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    vertices = transform_points(T_object_model, vertices_model[used])
+    faces = remap[faces]
     vertices, faces = decimate(vertices, faces, rc.max_mesh_triangles)
     points = transform_points(T_object_model, obj_points)
     normals = obj_normals @ T_object_model[:3, :3].T
