@@ -1,11 +1,15 @@
-"""``demograsp demo`` (``make demo``): run what this build can do, end to end, with a report.
+"""``demograsp demo`` (``make demo``): the whole system, end to end, with a report.
 
 1. a seeded table scene with the built-in objects, seen by the HSR head camera
    (RGB, depth, segmentation overlay);
-2. a simulated human demonstration (a hand turning an object once) written as a
+2. a simulated human demonstration of the mug (a hand turning it once) written as a
    demonstration folder, with a contact sheet;
-3. oracle grasp trials (true pose; the ceiling, not the DemoGrasp pipeline) on each
-   built-in object, with a summary table.
+3. the teacher learns the mug from that folder alone (``demograsp teach``, a subprocess)
+   into a fresh library;
+4. grasp trials through the real processes: a library service and a grasper service are
+   started, the grasper is sent each trial's head-camera frame over zenoh, the simulated
+   HSR executes what it answers and physics decides; the same trials with oracle grasps
+   (true pose, the ceiling) beside them.
 
 Everything goes to ``--out`` (default ``out/demo``): PNGs, ``report.json`` and
 ``report.html``.
@@ -108,20 +112,62 @@ def _demo_step(out: Path, obj: str, frames: int, quiet: bool) -> dict:
     return summary.to_dict()
 
 
-def _trials_step(objects, trials: int, quiet: bool) -> tuple[list[dict], list[dict]]:
+def _teach_step(out: Path, obj: str) -> dict:
+    """``demograsp teach`` on the demonstration folder (no ground truth, no masks), a subprocess."""
+    import shutil
+    import subprocess
+
+    from demograsp.errors import InputError
+
+    library = out / "library"
+    shutil.rmtree(library, ignore_errors=True)
+    cmd = [sys.executable, "-m", "demograsp.cli", "teach", str(out / f"demo_{obj}"), "--name", obj]
+    cmd += ["--library", str(library), "--json", "--debug-dir", str(out / "teach_debug")]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["no output"])[-1]
+        raise InputError(f"teaching {obj} from the demonstration failed: {last}")
+    return {"library": str(library), "summary": json.loads(done.stdout), "seconds": time.perf_counter() - t0}
+
+
+def _trials_step(library: Path, obj: str, trials: int, quiet: bool) -> dict:
+    from demograsp import keys
     from demograsp.progress import progress_bar
     from sim.evaluation.harness import run_trials, summarize
+    from sim.evaluation.processes import start_services
 
-    bar = progress_bar(len(objects) * trials, "oracle grasps", unit="trial", enabled=not quiet)
-    with bar:
-        results = run_trials(objects, trials, seed0=0, progress=bar)
-    return summarize(results), [r.to_dict() for r in results]
+    out = {}
+    services = start_services(library, keys.DEFAULT_NAMESPACE)
+    try:
+        options = {"endpoint": services.endpoint, "namespace": keys.DEFAULT_NAMESPACE}
+        for method in ("demograsp", "oracle"):
+            bar = progress_bar(trials, f"{method} grasps", unit="trial", enabled=not quiet)
+            with bar:
+                results = run_trials(
+                    [obj],
+                    trials,
+                    seed0=0,
+                    source=method,
+                    progress=bar,
+                    source_options=options if method == "demograsp" else None,
+                )
+            out[method] = {"summary": summarize(results), "trials": [r.to_dict() for r in results]}
+    finally:
+        services.stop()
+    return out
 
 
 def _html(report: dict) -> str:
     from sim.evaluation.report import summary_table_html
 
     demo = report["demonstration"]
+    taught = report["taught"]["summary"]
+    teach_line = (
+        f"Version {taught.get('version')} of {report['taught']['library']}: "
+        f"{taught.get('frames_used')} frames fused, masks by the {taught.get('mask_source')}, "
+        f"grasp kind {taught.get('grasp_kind')}, {report['taught']['seconds']:.0f} s."
+    )
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>DemoGrasp demo</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}img{{max-width:100%}}
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}</style></head><body>
@@ -135,8 +181,13 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}<
 {html.escape(str(demo.get("grasp", "")))} grasp, written to
 <code>{html.escape(str(demo.get("out_dir", "")))}</code>.</p>
 <img src="demo_contact_sheet.png">
-<h2>3. Oracle grasps (true object pose; the ceiling, not perception)</h2>
-{summary_table_html(report["oracle_summary"])}
+<h2>3. Taught from the demonstration</h2>
+<p>{html.escape(teach_line)} The teacher's debug page: <a href="teach_debug/index.html">teach_debug</a>.</p>
+<h2>4. Grasp trials through the library and grasper services (physics decides)</h2>
+<h3>DemoGrasp (the taught record, the grasper over zenoh)</h3>
+{summary_table_html(report["trials"]["demograsp"]["summary"])}
+<h3>Oracle (true object pose; the ceiling, not perception)</h3>
+{summary_table_html(report["trials"]["oracle"]["summary"])}
 <p>Machine: {html.escape(json.dumps(report["machine"]))}. Total {report["elapsed_s"]:.0f} s.</p>
 </body></html>"""
 
@@ -158,19 +209,22 @@ def _run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     objects = sorted(builtin_objects())
     say = (lambda *a: None) if args.json else (lambda *a: print(*a, file=sys.stderr, flush=True))
-    say(f"demo: 1/3 scene with {', '.join(objects)} seen by the HSR head camera")
+    say(f"demo: 1/4 scene with {', '.join(objects)} seen by the HSR head camera")
     scene = _scene_step(out, objects, args.seed)
-    say(f"demo: 2/3 simulated human demonstration ({args.frames} frames)")
+    say(f"demo: 2/4 simulated human demonstration of the mug ({args.frames} frames)")
     demo = _demo_step(out, "mug", args.frames, args.json)
-    say(f"demo: 3/3 oracle grasp trials, {args.trials} per object")
-    summary, trials = _trials_step(objects, args.trials, args.json)
+    say("demo: 3/4 teaching the mug from the demonstration folder (demograsp teach)")
+    taught = _teach_step(out, "mug")
+    say(f"demo: 4/4 grasp trials through the library and grasper services, {args.trials} per method")
+    trials = _trials_step(Path(taught["library"]), "mug", args.trials, args.json)
     report = {
-        "note": "This build has the simulated world, the demonstrator and the library; the teacher and grasper "
-        "are not built yet, so grasps here come from the true object pose (oracle).",
+        "note": "The teacher saw only the demonstration folder; the grasper only head-camera frames over zenoh "
+        "and the library; success is decided by the physics. Shape completion is not built yet: the record "
+        "holds the fused surface.",
         "scene": scene,
         "demonstration": demo,
-        "oracle_summary": summary,
-        "oracle_trials": trials,
+        "taught": taught,
+        "trials": trials,
         "machine": machine_info(),
         "elapsed_s": time.perf_counter() - t0,
     }
@@ -179,7 +233,9 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:
-        print(format_table(summary))
+        for method, result in trials.items():
+            print(f"\n{method}:")
+            print(format_table(result["summary"]))
         print(f"\nreport: {out / 'report.html'} (JSON: {out / 'report.json'}); {report['elapsed_s']:.0f} s")
     return 0
 
@@ -193,6 +249,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default: %(default)s)")
     p.add_argument("--seed", type=int, default=4, help="scene seed (default: %(default)s)")
     p.add_argument("--frames", type=int, default=120, help="demonstration frames (default: %(default)s)")
-    p.add_argument("--trials", type=int, default=3, help="oracle trials per object (default: %(default)s)")
+    p.add_argument("--trials", type=int, default=5, help="grasp trials per method (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_run)
