@@ -62,7 +62,8 @@ class SegmenterConfig(Section):
         near_percentile: the crop's "nearest" depth is this percentile of the valid readings
             (robust to single noisy pixels).
         foreground_range_m: readings up to this far behind the nearest count as foreground.
-        foreground_max_m: and never farther than this from the camera.
+        foreground_max_m: and never farther than this from the camera: a frame whose nearest
+            readings lie beyond it has no hand and no object (all background, confidence 0).
         crop_margin: the foreground's bounding box grows by this share of its size on each side.
         min_crop_px: smallest crop side (pixels of the frame).
         depth_scale_m: network depth input = (depth - nearest) / depth_scale_m.
@@ -430,6 +431,9 @@ class Segmenter:
             c0, c1 = max(int(math.floor(box.u0)), 0), min(int(math.ceil(box.u0 + box.side)), w)
             r0, r1 = max(int(math.floor(box.v0)), 0), min(int(math.ceil(box.v0 + box.side)), h)
             labels = np.zeros((h, w), dtype=np.uint8)
+            if box.near_m > self.config.foreground_max_m:  # nothing within a hand's reach of the camera
+                results.append((labels, 0.0))
+                continue
             if c1 > c0 and r1 > r0:
                 u = (torch.arange(c0, c1, dtype=torch.float32) + 0.5 - box.u0) / box.side * 2.0 - 1.0
                 v = (torch.arange(r0, r1, dtype=torch.float32) + 0.5 - box.v0) / box.side * 2.0 - 1.0

@@ -21,17 +21,23 @@ def segmenter() -> Segmenter:
     return Segmenter.load()
 
 
-def _demo_frame(tmp_path_factory, name, grasp, seed, object_dirs=()):
-    """One 640x480 frame of a simulated demonstration of an evaluation object (drawn appearance)."""
+def _demo_frames(tmp_path_factory, name, grasp, seed, object_dirs=(), frames=1):
+    """640x480 frames spread over one turn of a simulated demonstration of an evaluation object
+    (drawn appearance): [(rgb, depth_m, true labels), ...].
+    """
     from sim.demonstrator.recorder import DemoConfig, record_demo
 
     out = tmp_path_factory.mktemp("demo") / name
+    fraction = 1.0 if frames > 1 else 0.125
     record_demo(
-        DemoConfig(object_name=name, object_dirs=list(object_dirs), grasp=grasp, frames=8, fraction=0.125, seed=seed),
+        DemoConfig(
+            object_name=name, object_dirs=list(object_dirs), grasp=grasp, frames=8, fraction=fraction, seed=seed
+        ),
         out,
     )
     folder = read_demo_folder(out)
-    return folder.color(0), folder.depth_m(0), folder.gt_mask(0)
+    picked = range(0, folder.frame_count, max(folder.frame_count // frames, 1))[:frames]
+    return [(folder.color(i), folder.depth_m(i), folder.gt_mask(i)) for i in picked]
 
 
 def test_the_shipped_weights_are_what_the_manifest_says(segmenter):
@@ -46,19 +52,24 @@ def test_the_shipped_weights_are_what_the_manifest_says(segmenter):
 
 
 @pytest.mark.parametrize("name,grasp,seed", [("mug", "side", 5), ("duck", "top", 6)])
-def test_a_demonstration_frame_of_an_evaluation_object_is_segmented(segmenter, tmp_path_factory, name, grasp, seed):
-    rgb, depth, truth = _demo_frame(tmp_path_factory, name, grasp, seed)
-    labels, confidence = segmenter.predict(rgb, depth)
-    assert labels.shape == truth.shape and labels.dtype == np.uint8
-    assert set(np.unique(labels)) <= {0, MASK_HAND, MASK_OBJECT}
-    assert 0.0 < confidence <= 1.0
-    assert iou(labels, truth, MASK_OBJECT) > 0.7
-    assert iou(labels, truth, MASK_HAND) > 0.7
+def test_a_turn_of_an_evaluation_object_is_segmented(segmenter, tmp_path_factory, name, grasp, seed):
+    """Six views over three quarters of a turn. The thresholds guard against regressions; they are well below
+    the 0.90 target, which these weights do not reach (benchmarks/teach_bench.py reports per object).
+    """
+    ious = []
+    for rgb, depth, truth in _demo_frames(tmp_path_factory, name, grasp, seed, frames=6):
+        labels, confidence = segmenter.predict(rgb, depth)
+        assert labels.shape == truth.shape and labels.dtype == np.uint8
+        assert set(np.unique(labels)) <= {0, MASK_HAND, MASK_OBJECT}
+        assert 0.0 < confidence <= 1.0
+        ious.append((iou(labels, truth, MASK_OBJECT), iou(labels, truth, MASK_HAND)))
+    median_object, median_hand = np.median(ious, axis=0)
+    assert median_object > 0.4 and median_hand > 0.8
 
 
 @pytest.mark.shared
 def test_a_ycb_demonstration_frame_is_segmented(segmenter, tmp_path_factory, ycb_dir):
-    rgb, depth, truth = _demo_frame(tmp_path_factory, "YcbMustardBottle", "side", 7, [ycb_dir])
+    [(rgb, depth, truth)] = _demo_frames(tmp_path_factory, "YcbMustardBottle", "side", 7, [ycb_dir])
     (labels, _), (again, _) = segmenter.predict_many([rgb, rgb], [depth, depth])
     assert np.array_equal(labels, again)
     assert iou(labels, truth, MASK_OBJECT) > 0.7 and iou(labels, truth, MASK_HAND) > 0.7
@@ -68,7 +79,7 @@ def test_an_empty_scene_has_no_hand_and_no_object(segmenter):
     rgb = np.full((120, 160, 3), 200, dtype=np.uint8)
     depth = np.full((120, 160), 2.0, dtype=np.float32)
     labels, confidence = segmenter.predict(rgb, depth)
-    assert labels.shape == (120, 160) and (labels == 0).mean() > 0.95
+    assert labels.shape == (120, 160) and (labels == 0).all() and confidence == 0.0
 
 
 @pytest.mark.parametrize(
