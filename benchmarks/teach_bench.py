@@ -37,10 +37,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-DEFAULT_OBJECTS = "mug,duck,YcbMustardBottle,YcbPowerDrill,YcbCrackerBox,YcbTomatoSoupCan"
+DEFAULT_OBJECTS = "mug,duck,YcbMustardBottle,YcbPowerDrill,YcbTomatoSoupCan,YcbGelatinBox,YcbCrackerBox"
 
 
-def _record(obj: str, grasp: str, frames: int, fraction: float, seed: int, out: Path, object_dir: Path | None) -> None:
+def _record(
+    obj: str, grasp: str, frames: int, fraction: float, seed: int, out: Path, object_dir: Path | None
+) -> str | None:
+    """Record the demonstration (or reuse it); the demonstrator's reason when it cannot be done."""
     cmd = [
         sys.executable,
         "-m",
@@ -66,8 +69,12 @@ def _record(obj: str, grasp: str, frames: int, fraction: float, seed: int, out: 
     if object_dir is not None:
         cmd += ["--object-dir", str(object_dir)]
     if (out / "intrinsic.json").is_file() and json.loads((out / "meta.json").read_text()).get("seed") == seed:
-        return  # already recorded with this seed (--keep)
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
+        return None  # already recorded with this seed (--keep)
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode == 2:  # the demonstrator cannot hold it so (e.g. a box too big for a top grasp)
+        return (done.stderr.strip().splitlines() or ["record-demo refused"])[-1]
+    done.check_returncode()
+    return None
 
 
 def _angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
@@ -181,7 +188,7 @@ def main() -> int:
     from demograsp.paths import ycb_dir
 
     ycb = ycb_dir()
-    rows = []
+    rows, skipped = [], []
     k = 0
     for obj in [o.strip() for o in args.objects.split(",") if o.strip()]:
         object_dir = ycb if obj.startswith("Ycb") else None
@@ -193,7 +200,11 @@ def main() -> int:
             k += 1
             demo = args.keep / f"{obj}_{grasp}_f{args.frames}_x{args.fraction}_s{seed}"
             t0 = time.perf_counter()
-            _record(obj, grasp, args.frames, args.fraction, seed, demo, object_dir)
+            refused = _record(obj, grasp, args.frames, args.fraction, seed, demo, object_dir)
+            if refused:
+                skipped.append({"object": obj, "grasp": grasp, "why": refused})
+                print(f"skipping {obj} {grasp}: {refused}", file=sys.stderr)
+                continue
             if args.masks:
                 _record_masks(demo)
             recorded = time.perf_counter() - t0
@@ -210,6 +221,7 @@ def main() -> int:
         "masks": "gt (diagnostic)" if args.masks else "segmenter",
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": mp.cpu_count()},
         "rows": rows,
+        "skipped": skipped,
         "summary": summary,
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -289,16 +289,28 @@ def _icp(points_camera: np.ndarray, model: _Model, init_model_camera: np.ndarray
     ):
         source = _cloud(_cap(_downsample(finest, voxel), config.icp_max_source_points))
         target = model.seen_from(np.linalg.inv(T), level)
-        result = reg.icp(
-            source,
-            target,
-            distance,
-            o3c.Tensor(T, o3c.float64),
-            reg.TransformationEstimationPointToPlane(),
-            reg.ICPConvergenceCriteria(1e-6, 1e-6, int(iterations)),
-        )
+        try:
+            result = reg.icp(
+                source,
+                target,
+                distance,
+                o3c.Tensor(T, o3c.float64),
+                reg.TransformationEstimationPointToPlane(),
+                reg.ICPConvergenceCriteria(1e-6, 1e-6, int(iterations)),
+            )
+        except RuntimeError:  # Open3D: "Singular 6x6 linear system" (too few or degenerate correspondences)
+            return _Failed(o3c.Tensor(T, o3c.float64))
         T = result.transformation.numpy()
     return result
+
+
+@dataclass
+class _Failed:
+    """An ICP that could not be solved: the frame counts as lost."""
+
+    transformation: object
+    fitness: float = 0.0
+    inlier_rmse: float = float("inf")
 
 
 def _relocalise(source_points: np.ndarray, model: _Model, config: FusionConfig) -> np.ndarray | None:
