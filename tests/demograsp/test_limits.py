@@ -37,7 +37,7 @@ def test_limits_cover_every_legal_message():
         payload_limits_json5(0)
 
 
-def _exchange(server_conf, client_conf, sizes: list[int]) -> tuple[list[bool], list[int]]:
+def _exchange(server_conf, client_conf, sizes: list[int], timeout: float = 2.0) -> tuple[list[bool], list[int]]:
     """Query ``KEY`` with payloads of ``sizes``; returns (answered per query, payload sizes the server saw)."""
     seen, lock = [], threading.Lock()
 
@@ -56,7 +56,7 @@ def _exchange(server_conf, client_conf, sizes: list[int]) -> tuple[list[bool], l
             assert time.monotonic() < deadline, "the echo queryable never answered"
             time.sleep(0.1)
         for size in sizes:
-            replies = list(client.get(KEY, payload=b"x" * size, timeout=2))
+            replies = list(client.get(KEY, payload=b"x" * size, timeout=timeout))
             answered.append(any(r.ok is not None and r.ok.payload.to_bytes() == str(size).encode() for r in replies))
         assert not server.is_closed()
         queryable.undeclare()
@@ -100,5 +100,6 @@ def test_shared_memory_bypasses_the_bound(free_port):
     client = make_zenoh_config(connect=[endpoint], multicast=False)
     client.insert_json5("transport/shared_memory/enabled", "true")
     client.insert_json5("transport/shared_memory/transport_optimization/pool_size", str(64 * 1024 * 1024))
-    answered, seen = _exchange(server, client, [8192, OVERSIZED])  # the first one sets the pool up
+    # the first one sets the pool up; a loaded machine needs more than 2 s to fill it
+    answered, seen = _exchange(server, client, [8192, OVERSIZED], timeout=15.0)
     assert answered == [True, True] and seen == [8192, OVERSIZED]
