@@ -263,8 +263,11 @@ def test_a_newly_taught_object_is_grasped_without_a_restart(demo, tmp_path, free
                 deadline = time.monotonic() + 60  # the peers find each other through the library's endpoint
                 while True:
                     replies = list(session.get(keys.grasp_query(NS), payload=frame, timeout=30))
-                    if replies or time.monotonic() > deadline:
+                    if replies and replies[0].ok is not None:
                         return GraspResult.from_bytes(replies[0].ok.payload.to_bytes())
+                    if replies:  # only "busy" (no library version yet) may be waited out
+                        assert ErrorReport.from_bytes(replies[0].err.payload.to_bytes()).kind == "busy"
+                    assert time.monotonic() < deadline, "the grasper never answered with a result"
                     time.sleep(0.2)
 
             assert [o.name for o in ask(frames[0]).objects] == []  # nothing taught yet
