@@ -21,9 +21,7 @@ from teacher.remote import demonstration_files, upload_and_teach
 NS = "teachtest"
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demos") / "mug"
+def _record(out, grasp: str, seed: int):
     subprocess.run(
         [
             sys.executable,
@@ -34,14 +32,14 @@ def demo(tmp_path_factory):
             "--object",
             "mug",
             "--grasp",
-            "side",
+            grasp,
             "--frames",
             "80",
             "--image-scale",
             "0.5",
             "--write-masks",
             "--seed",
-            "21",
+            str(seed),
             "--out",
             str(out),
             "--quiet",
@@ -51,6 +49,16 @@ def demo(tmp_path_factory):
         timeout=300,
     )
     return out
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    return _record(tmp_path_factory.mktemp("demos") / "mug", "side", 21)
+
+
+@pytest.fixture(scope="module")
+def top_demo(tmp_path_factory):
+    return _record(tmp_path_factory.mktemp("demos") / "mug_top", "top", 22)
 
 
 def _drain(proc):
@@ -203,6 +211,16 @@ def test_malformed_requests_get_errors_and_the_teacher_keeps_serving(teacher, de
     summary = upload_and_teach(demo, "mug", session, NS, masks=True, show=False)
     assert summary["version"] == 1
     assert json.dumps(summary)  # JSON-able, as `teach --remote --json` prints it
+
+
+def test_a_second_demonstration_over_zenoh_adds_a_grasp_to_the_record(teacher, demo, top_demo):
+    proc, session, lib, _, _ = teacher
+    assert upload_and_teach(demo, "mug", session, NS, masks=True, show=False)["version"] == 1
+    second = upload_and_teach(top_demo, "mug", session, NS, masks=True, show=False)
+    assert second["version"] == 2 and second["joined_stored_record"]["fitness"] > 0.6
+    with Library(lib) as library:
+        assert [g.kind for g in library.checkout().record("mug").grasps] == ["side", "top"]
+    assert proc.poll() is None
 
 
 def _start(argv, marker):
