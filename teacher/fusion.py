@@ -495,8 +495,9 @@ def object_consensus(
     intrinsics: CameraIntrinsics,
     track: Track,
     config: FusionConfig,
+    label: int = MASK_OBJECT,
 ) -> np.ndarray:
-    """Which fused object points the frames agree are object: a boolean mask.
+    """Which fused object points the frames agree are object (or ``label``): a boolean mask.
 
     Each point (model frame) is projected into up to ``consensus_frames`` fused frames; a
     frame whose depth at that pixel is within ``consensus_tolerance_m`` of the point sees it
@@ -523,10 +524,10 @@ def object_consensus(
         idx = np.flatnonzero(ok)
         measured = depth_mm[t][v[idx], u[idx]].astype(np.float64) / 1000.0
         sees = (measured > 0) & (np.abs(measured - z[idx]) <= config.consensus_tolerance_m)
-        label = labels[t][v[idx], u[idx]]
-        seen = idx[sees & (label > 0)]
+        said = labels[t][v[idx], u[idx]]
+        seen = idx[sees & (said > 0)]
         votes_all[seen] += 1
-        votes_object[seen] += label[sees & (label > 0)] == MASK_OBJECT
+        votes_object[seen] += said[sees & (said > 0)] == label
     return (votes_all == 0) | (votes_object >= config.consensus_min_share * votes_all)
 
 

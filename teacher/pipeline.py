@@ -288,9 +288,15 @@ def _fuse(frames: DemoFrames, labels: np.ndarray, config: TeacherConfig, progres
 
 
 def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, config: TeacherConfig):
+    from teacher.fusion import MASK_HAND, object_consensus
     from teacher.hand_fit import HandObservation, fit_hand
 
     hand_points, hand_normals, _ = _cloud_arrays(fusion.hand_cloud())
+    # as the object: hand surface most frames that see it call object is the object's
+    keep = object_consensus(
+        hand_points, labels, frames.depth_mm, frames.intrinsics, fusion.track, fusion.config, MASK_HAND
+    )
+    hand_points, hand_normals = hand_points[keep], hand_normals[keep]
     if len(hand_points) < config.hand_fit.min_hand_points:
         raise InputError(
             f"{frames.root}: too little of the hand was reconstructed ({len(hand_points)} points); "
