@@ -58,6 +58,8 @@ class FusionConfig(Section):
         loop_min_turn_deg: loop closure only when the tracked turn reaches this angle.
         model_weight_threshold: TSDF weight a voxel must exceed to be part of the tracking model.
         surface_weight_threshold: TSDF weight a voxel must exceed to be part of the fused surfaces.
+        seed: seeds Open3D's random draws (the RANSAC of re-localisation and loop closure), so
+            a demonstration is taught the same way twice (up to thread scheduling).
         consensus_frames: frames (evenly spread over the fused ones) that vote on each fused
             object point's label (:func:`object_consensus`).
         consensus_tolerance_m: a frame sees a point when its depth there is within this of the
@@ -89,6 +91,7 @@ class FusionConfig(Section):
     loop_min_turn_deg: float = 300.0
     model_weight_threshold: float = 0.5
     surface_weight_threshold: float = 1.5
+    seed: int = 0
     consensus_frames: int = Field(60, ge=1)
     consensus_tolerance_m: float = Field(0.006, gt=0)
     consensus_min_share: float = Field(0.5, ge=0, le=1)
@@ -403,6 +406,7 @@ def track_and_fuse(
     import open3d as o3d
 
     progress = progress or NullProgress()
+    o3d.utility.random.seed(config.seed)
     o3c = _o3c()
     n = len(depth_mm)
     K = o3c.Tensor(intrinsics.matrix(), o3c.float64)
