@@ -92,3 +92,36 @@ def test_parallel_workers_give_the_serial_results():
     assert essence(parallel) == essence(serial)
     with pytest.raises(InputError, match="--workers 0"):
         run_trials(["block"], 1, workers=0)
+
+
+def test_the_whole_path_over_zenoh_teaches_and_grasps_with_the_services(tmp_path):
+    """--method demograsp --teach: record-demo and teach as subprocesses, then a library and a
+    grasper service over zenoh answer each trial's frame; the JSON and the report are complete."""
+    report = tmp_path / "eval.json"
+    out = subprocess.run(
+        [sys.executable, "-m", "demograsp.cli", "sim", "evaluate", "--method", "demograsp", "--teach"]
+        + ["--objects", "mug", "--trials", "2", "--demo-frames", "80", "--json", "--report", str(report)]
+        # a look the segmenter copes with (make demo's): this test is about the path, not the
+        # segmenter, which fails on some drawn looks (benchmarks/teach_bench.py)
+        + ["--demo-seed", "0"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["method"] == "demograsp" and data["summary"][0]["seeds"] == [0, 1]
+    taught = data["teaching"]["objects"]["mug"]
+    assert taught["teacher"]["version"] == 1 and taught["teacher"]["mask_source"] == "segmenter"
+    assert len(data["trials"]) == 2
+    for trial in data["trials"]:
+        assert trial["target"] == "mug" and trial["reason"] in {
+            "success",
+            "unreachable",
+            "in_collision",
+            "missed",
+            "slipped",
+        }
+        assert "perception" in trial["timings_s"]  # the grasper was asked over zenoh
+    assert json.loads(report.read_text())["teaching"]["library"] == data["teaching"]["library"]
+    assert "<table>" in report.with_suffix(".html").read_text()
