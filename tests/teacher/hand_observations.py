@@ -44,8 +44,10 @@ def record(
     frames: int = 60,
     image_scale: float = 0.5,
     object_dirs: tuple[Path, ...] = (),
+    write_masks: bool = False,
 ) -> Path:
-    """Record one simulated demonstration (``demograsp sim record-demo``) into ``out_dir``."""
+    """Record one simulated demonstration (``demograsp sim record-demo``) into ``out_dir``
+    (``write_masks``: with the optional top-level mask/, for ``teach --masks``)."""
     from sim.demonstrator.recorder import DemoConfig, record_demo
 
     config = DemoConfig(
@@ -55,6 +57,7 @@ def record(
         seed=seed,
         image_scale=image_scale,
         object_dirs=list(object_dirs),
+        write_masks=write_masks,
     )
     record_demo(config, Path(out_dir))
     return Path(out_dir)

@@ -11,36 +11,11 @@ import pytest
 
 from demograsp.hsr.hand_mapping import hsr_grasp_from_keypoints
 from library.store import Library
+from tests.teacher.hand_observations import record
 
 
 def _record(out, obj, grasp, seed):
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "demograsp.cli",
-            "sim",
-            "record-demo",
-            "--object",
-            obj,
-            "--grasp",
-            grasp,
-            "--frames",
-            "48",
-            "--image-scale",
-            "0.5",
-            "--write-masks",
-            "--seed",
-            str(seed),
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
-    return out
+    return record(out, obj, grasp, seed, 48, write_masks=True)
 
 
 @pytest.fixture(scope="module")

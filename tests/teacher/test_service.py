@@ -17,48 +17,19 @@ from demograsp.transport import make_zenoh_config, open_session
 from library.store import Library
 from teacher.messages import encode_begin, encode_chunk
 from teacher.remote import demonstration_files, upload_and_teach
+from tests.teacher.hand_observations import record
 
 NS = "teachtest"
 
 
-def _record(out, grasp: str, seed: int):
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "demograsp.cli",
-            "sim",
-            "record-demo",
-            "--object",
-            "mug",
-            "--grasp",
-            grasp,
-            "--frames",
-            "80",
-            "--image-scale",
-            "0.5",
-            "--write-masks",
-            "--seed",
-            str(seed),
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
-    return out
-
-
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    return _record(tmp_path_factory.mktemp("demos") / "mug", "side", 21)
+    return record(tmp_path_factory.mktemp("demos") / "mug", "mug", "side", 21, 80, write_masks=True)
 
 
 @pytest.fixture(scope="module")
 def top_demo(tmp_path_factory):
-    return _record(tmp_path_factory.mktemp("demos") / "mug_top", "top", 22)
+    return record(tmp_path_factory.mktemp("demos") / "mug_top", "mug", "top", 22, 80, write_masks=True)
 
 
 def _drain(proc):

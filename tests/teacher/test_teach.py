@@ -14,6 +14,7 @@ from PIL import Image
 from demograsp.camera import CameraIntrinsics
 from demograsp.demo_folder import DemoFolderWriter
 from library.store import Library
+from tests.teacher.hand_observations import record
 
 
 def _teach(*argv, timeout=300):
@@ -28,34 +29,7 @@ def _teach(*argv, timeout=300):
 @pytest.fixture(scope="module")
 def small_demo(tmp_path_factory):
     """A simulated demonstration: mug, side grasp, 80 frames (4.5 degrees apart) at 320x240, with mask/."""
-    out = tmp_path_factory.mktemp("demos") / "mug_side"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "demograsp.cli",
-            "sim",
-            "record-demo",
-            "--object",
-            "mug",
-            "--grasp",
-            "side",
-            "--frames",
-            "80",
-            "--image-scale",
-            "0.5",
-            "--write-masks",
-            "--seed",
-            "1",
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
-    return out
+    return record(tmp_path_factory.mktemp("demos") / "mug_side", "mug", "side", 1, 80, write_masks=True)
 
 
 def _grasp_error(record, demo):
