@@ -69,7 +69,7 @@ def teach_library(objects, root: Path, frames: int, seed: int, object_dir) -> tu
     from library.store import Library
 
     root.mkdir(parents=True, exist_ok=True)
-    lib, alignment = root / "library", {}
+    lib, alignment, not_taught = root / "library", {}, {}
     for k, name in enumerate(objects):
         demo = root / "demos" / f"{name}_s{seed + k}"
         extra = ["--object-dir", object_dir] if name.startswith("Ycb") and object_dir else []
@@ -92,18 +92,21 @@ def teach_library(objects, root: Path, frames: int, seed: int, object_dir) -> tu
             if out.returncode:
                 raise SystemExit(f"record-demo {name} failed: {out.stderr.strip()[-400:]}")
         out = _cli("teach", demo, "--name", name, "--library", lib, "--quiet", "--json")
-        if out.returncode:
-            raise SystemExit(
-                f"`demograsp teach` failed (exit {out.returncode}) on {demo}: {out.stderr.strip()[-400:]}\n"
-                "No taught library, no headline figure. For development numbers only: --dev-true-mesh."
-            )
+        if out.returncode:  # the teacher refused the demonstration: that object is not in the library
+            why = (out.stderr.strip().splitlines() or ["no output"])[-1]
+            not_taught[name] = why
+            print(f"not taught: {name}: {why}", file=sys.stderr, flush=True)
+            continue
         with Library(lib, create=False) as library:
             record = library.get(name)
         _, gt = read_demo_folder(demo).gt()
         first = int(record.provenance.get("model_frame_index", 0))
         T_object_record = np.linalg.inv(gt["T_camera_object"][first]) @ record.T_camera0_object
         alignment[name] = T_object_record.reshape(-1).tolist()
+    if not alignment:
+        raise SystemExit("the teacher learned none of the objects: no taught library, no figure")
     (lib / "alignment.json").write_text(json.dumps(alignment))
+    (lib / "not_taught.json").write_text(json.dumps(not_taught))
     return lib, alignment
 
 
@@ -466,6 +469,7 @@ def main() -> int:
         "cases": acc["rows"],
         "empty_scenes": empty,
         "latency": lat,
+        "not_taught": json.loads((lib / "not_taught.json").read_text()) if (lib / "not_taught.json").is_file() else {},
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(report, indent=1))
