@@ -45,13 +45,88 @@ def _timed(cmd: list[str]) -> tuple[float, dict]:
     return seconds, json.loads(done.stdout)
 
 
+def _start(argv: list[str], marker: str) -> subprocess.Popen:
+    proc = subprocess.Popen(CLI + argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    line = proc.stdout.readline()
+    while line and marker not in line:
+        line = proc.stdout.readline()
+    if marker not in line:
+        raise SystemExit(f"{argv[0]} {argv[1]} did not start")
+    threading.Thread(target=proc.stdout.read, daemon=True).start()
+    return proc
+
+
+def pickup(demo: Path, work: Path, scenes: int = 3) -> dict:
+    """Library, grasper and teacher services running: teach ``demo`` as "mug" over zenoh, then ask
+    the grasper about head-camera frames of the mug until it returns grasps for it; the time from
+    the teach reply to that first grasp."""
+    from demograsp import keys
+    from demograsp.protocol import GraspResult
+    from demograsp.transport import make_zenoh_config, open_session
+    from sim.world.world import SimWorld, WorldConfig
+    from teacher.remote import upload_and_teach
+
+    endpoint = f"tcp/127.0.0.1:{_port()}"
+    common = ["--no-multicast", "--namespace", "pickup"]
+    frames = []
+    for seed in range(scenes):
+        with SimWorld.create(WorldConfig(objects=["mug"], seed=seed, area=1)) as world:
+            frames.append(world.capture().to_bytes())
+    procs = [_start(["library", "serve", "--library", str(work / "lib"), "--listen", endpoint, *common], "serving")]
+    try:
+        procs.append(_start(["grasper", "serve", "--connect", endpoint, "--cache", str(work / "g"), *common], "ready"))
+        procs.append(
+            _start(
+                ["teacher", "serve", "--connect", endpoint, "--cache", str(work / "t")]
+                + ["--work-dir", str(work / "up"), *common],
+                "ready",
+            )
+        )
+        with open_session(make_zenoh_config(connect=[endpoint], multicast=False)) as session:
+            summary = upload_and_teach(demo, "mug", session, "pickup", show=False)
+            replied = time.perf_counter()
+            asked = 0
+            while time.perf_counter() - replied < 120:
+                frame = frames[asked % len(frames)]
+                asked += 1
+                replies = list(session.get(keys.grasp_query("pickup"), payload=frame, timeout=30))
+                if replies and replies[0].ok is not None:
+                    result = GraspResult.from_bytes(replies[0].ok.payload.to_bytes())
+                    if any(o.name == "mug" for o in result.objects):
+                        return {"version": summary["version"], "seconds": time.perf_counter() - replied, "asked": asked}
+                time.sleep(0.05)
+            return {"version": summary["version"], "seconds": None, "asked": asked}
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--demo", type=Path, default=None, help="a demonstration folder (default: record one)")
     parser.add_argument("--frames", type=int, default=300, help="frames of the recorded demonstration")
     parser.add_argument("--runs", type=int, default=2, help="runs of each (default: %(default)s)")
     parser.add_argument("--json", type=Path, default=ROOT / "out" / "teach_service_bench.json")
+    parser.add_argument(
+        "--pickup",
+        action="store_true",
+        help="instead: with library, grasper and teacher services running, the time from the teach reply "
+        "to the grasper's first grasp for the new object (the demonstration must be of the mug)",
+    )
     args = parser.parse_args()
+    if args.pickup:
+        if args.demo is None:
+            parser.error("--pickup needs --demo DIR (a demonstration of the mug)")
+        with tempfile.TemporaryDirectory(prefix="pickup_") as tmp:
+            out = pickup(args.demo, Path(tmp))
+        seconds = "never (120 s)" if out["seconds"] is None else f"{out['seconds']:.2f} s"
+        asks = out["asked"]
+        print(f"taught version {out['version']}; first grasp for it {seconds} after the teach reply ({asks} asks)")
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.with_name("teach_pickup.json").write_text(json.dumps(out, indent=2))
+        return 0
 
     work = Path(tempfile.mkdtemp(prefix="teach_service_bench_"))
     demo = args.demo
