@@ -100,6 +100,8 @@ def test_shared_memory_bypasses_the_bound(free_port):
     client = make_zenoh_config(connect=[endpoint], multicast=False)
     client.insert_json5("transport/shared_memory/enabled", "true")
     client.insert_json5("transport/shared_memory/transport_optimization/pool_size", str(64 * 1024 * 1024))
-    # the first one sets the pool up; a loaded machine needs more than 2 s to fill it
-    answered, seen = _exchange(server, client, [8192, OVERSIZED], timeout=15.0)
-    assert answered == [True, True] and seen == [8192, OVERSIZED]
+    # The first one sets the pool up. Zenoh sets shared memory up asynchronously: in a long test
+    # run the first oversized payload sometimes still goes by TCP (and is dropped), so it is
+    # offered a few times; the bypass is shown when one of them arrives whole.
+    answered, seen = _exchange(server, client, [8192] + [OVERSIZED] * 5, timeout=3.0)
+    assert answered[0] and any(answered[1:]) and OVERSIZED in seen
