@@ -115,20 +115,16 @@ def _demo_step(out: Path, obj: str, frames: int, quiet: bool) -> dict:
 def _teach_step(out: Path, obj: str) -> dict:
     """``demograsp teach`` on the demonstration folder (no ground truth, no masks), a subprocess."""
     import shutil
-    import subprocess
 
-    from demograsp.errors import InputError
+    from sim.evaluation.teaching import run_step
 
     library = out / "library"
     shutil.rmtree(library, ignore_errors=True)
     cmd = [sys.executable, "-m", "demograsp.cli", "teach", str(out / f"demo_{obj}"), "--name", obj]
     cmd += ["--library", str(library), "--json", "--debug-dir", str(out / "teach_debug")]
     t0 = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, text=True)
-    if done.returncode != 0:
-        last = (done.stderr.strip().splitlines() or ["no output"])[-1]
-        raise InputError(f"teaching {obj} from the demonstration failed: {last}")
-    return {"library": str(library), "summary": json.loads(done.stdout), "seconds": time.perf_counter() - t0}
+    summary = json.loads(run_step(cmd, f"teaching {obj} from the demonstration"))
+    return {"library": str(library), "summary": summary, "seconds": time.perf_counter() - t0}
 
 
 def _trials_step(library: Path, obj: str, trials: int, quiet: bool) -> dict:

@@ -15,10 +15,11 @@ from pathlib import Path
 
 from demograsp.errors import InputError
 
-__all__ = ["teach_objects"]
+__all__ = ["teach_objects", "run_step"]
 
 
-def _run(cmd: list[str], what: str) -> str:
+def run_step(cmd: list[str], what: str) -> str:
+    """Run one CLI step as a subprocess; its stdout, or InputError naming ``what`` and the step's last error line."""
     out = subprocess.run(cmd, capture_output=True, text=True)
     if out.returncode != 0:
         last = (out.stderr.strip().splitlines() or ["no output"])[-1]
@@ -57,7 +58,7 @@ def teach_objects(
             seed = demo_seed + k
             demo = Path(work) / "demos" / f"{name}_{grasp}_f{frames}_x{fraction}_s{seed}"
             t0 = time.perf_counter()
-            _run(
+            run_step(
                 base
                 + [
                     "sim",
@@ -85,7 +86,7 @@ def teach_objects(
             t1 = time.perf_counter()
             flags = [] if completion else ["--no-completion"]
             summary = json.loads(
-                _run(
+                run_step(
                     base + ["teach", str(demo), "--name", name, "--library", str(library), "--json", *flags],
                     f"teaching {name}",
                 )
