@@ -239,7 +239,14 @@ class GraspChooser:
                         T = T @ _HALF_TURN_Z
                     if tilt:
                         T = T @ _tilt(tilt, fingertip_depth(grasp.opening_m))
-                    if T[2, 2] > max_up or not self._clear(T, grasp.opening_m, plane, others_tree, own):
+                    if T[2, 2] > max_up:
+                        continue
+                    opening = grasp.opening_m
+                    if c.centre_fingers:
+                        T, opening = _centred(T, opening, own, c)
+                        if opening is None:
+                            continue
+                    if not self._clear(T, opening, plane, others_tree, own):
                         continue
                     utility = (
                         pose.verdict.score
@@ -252,7 +259,7 @@ class GraspChooser:
                             f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}",
                             pose.T_base_object,
                             T,
-                            grasp.opening_m,
+                            opening,
                             pose.verdict.score,
                             utility,
                             None,
@@ -273,6 +280,30 @@ class GraspChooser:
                 continue
             unchecked.append(cand)
         return (reachable + unchecked)[: c.max_per_object]
+
+
+def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig):
+    """``T`` slid along its closing (y) axis to the middle of the object's cross-section between the fingers.
+
+    The cross-section: the object's model points in the fingers' band (within half a finger's
+    width of the closing plane, between the palm and the fingertips). Returns the new palm
+    pose and the opening (widened to the cross-section plus ``centre_margin_m`` when needed),
+    or ``(T, None)`` when the cross-section is wider than the gripper opens.
+    """
+    depth = max(fingertip_depth(opening_m), 0.01)
+    half_x = config.finger_box_m[0] / 2
+    for _ in range(2):  # a slide changes which points are in the band a little: once more settles it
+        local = transform(np.linalg.inv(T), own_base)
+        band = local[(np.abs(local[:, 0]) < half_x) & (local[:, 2] > 0.0) & (local[:, 2] < depth)]
+        if len(band) == 0:
+            return T, opening_m
+        lo, hi = float(band[:, 1].min()), float(band[:, 1].max())
+        T = T.copy()
+        T[:3, 3] = T[:3, 3] + (lo + hi) / 2 * T[:3, 1]
+    need = hi - lo + config.centre_margin_m
+    if need > MAX_OPENING_M:
+        return T, None
+    return T, max(opening_m, need)
 
 
 def _tilt(deg: float, depth_m: float) -> np.ndarray:

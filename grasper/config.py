@@ -255,6 +255,10 @@ class ChooseConfig(Section):
         tilts_deg: each grasp is also offered turned by these angles about its closing axis
             through the pinch point (the fingers keep their contacts; the approach tilts).
         tilt_weight: score given up per radian of such a turn.
+        centre_fingers: slide each grasp along its closing axis so the fingers sit evenly about
+            the stored shape's cross-section between them, and widen the opening when that
+            cross-section needs it (a person's pinch is rarely centred; a parallel gripper's is).
+        centre_margin_m: the opening is at least the cross-section's width plus this.
         max_per_object: at most this many grasps per object in a result.
         same_m, same_deg: a candidate this close to a better one (palm position and turn) repeats it.
         ik_checks: whole-body IK runs per object at most (best candidates first).
@@ -277,6 +281,8 @@ class ChooseConfig(Section):
     max_approach_up_deg: float = Field(10.0, ge=-90, le=90)
     tilts_deg: tuple[float, ...] = (0.0, -15.0, 15.0, -30.0, 30.0, -45.0, 45.0, -60.0, 60.0)
     tilt_weight: float = Field(0.1, ge=0)
+    centre_fingers: bool = True
+    centre_margin_m: float = Field(0.01, ge=0)
     max_per_object: int = Field(6, ge=1)
     same_m: float = Field(0.01, ge=0)
     same_deg: float = Field(10.0, ge=0)
