@@ -18,8 +18,9 @@ is kept when
 then ranked by the pose's score less a posture penalty (how far the wrist must wind from
 the HSR's usual reaching postures, :func:`demograsp.hsr.ik.posture_distance`), and the best
 are checked with the robot's whole-body IK (:func:`demograsp.hsr.ik.whole_body_ik`: the
-table's footprint keeps the base out, and a collision callback of our own keeps the arm
-clear of the table and of the other clusters). Reachable candidates come first, not yet
+table's footprint keeps the base out, and a collision callback of our own keeps points on
+the arm's shapes, the robot's own :mod:`demograsp.hsr.geometry`, clear of the table and of
+the other clusters). Reachable candidates come first, not yet
 checked ones after them; unreachable ones are dropped. IK verdicts are cached by the
 quantised palm pose, so a static scene seen frame after frame is solved once.
 """
@@ -29,20 +30,22 @@ from __future__ import annotations
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
+from demograsp.hsr.geometry import surface_points
 from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
-from demograsp.hsr.ik import ARM_SEEDS, palm_pose_jacobian, whole_body_ik
-from demograsp.hsr.kinematics import forward_kinematics
+from demograsp.hsr.ik import ARM_SEEDS, base_penetration, palm_pose_jacobian, whole_body_ik
+from demograsp.hsr.kinematics import JOINTS_BY_NAME, forward_kinematics
 from grasper.config import ChooseConfig
 from grasper.transforms import transform
 
 __all__ = ["Candidate", "IKCache", "GraspChooser", "gripper_boxes", "posture_distance"]
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
-# The arm's links from the shoulder to the hand: capsules between consecutive origins.
-_ARM_LINKS = ("arm_flex_link", "arm_roll_link", "wrist_flex_link", "wrist_roll_link", "hand_palm_link")
+# The arm's links from the shoulder to the wrist (the hand itself is checked as boxes at the grasp).
+_ARM_LINKS = ("arm_flex_link", "arm_roll_link", "wrist_flex_link", "wrist_ft_sensor_mount_link", "wrist_roll_link")
 
 
 @dataclass(frozen=True)
@@ -190,17 +193,17 @@ class GraspChooser:
     def _arm_collisions(self, plane, others_tree):
         c = self.config
         x0, x1, y0, y1 = plane.footprint
+        shapes = _arm_points(c.arm_points_m)
 
         def collisions(q) -> list[str]:
-            origins = np.array([forward_kinematics(link, dict(q))[:3, 3] for link in _ARM_LINKS])
             hits = []
-            for k in range(len(origins) - 2):  # the hand itself was checked as boxes
-                seg = origins[k] + np.linspace(0, 1, 6)[:, None] * (origins[k + 1] - origins[k])
-                over = (seg[:, 0] > x0) & (seg[:, 0] < x1) & (seg[:, 1] > y0) & (seg[:, 1] < y1)
-                if (plane.height(seg[over]) < c.arm_radius_m).any():
-                    hits.append(f"{_ARM_LINKS[k]} with the table")
-                elif others_tree is not None and any(others_tree.query_ball_point(seg, r=c.arm_radius_m)):
-                    hits.append(f"{_ARM_LINKS[k]} with another object")
+            for link, local in shapes:
+                pts = transform(forward_kinematics(link, dict(q)), local)
+                over = (pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0) & (pts[:, 1] < y1)
+                if (plane.height(pts[over]) < c.arm_clearance_m).any():
+                    hits.append(f"{link} with the table")
+                elif others_tree is not None and any(others_tree.query_ball_point(pts, r=c.arm_clearance_m)):
+                    hits.append(f"{link} with another object")
             return hits
 
         return collisions
@@ -211,15 +214,35 @@ class GraspChooser:
         known = self.cache.get(key)
         if known is not None:
             return known
+        collisions = self._arm_collisions(plane, others_tree)
         result = whole_body_ik(
             T_base_palm,
             base_xy=(0.0, 0.0),
             footprints=[plane.footprint],
-            collisions=self._arm_collisions(plane, others_tree),
+            collisions=collisions,
             config=self.config.ik,
         )
-        self.cache.put(key, bool(result.success))
-        return bool(result.success)
+        ok = bool(result.success) and self._pregrasp_clear(result.q, T_base_palm, plane, collisions)
+        self.cache.put(key, ok)
+        return ok
+
+    def _pregrasp_clear(self, q, T_base_palm, plane, collisions) -> bool:
+        """Whether the pre-grasp posture is clear too: the grasp's joints moved back along the approach.
+
+        The HSR reaches the pre-grasp from the grasp's joints by moving the base (horizontal
+        part) and the arm lift (vertical part), so an approach that leans back towards the
+        robot pushes the base into the table there, and one that drops steeply needs lift.
+        """
+        back = -self.config.pregrasp_m * T_base_palm[:3, 2]
+        pre = dict(q, odom_x=q["odom_x"] + back[0], odom_y=q["odom_y"] + back[1])
+        pre["arm_lift_joint"] = q["arm_lift_joint"] + back[2]
+        lift = JOINTS_BY_NAME["arm_lift_joint"]
+        if not lift.lower <= pre["arm_lift_joint"] <= lift.upper:
+            return False
+        clearance = self.config.ik.base_clearance_m
+        if base_penetration(pre["odom_x"], pre["odom_y"], [plane.footprint], clearance).any():
+            return False
+        return not collisions(pre)
 
     def candidates(self, detection, plane, others_tree) -> list[Candidate]:
         """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first."""
@@ -304,6 +327,11 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     if need > MAX_OPENING_M:
         return T, None
     return T, max(opening_m, need)
+
+
+@lru_cache(maxsize=4)
+def _arm_points(spacing_m: float) -> tuple[tuple[str, np.ndarray], ...]:
+    return tuple((link, surface_points(link, spacing_m)) for link in _ARM_LINKS)
 
 
 def _tilt(deg: float, depth_m: float) -> np.ndarray:

@@ -265,7 +265,9 @@ class ChooseConfig(Section):
         ik_successes: stop checking an object after this many reachable grasps.
         ik_cache: IK verdicts kept by (quantised) palm pose, across frames.
         ik_cache_m, ik_cache_deg: quantisation of that key.
-        arm_radius_m: the arm's links count as capsules of this radius in the IK collision check.
+        arm_clearance_m: in the IK collision check, points on the arm's shapes (the robot's own
+            :mod:`demograsp.hsr.geometry`) stay this far above the table and from other clusters.
+        arm_points_m: spacing of those points.
         ik: the whole-body IK settings.
     """
 
@@ -279,19 +281,20 @@ class ChooseConfig(Section):
     flip_palm: bool = True
     posture_weight: float = Field(0.05, ge=0)
     max_approach_up_deg: float = Field(10.0, ge=-90, le=90)
-    tilts_deg: tuple[float, ...] = (0.0, -15.0, 15.0, -30.0, 30.0, -45.0, 45.0, -60.0, 60.0)
-    tilt_weight: float = Field(0.1, ge=0)
+    tilts_deg: tuple[float, ...] = (0.0,) + tuple(s * a for a in range(15, 121, 15) for s in (-1.0, 1.0))
+    tilt_weight: float = Field(0.3, ge=0)
     centre_fingers: bool = True
     centre_margin_m: float = Field(0.01, ge=0)
     max_per_object: int = Field(6, ge=1)
     same_m: float = Field(0.01, ge=0)
     same_deg: float = Field(10.0, ge=0)
-    ik_checks: int = Field(3, ge=0)
-    ik_successes: int = Field(1, ge=1)
+    ik_checks: int = Field(6, ge=0)
+    ik_successes: int = Field(2, ge=1)
     ik_cache: int = Field(4096, ge=0)
     ik_cache_m: float = Field(0.01, gt=0)
     ik_cache_deg: float = Field(5.0, gt=0)
-    arm_radius_m: float = Field(0.04, ge=0)
+    arm_clearance_m: float = Field(0.01, ge=0)
+    arm_points_m: float = Field(0.02, gt=0)
     ik: IKConfig = Field(default_factory=grasper_ik_defaults)
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "IKConfig",
     "IKResult",
     "Footprint",
+    "base_penetration",
     "whole_body_ik",
     "palm_pose_jacobian",
     "palm_pose",
@@ -149,7 +150,7 @@ def palm_pose_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return T, dp, dR
 
 
-def _base_penetration(x: float, y: float, boxes: Sequence[Footprint], clearance_m: float) -> np.ndarray:
+def base_penetration(x: float, y: float, boxes: Sequence[Footprint], clearance_m: float) -> np.ndarray:
     """Per box: how far the base circle (plus clearance) reaches into it (0 when clear)."""
     out = np.zeros(len(boxes))
     r = BASE_RADIUS_M + clearance_m
@@ -173,7 +174,7 @@ def _solve(x0, T_target, x_pref, boxes, posture_weight, base_xy, config: IKConfi
     pull = posture_weight / c.posture_weight * c.base_pull_weight
 
     def penetration(x):
-        return c.base_penalty_weight * _base_penetration(x[0], x[1], boxes, c.base_clearance_m)
+        return c.base_penalty_weight * base_penetration(x[0], x[1], boxes, c.base_clearance_m)
 
     def residual(x):
         T, _, _ = palm_pose_jacobian(x)
@@ -309,7 +310,7 @@ def whole_body_ik(
     def start_cost(x):
         _, dang = pose_error(palm_pose_jacobian(x)[0], T_target)
         travel = float(np.linalg.norm(x[:2] - base_xy))
-        return dang + travel + 2.0 * float(_base_penetration(x[0], x[1], boxes, config.base_clearance_m).sum())
+        return dang + travel + 2.0 * float(base_penetration(x[0], x[1], boxes, config.base_clearance_m).sum())
 
     seeds.sort(key=start_cost)
     best: IKResult | None = None

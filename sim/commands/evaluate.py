@@ -94,13 +94,14 @@ def _run(args: argparse.Namespace) -> int:
                     completion=not args.no_completion,
                     work=(out_dir or Path("out/evaluate")),
                     show=not args.json,
+                    config=args.config,
                 )
             if args.connect:
                 options = {"endpoint": args.connect, "namespace": args.namespace}
             else:
                 from sim.evaluation.processes import start_services
 
-                services = start_services(Path(library), args.namespace)
+                services = start_services(Path(library), args.namespace, config=args.config)
                 options = {"endpoint": services.endpoint, "namespace": args.namespace}
         images = (out_dir / "grasps") if out_dir else None
         bar = progress_bar(len(names) * args.trials, f"trials ({args.method})", unit="trial", enabled=not args.json)

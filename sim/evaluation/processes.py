@@ -80,8 +80,13 @@ class Services:
         self.stop()
 
 
-def start_services(library: Path, namespace: str = keys.DEFAULT_NAMESPACE, timeout_s: float = 300.0) -> Services:
-    """Start ``library serve`` (listening on a free loopback port) and ``grasper serve`` joined to it."""
+def start_services(
+    library: Path, namespace: str = keys.DEFAULT_NAMESPACE, timeout_s: float = 300.0, config: Path | None = None
+) -> Services:
+    """Start ``library serve`` (listening on a free loopback port) and ``grasper serve`` joined to it.
+
+    ``config``: a config overrides file the grasper is started with (``--config``).
+    """
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     base = [sys.executable, "-m", "demograsp.cli"]
@@ -99,7 +104,7 @@ def start_services(library: Path, namespace: str = keys.DEFAULT_NAMESPACE, timeo
         services.processes.append(lib)
         _wait_ready(lib, "serving version", "library", timeout_s)
         grasper = subprocess.Popen(
-            base + ["grasper", "serve", "--connect", endpoint, *common],
+            base + ["grasper", "serve", "--connect", endpoint, *common, *(["--config", str(config)] if config else [])],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,

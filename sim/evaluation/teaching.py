@@ -38,8 +38,11 @@ def teach_objects(
     completion: bool = True,
     work: Path = Path("out/evaluate"),
     show: bool = True,
+    config: Path | None = None,
 ) -> dict:
     """Record and teach every object into ``library`` (a fresh one: an existing folder is refused).
+
+    ``config``: a config overrides file the teacher is run with (``--config``).
 
     Returns what was taught: per object the demonstration folder, seed and the teacher's summary.
     """
@@ -84,7 +87,7 @@ def teach_objects(
             )
             bar.update(1)
             t1 = time.perf_counter()
-            flags = [] if completion else ["--no-completion"]
+            flags = ([] if completion else ["--no-completion"]) + (["--config", str(config)] if config else [])
             summary = json.loads(
                 run_step(
                     base + ["teach", str(demo), "--name", name, "--library", str(library), "--json", *flags],

@@ -1,7 +1,8 @@
 """URDF text of the simulated HSR, generated from :mod:`demograsp.hsr.kinematics`.
 
-The joints (origins, axes, limits, speeds) come from :data:`demograsp.hsr.kinematics.JOINTS`; this
-module only adds simple geometry (boxes, cylinders, spheres) and masses per link. The
+The joints (origins, axes, limits, speeds) come from :data:`demograsp.hsr.kinematics.JOINTS` and
+the geometry (boxes, cylinders, spheres) from :data:`demograsp.hsr.geometry.LINK_SHAPES`; this
+module only adds masses per link. The
 text is written once per content hash into a cache folder and loaded from there, so the
 numbers live in one place and a changed model never reuses a stale file.
 """
@@ -9,71 +10,13 @@ numbers live in one place and a changed model never reuses a stale file.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
 from pathlib import Path
 
-from demograsp.hsr.kinematics import BASE_HEIGHT_M, BASE_RADIUS_M, JOINTS
+from demograsp.hsr.geometry import LINK_SHAPES, Shape
+from demograsp.hsr.kinematics import JOINTS
 
 __all__ = ["Shape", "LINK_SHAPES", "LINK_MASSES_KG", "urdf_text", "urdf_path"]
 
-
-@dataclass(frozen=True)
-class Shape:
-    """A primitive on a link: kind "box" (size x y z), "cylinder" (radius, length, along z) or "sphere" (radius)."""
-
-    kind: str
-    size: tuple[float, ...]
-    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rgba: tuple[float, float, float, float] = (0.85, 0.85, 0.85, 1.0)
-    collide: bool = True
-
-
-_WHITE = (0.92, 0.92, 0.92, 1.0)
-_GREY = (0.35, 0.35, 0.38, 1.0)
-_DARK = (0.12, 0.12, 0.14, 1.0)
-_PAD = (0.15, 0.15, 0.15, 1.0)
-
-
-def _finger(side: float) -> dict[str, tuple[Shape, ...]]:
-    """Proximal and distal shapes of one finger; ``side`` is +1 for the left finger, -1 for the right.
-
-    The distal box's inner face lies on the fingertip frame's y (0.01865 m inwards), so the
-    pads are what touches an object; they span the distal link from its joint to the tip.
-    """
-    name = "l" if side > 0 else "r"
-    inner_y = 0.01865 * side
-    outer_y = -0.006 * side
-    return {
-        f"hand_{name}_proximal_link": (Shape("box", (0.02, 0.012, 0.07), (0.01675, 0.0, 0.035), _GREY),),
-        f"hand_{name}_distal_link": (
-            Shape("box", (0.025, abs(inner_y - outer_y), 0.045), (0.01675, (inner_y + outer_y) / 2, 0.0225), _PAD),
-        ),
-    }
-
-
-# Geometry in each link's own frame. The head box stays below and behind the camera so the
-# head camera's view of the table is not blocked.
-LINK_SHAPES: dict[str, tuple[Shape, ...]] = {
-    "base_link": (
-        Shape("cylinder", (BASE_RADIUS_M, BASE_HEIGHT_M - 0.02), (0, 0, 0.02 + (BASE_HEIGHT_M - 0.02) / 2), _WHITE),
-        Shape("box", (0.14, 0.16, 0.46), (-0.05, 0.0, BASE_HEIGHT_M + 0.23), _WHITE),
-    ),
-    "torso_lift_link": (Shape("box", (0.12, 0.14, 0.08), (-0.04, 0.0, -0.05), _WHITE),),
-    "head_pan_link": (Shape("cylinder", (0.05, 0.03), (0.0, 0.0, 0.0), _DARK),),
-    "head_tilt_link": (
-        Shape("box", (0.15, 0.22, 0.13), (-0.075, 0.0, 0.055), _WHITE),
-        Shape("box", (0.03, 0.18, 0.03), (-0.085, 0.022, 0.215), _DARK, collide=False),
-    ),
-    "arm_lift_link": (Shape("box", (0.18, 0.12, 0.12), (0.07, 0.05, 0.0), _WHITE),),
-    "arm_flex_link": (Shape("box", (0.08, 0.08, 0.27), (0.0, 0.0, 0.17), _WHITE),),
-    "arm_roll_link": (Shape("cylinder", (0.035, 0.05), (0.0, 0.0, -0.035), _WHITE),),
-    "wrist_flex_link": (Shape("sphere", (0.035,), (0.0, 0.0, 0.0), _GREY),),
-    "wrist_ft_sensor_mount_link": (Shape("cylinder", (0.035, 0.06), (0.0, 0.0, 0.055), _DARK),),
-    "wrist_roll_link": (Shape("cylinder", (0.04, 0.05), (0.0, 0.0, 0.11), _GREY),),
-    "hand_palm_link": (Shape("box", (0.05, 0.09, 0.025), (0.0, 0.0, -0.0175), _GREY),),
-    **_finger(+1.0),
-    **_finger(-1.0),
-}
 
 LINK_MASSES_KG: dict[str, float] = {
     "world": 0.0,

@@ -64,15 +64,20 @@ def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records
         assert np.allclose(back, 0.1 * o.T_base_palm[:3, 2], atol=1e-9)  # 0.1 m back along the approach axis
         assert np.allclose(o.T_camera_object, np.linalg.inv(shots["mug"].frame.T_base_camera) @ o.T_base_object)
         # the palm's pose relative to the object is one of the record's grasps (possibly turned half
-        # about z); a tilted one keeps the pinch point and the closing axis
+        # about z); a tilted one keeps the closing axis and the pinch point, which may slide along
+        # that axis only (the fingers centred on the object's section between them)
         T_object_palm = np.linalg.inv(o.T_base_object) @ o.T_base_palm
         stored = records["mug"].grasps[int(source.split("#")[1])]
         depth = fingertip_depth(stored.opening_m)
+        closing = stored.T_object_palm[:3, 1]
         pinch = T_object_palm[:3, 3] + depth * T_object_palm[:3, 2]
-        assert np.allclose(pinch, stored.T_object_palm[:3, 3] + depth * stored.T_object_palm[:3, 2], atol=1e-6)
-        assert abs(abs(T_object_palm[:3, 1] @ stored.T_object_palm[:3, 1]) - 1) < 1e-6
+        slide = pinch - (stored.T_object_palm[:3, 3] + depth * stored.T_object_palm[:3, 2])
+        assert np.allclose(slide, (slide @ closing) * closing, atol=1e-6)
+        assert abs(slide @ closing) < MAX_OPENING_M / 2
+        assert abs(abs(T_object_palm[:3, 1] @ closing) - 1) < 1e-6
+        assert o.opening_m >= stored.opening_m - 1e-9
         if not tilt:
-            assert np.allclose(T_object_palm[:3, 3], stored.T_object_palm[:3, 3], atol=1e-6)
+            assert np.allclose(np.cross(T_object_palm[:3, 3] - stored.T_object_palm[:3, 3], closing), 0, atol=1e-6)
     assert result.objects, "the mug has at least one grasp"
 
 
