@@ -233,7 +233,7 @@ class ModelConfig(Section):
 
 def grasper_ik_defaults() -> IKConfig:
     """The whole-body IK the grasper ranks with: the robot's solver, fewer restarts (a ranking, not a plan)."""
-    return IKConfig(max_restarts=4, hopeless_after=2, max_evaluations=60)
+    return IKConfig(max_restarts=8, hopeless_after=3, max_evaluations=60)
 
 
 class ChooseConfig(Section):
@@ -288,7 +288,7 @@ class ChooseConfig(Section):
     max_per_object: int = Field(6, ge=1)
     same_m: float = Field(0.01, ge=0)
     same_deg: float = Field(10.0, ge=0)
-    ik_checks: int = Field(6, ge=0)
+    ik_checks: int = Field(12, ge=0)
     ik_successes: int = Field(2, ge=1)
     ik_cache: int = Field(4096, ge=0)
     ik_cache_m: float = Field(0.01, gt=0)
