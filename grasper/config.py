@@ -116,6 +116,11 @@ class MatchingConfig(Section):
         upright_rescore: the hypotheses with most correspondence inliers (per resting orientation)
             re-scored by how much of the scene lands on the model.
         upright_probe_points: scene points of that re-scoring.
+        sweep_deg: when no shortlisted model verifies, the first one is also stood on the plane at
+            the cluster in each resting orientation, turned about the plane's normal in steps of
+            this many degrees, and refined from each (0: off). Features of a flat face are all
+            alike, so a box seen mostly from one side can give no right correspondence at all.
+        sweep_checks: of those, the ones ICP fitted best are render-checked, this many.
         full_fallback: when no shortlisted model verifies standing upright, try the first one in any
             orientation (six-degree-of-freedom RANSAC).
         seed: random seed (Open3D's before each run, and the upright draws): reproducible poses.
@@ -138,6 +143,8 @@ class MatchingConfig(Section):
     upright_min_span_m: float = Field(0.02, ge=0)
     upright_rescore: int = Field(30, ge=1)
     upright_probe_points: int = Field(150, ge=10)
+    sweep_deg: float = Field(20.0, ge=0, lt=360)
+    sweep_checks: int = Field(6, ge=1)
     full_fallback: bool = True
     seed: int = 1
 

@@ -18,6 +18,7 @@ import numpy as np
 from demograsp.geometry import pose_error
 from grasper.config import GrasperConfig
 from grasper.descriptors import cluster_descriptor
+from grasper.matching import upright_sweep
 from grasper.refine import refine
 from grasper.transforms import transform
 from grasper.verify import Verdict, verify
@@ -146,6 +147,20 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
         consider(model, matcher.register(scene_cloud, model.match, up, model.up_axes))
         if best is not None and best[0].verdict.score >= config.verify.confident_score:
             break  # explained this well: the rest of the shortlist cannot do much better
+    if best is None and candidates and config.matching.sweep_deg > 0:
+        # no correspondence was right (a flat face's features are alike): stand the likeliest model
+        # under the cluster in every resting orientation and turn, and let ICP and the check decide
+        model = models.models[candidates[0]]
+        m = config.matching
+        sweep = upright_sweep(scene_cloud.points, model.dense, model.up_axes, up, scene.plane.offset, m.sweep_deg)
+        # a quick coarse ICP ranks them; the best few get the full refinement and the render check
+        quick = config.refine.model_copy(update={"distances_m": config.refine.distances_m[:1], "iterations": 5})
+        coarse = [refine(scene_cloud.points[::2], model, h.T_model_scene, quick) for h in sweep]
+        for c in sorted(coarse, key=lambda r: (-r.fitness, r.rmse_m))[: m.sweep_checks]:
+            r = refine(scene_cloud.points, model, c.T_model_scene, config.refine)
+            pose = _check(frame, scene, check_points, model, r.T_model_scene, config)
+            if pose.verdict.accepted and (best is None or pose.verdict.score > best[0].verdict.score):
+                best = (pose, model)
     if best is None and candidates and config.matching.full_fallback:
         # nothing stood upright: the likeliest model once more, in any orientation
         model = models.models[candidates[0]]

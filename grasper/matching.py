@@ -38,6 +38,7 @@ __all__ = [
     "MATCHERS",
     "make_matcher",
     "prepare_cloud",
+    "upright_sweep",
 ]
 
 
@@ -266,6 +267,37 @@ class FpfhUpright(FpfhRansac):
             if len(hypotheses) >= c.hypotheses:
                 break
         return hypotheses
+
+
+def upright_sweep(scene_points: np.ndarray, model_points: np.ndarray, model_up, up, table_height, step_deg: float):
+    """Hypotheses standing the model on the plane under the cluster, in every resting orientation and turn.
+
+    Args:
+        scene_points: (N, 3) the cluster.
+        model_points: (M, 3) the model.
+        model_up: the model's resting "up" vectors (object frame).
+        up: the plane's unit normal (scene frame).
+        table_height: ``height(p) = up @ p + table_height`` is 0 on the plane.
+        step_deg: the turn about ``up`` between hypotheses.
+
+    Returns:
+        :class:`Hypothesis` values, ``T_model_scene``, fitness 0 (not scored: ICP and the render check judge them).
+    """
+    n = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    centre = scene_points.mean(axis=0)
+    out = []
+    for u in model_up:
+        R0 = _align(np.asarray(u, dtype=np.float64), n)
+        for R in _about(n, np.radians(np.arange(0.0, 360.0, step_deg))):
+            Rm = R @ R0
+            moved = model_points @ Rm.T
+            t = centre - moved.mean(axis=0)
+            t -= (t @ n) * n
+            t += (-table_height - float((moved @ n).min())) * n  # the lowest point on the plane
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = Rm, t
+            out.append(Hypothesis(np.linalg.inv(T), 0.0))
+    return out
 
 
 class Matcher:

@@ -129,3 +129,38 @@ def test_a_grasp_into_the_table_or_another_object_is_not_offered(records, shots,
     centre = detection.best.T_base_object[:3, 3]
     ring = centre + np.random.default_rng(0).uniform(-0.12, 0.12, (4000, 3)) * [1, 1, 0.5] + [0, 0, 0.06]
     assert chooser.candidates(detection, scene.plane, cKDTree(ring)) == []
+
+
+def test_the_upright_sweep_stands_the_model_under_the_cluster_in_every_turn():
+    from grasper.matching import upright_sweep
+    from grasper.models import build_model
+    from grasper.refine import refine
+    from library.synthetic import synthetic_record
+
+    points, normals = _box_cloud((0.16, 0.06, 0.2))  # a cracker box: big flat faces
+    config = GrasperConfig()
+    base = synthetic_record("box")
+    record = type(base)(
+        "box",
+        type(base.geometry)(base.geometry.vertices_m, base.geometry.faces, points, normals),
+        base.grasps,
+        base.thumbnail_png,
+    )
+    model = build_model(record, "id", config)
+    T_true = yaw_pose(0.9, 0.1, 0.45, 2.2)  # standing on a table at z = 0.45
+    seen = points[points[:, 1] < 0.0]  # the camera sees one big face
+    scene_points = seen @ T_true[:3, :3].T + T_true[:3, 3]
+    up = np.array([0.0, 0.0, 1.0])
+    sweep = upright_sweep(scene_points, model.dense, model.up_axes, up, -0.45, 20.0)
+    assert len(sweep) == 18 * len(model.up_axes)
+    for h in sweep:  # every hypothesis stands the model on the plane with its up axis up
+        T = np.linalg.inv(h.T_model_scene)
+        assert (model.dense @ T[:3, :3].T + T[:3, 3])[:, 2].min() == pytest.approx(0.45, abs=1e-9)
+    from scipy.spatial import cKDTree
+
+    truth = cKDTree(points @ T_true[:3, :3].T + T_true[:3, 3])
+    errors = []
+    for h in sweep:
+        T = np.linalg.inv(refine(scene_points, model, h.T_model_scene, config.refine).T_model_scene)
+        errors.append(truth.query(points @ T[:3, :3].T + T[:3, 3])[0].mean())
+    assert min(errors) < 0.005  # one of the turns refines onto the true pose (ADD-S under 5 mm)
