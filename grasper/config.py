@@ -120,7 +120,8 @@ class MatchingConfig(Section):
             the cluster in each resting orientation, turned about the plane's normal in steps of
             this many degrees, and refined from each (0: off). Features of a flat face are all
             alike, so a box seen mostly from one side can give no right correspondence at all.
-        sweep_checks: of those, the ones ICP fitted best are render-checked, this many.
+        sweep_points: scene points of the coarse ICP that ranks those hypotheses.
+        sweep_checks: of those, the ones the coarse ICP fitted best are refined and render-checked, this many.
         full_fallback: when no shortlisted model verifies standing upright, try the first one in any
             orientation (six-degree-of-freedom RANSAC).
         seed: random seed (Open3D's before each run, and the upright draws): reproducible poses.
@@ -144,7 +145,8 @@ class MatchingConfig(Section):
     upright_rescore: int = Field(30, ge=1)
     upright_probe_points: int = Field(150, ge=10)
     sweep_deg: float = Field(20.0, ge=0, lt=360)
-    sweep_checks: int = Field(6, ge=1)
+    sweep_points: int = Field(60, ge=10)
+    sweep_checks: int = Field(4, ge=1)
     full_fallback: bool = True
     seed: int = 1
 

@@ -154,8 +154,10 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
         m = config.matching
         sweep = upright_sweep(scene_cloud.points, model.dense, model.up_axes, up, scene.plane.offset, m.sweep_deg)
         # a quick coarse ICP ranks them; the best few get the full refinement and the render check
-        quick = config.refine.model_copy(update={"distances_m": config.refine.distances_m[:1], "iterations": 5})
-        coarse = [refine(scene_cloud.points[::2], model, h.T_model_scene, quick) for h in sweep]
+        quick = config.refine.model_copy(
+            update={"distances_m": config.refine.distances_m[:1], "iterations": 5, "max_points": m.sweep_points}
+        )
+        coarse = [refine(scene_cloud.points, model, h.T_model_scene, quick) for h in sweep]
         for c in sorted(coarse, key=lambda r: (-r.fitness, r.rmse_m))[: m.sweep_checks]:
             r = refine(scene_cloud.points, model, c.T_model_scene, config.refine)
             pose = _check(frame, scene, check_points, model, r.T_model_scene, config)
