@@ -59,14 +59,11 @@ def _box_cloud(size=(0.1, 0.06, 0.04), n=3000, seed=0):
     return points, normals
 
 
-@pytest.mark.parametrize("method", ["fpfh_upright", "fpfh_ransac"])
-def test_matching_then_icp_recovers_a_known_pose(method):
+def _box_model(points, normals, config):
+    """The grasper's model of a synthetic box record whose dense surface is ``points``."""
     from grasper.models import build_model
-    from grasper.refine import refine
     from library.synthetic import synthetic_record
 
-    points, normals = _box_cloud((0.1, 0.06, 0.04))
-    config = GrasperConfig(matching=MatchingConfig(method=method))
     base = synthetic_record("box")
     record = type(base)(
         "box",
@@ -74,7 +71,16 @@ def test_matching_then_icp_recovers_a_known_pose(method):
         base.grasps,
         base.thumbnail_png,
     )
-    model = build_model(record, "id", config)
+    return build_model(record, "id", config)
+
+
+@pytest.mark.parametrize("method", ["fpfh_upright", "fpfh_ransac"])
+def test_matching_then_icp_recovers_a_known_pose(method):
+    from grasper.refine import refine
+
+    points, normals = _box_cloud((0.1, 0.06, 0.04))
+    config = GrasperConfig(matching=MatchingConfig(method=method))
+    model = _box_model(points, normals, config)
     T_true = yaw_pose(0.9, 0.1, 0.45, 0.7)  # T_scene_object
     seen = points[points[:, 0] < 0.04]  # one side missing, as a camera sees it
     scene_points = seen @ T_true[:3, :3].T + T_true[:3, 3]
@@ -133,20 +139,11 @@ def test_a_grasp_into_the_table_or_another_object_is_not_offered(records, shots,
 
 def test_the_upright_sweep_stands_the_model_under_the_cluster_in_every_turn():
     from grasper.matching import upright_sweep
-    from grasper.models import build_model
     from grasper.refine import refine
-    from library.synthetic import synthetic_record
 
     points, normals = _box_cloud((0.16, 0.06, 0.2))  # a cracker box: big flat faces
     config = GrasperConfig()
-    base = synthetic_record("box")
-    record = type(base)(
-        "box",
-        type(base.geometry)(base.geometry.vertices_m, base.geometry.faces, points, normals),
-        base.grasps,
-        base.thumbnail_png,
-    )
-    model = build_model(record, "id", config)
+    model = _box_model(points, normals, config)
     T_true = yaw_pose(0.9, 0.1, 0.45, 2.2)  # standing on a table at z = 0.45
     seen = points[points[:, 1] < 0.0]  # the camera sees one big face
     scene_points = seen @ T_true[:3, :3].T + T_true[:3, 3]
