@@ -3,11 +3,13 @@
 A detection brings one or more poses that explain the data about equally (symmetric
 objects: the two ends of a bottle, the turns of a can). Each pose carries each of the
 record's grasps, and each grasp also turned half about the approach axis (the HSR's two
-fingers are alike). A demonstrated grasp whose approach climbs (a person's forearm often
-comes from below; the robot's arm would go through the table) is also offered tilted
-about its closing axis through the pinch point, so the fingers meet the object where the
-person's did while the approach levels out; each degree of tilt costs utility. A candidate
-is kept when
+fingers are alike). Each grasp is also offered tilted about its closing axis through the
+pinch point (``tilts_deg``, up to 120 degrees either way): the fingers meet the object
+where the person's did while the approach levels out (a person's forearm often comes from
+below, where the robot's arm would go through the table) or comes from above; each degree
+of tilt costs utility. Every candidate is slid along its closing axis so the fingers sit
+evenly about the stored shape's section between them (a person's pinch is rarely centred),
+its opening widened when that section needs it. A candidate is kept when
 
 - its approach climbs no more than ``max_approach_up_deg`` above the horizontal;
 - its opening is within the gripper's range (:data:`demograsp.hsr.gripper.MAX_OPENING_M`);

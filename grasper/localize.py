@@ -158,11 +158,7 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
             update={"distances_m": config.refine.distances_m[:1], "iterations": 5, "max_points": m.sweep_points}
         )
         coarse = [refine(scene_cloud.points, model, h.T_model_scene, quick) for h in sweep]
-        for c in sorted(coarse, key=lambda r: (-r.fitness, r.rmse_m))[: m.sweep_checks]:
-            r = refine(scene_cloud.points, model, c.T_model_scene, config.refine)
-            pose = _check(frame, scene, check_points, model, r.T_model_scene, config)
-            if pose.verdict.accepted and (best is None or pose.verdict.score > best[0].verdict.score):
-                best = (pose, model)
+        consider(model, sorted(coarse, key=lambda r: (-r.fitness, r.rmse_m))[: m.sweep_checks])
     if best is None and candidates and config.matching.full_fallback:
         # nothing stood upright: the likeliest model once more, in any orientation
         model = models.models[candidates[0]]
