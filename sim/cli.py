@@ -20,6 +20,7 @@ SIM_COMMANDS: dict[str, tuple[str, str]] = {
     "record-demo": ("sim.commands.record_demo", "add_record_demo_command"),
     "evaluate": ("sim.commands.evaluate", "add_evaluate_command"),
     "make-training-data": ("sim.commands.training_data", "add_training_data_command"),
+    "make-completion-data": ("sim.commands.completion_data", "add_completion_data_command"),
     "training-split": ("sim.commands.training_data", "add_training_split_command"),
 }
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from pydantic import Field
 
 from demograsp.config import Section
+from teacher.completion import CompletionConfig
 from teacher.fusion import FusionConfig
 from teacher.grasp import GraspConfig
 from teacher.hand_fit import HandFitConfig
@@ -34,6 +35,7 @@ class TeacherConfig(Section):
     segmenter_weights: Path | None = None
     segmenter_batch: int = Field(8, ge=1, le=64)
     fusion: FusionConfig = FusionConfig()
+    completion: CompletionConfig = CompletionConfig()
     hand_fit: HandFitConfig = HandFitConfig()
     grasp: GraspConfig = GraspConfig()
     record: RecordConfig = RecordConfig()

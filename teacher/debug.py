@@ -2,8 +2,10 @@
 
 - ``masks_NNN.png``: a few frames with the masks over them (hand red, object green);
 - ``keypoints.png``: the fitted hand's 21 keypoints and the grasp projected into the first frame;
-- ``object.ply`` (fused object mesh), ``hand_points.ply`` (fused hand surface), ``hand_fit.ply``
-  (the fitted hand), all in the object frame; ``trajectory.json`` (the tracked poses);
+- ``object.ply`` (the record's object mesh: the fused surface, plus the completed one when
+  shape completion ran), ``completion.ply`` (the whole completed surface, marching cubes of
+  the merged occupancy), ``hand_points.ply`` (fused hand surface), ``hand_fit.ply`` (the
+  fitted hand), all in the object frame; ``trajectory.json`` (the tracked poses);
 - ``index.html``.
 """
 
@@ -89,6 +91,12 @@ def write_debug(result, out_dir: Path) -> Path:
     (out / "hand_points.ply").write_bytes(
         encode_ply(transform_points(T_object_model, hand_points), np.zeros((0, 3), np.int32))
     )
+    if result.completion is not None:
+        from teacher.completion import field_mesh
+
+        c = result.completion
+        vertices, faces, _ = field_mesh(c.field, c.box)
+        (out / "completion.ply").write_bytes(encode_ply(transform_points(T_object_model, vertices), faces))
     hand = result.record.grasps[0].hand
     (out / "hand_fit.ply").write_bytes(encode_ply(hand.vertices_m, hand.faces))
     track = result.fusion.track
@@ -121,7 +129,8 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;te
 <p>Keypoints (blue: wrist, thumb tip, index tip), bones (yellow), the HSR palm's approach axis (magenta).</p>
 <img src="keypoints.png" width="60%"> <img src="thumbnail.png">
 <h2>Meshes (object frame)</h2>
-<p><a href="object.ply">object.ply</a> (fused object), <a href="hand_points.ply">hand_points.ply</a> (fused hand
+<p><a href="object.ply">object.ply</a> (the record's object), <a href="completion.ply">completion.ply</a>
+(completed surface, when completion ran), <a href="hand_points.ply">hand_points.ply</a> (fused hand
 surface), <a href="hand_fit.ply">hand_fit.ply</a> (fitted hand), <a href="trajectory.json">trajectory.json</a>.</p>
 </body></html>""")
     return page

@@ -3,7 +3,7 @@
     frames     (teacher.frames)        demonstration folder -> frames in memory, checked
     segment    (teacher.segmentation)  RGB-D -> background / hand / object masks (or the user's, --masks)
     fuse       (teacher.fusion)        joint tracking into a TSDF, loop closure, object and hand volumes
-    complete   (issue 8)               not built yet: the teacher runs as with --no-completion
+    complete   (teacher.completion)    the 3D U-Net fills in what was never seen (off with --no-completion)
     object     (teacher.grasp)         the object frame (T_camera0_object)
     hand       (teacher.hand_fit)      the articulated hand fitted to the fused hand surface and masks
     grasp      (teacher.grasp)         the HSR grasp from thumb, index and wrist
@@ -28,7 +28,7 @@ from teacher.frames import DemoFrames, load_frames
 
 __all__ = ["Teacher", "TeachResult", "teach", "STAGES"]
 
-STAGES = ("frames", "segment", "fuse", "object", "hand", "grasp", "record")
+STAGES = ("frames", "segment", "fuse", "complete", "object", "hand", "grasp", "record")
 
 
 @dataclass
@@ -43,6 +43,9 @@ class TeachResult:
         mask_source: "segmenter" or "user" (``--masks``).
         labels: (N, H, W) the masks the stages used.
         fusion, hand_fit, grasp: the stages' full outputs (for the debug pages and benchmarks).
+        completion: shape completion's output (:class:`teacher.completion.Completion`), None
+            with ``--no-completion``.
+        observed_points: the fused object surface before completion (model frame).
         T_model_object: the object frame in the model frame (camera frame 0).
     """
 
@@ -62,6 +65,8 @@ class TeachResult:
     record_id: str | None = None
     warnings: list[str] = field(default_factory=list)
     alignment: object | None = None  # set when the demonstration joined a stored record
+    completion: object | None = None
+    observed_points: np.ndarray | None = None
 
     def summary(self) -> dict:
         """The figures the CLI prints (and --json carries)."""
@@ -204,15 +209,20 @@ class Teacher:
                 f"{frames.root}: the object could not be reconstructed ({len(obj_points)} surface points); "
                 "keep it in view, about 0.3-0.8 m from the camera"
             )
+        completed = None
+        all_points, all_normals, all_colors = obj_points, obj_normals, obj_colors
+        if completion:
+            completed = stages.run("complete", _complete, fusion, frames, obj_points, cfg)
+            all_points, all_normals, all_colors = _with_completion(obj_points, obj_normals, obj_colors, completed)
         from teacher.grasp import object_frame, taught_grasp
 
-        T_model_object = stages.run("object", object_frame, obj_points, cfg.grasp)
+        T_model_object = stages.run("object", object_frame, all_points, cfg.grasp)
         T_object_model = np.linalg.inv(T_model_object)
         fit = stages.run("hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg)
         from teacher.record import transform_points
 
         keypoints_object = transform_points(T_object_model, fit.keypoints_model)
-        points_object = transform_points(T_object_model, obj_points)
+        points_object = transform_points(T_object_model, all_points)
         palm_normal = -(T_object_model @ fit.T_model_hand)[:3, 2]  # the palm faces the hand frame's -z
         grasp = stages.run("grasp", taught_grasp, keypoints_object, points_object, palm_normal, cfg.grasp)
         quality = {
@@ -226,11 +236,9 @@ class Teacher:
         provenance = {
             "teacher": "demograsp teach",
             "masks": source,
-            "completion": {
-                "ran": False,
-                "requested": bool(completion),
-                "why": "shape completion is not built yet (issue 8); the fused surface is stored",
-            },
+            "completion": completed.provenance()
+            if completed is not None
+            else {"ran": False, "requested": False, "why": "--no-completion: the fused surface is stored"},
             "frames_total": frames.count,
             "frames_fused": int(fusion.track.used.sum()),
             "model_frame_index": int(fusion.track.first),  # T_camera0_object holds at this frame
@@ -252,18 +260,22 @@ class Teacher:
             labels,
             fusion,
             T_model_object,
-            obj_points,
-            obj_normals,
-            obj_colors,
+            all_points,
+            all_normals,
+            all_colors,
             fit,
             grasp,
             quality,
             provenance,
             cfg,
+            completed,
         )
         warnings = []
-        if completion:
-            warnings.append("shape completion is not built yet: the record holds the fused surface only")
+        if completed is not None and completed.confidence < cfg.completion.warn_below_confidence:
+            warnings.append(
+                f"shape completion was unsure (confidence {completed.confidence:.2f}): record more of the "
+                "object's sides, or teach with --no-completion"
+            )
         return TeachResult(
             record,
             int(fusion.track.used.sum()),
@@ -278,6 +290,8 @@ class Teacher:
             T_model_object,
             frames,
             warnings=warnings,
+            completion=completed,
+            observed_points=obj_points,
         )
 
 
@@ -285,6 +299,36 @@ def _fuse(frames: DemoFrames, labels: np.ndarray, config: TeacherConfig, progres
     from teacher.fusion import track_and_fuse
 
     return track_and_fuse(frames.color, frames.depth_mm, labels, frames.intrinsics, config.fusion, progress)
+
+
+def _complete(fusion, frames: DemoFrames, obj_points: np.ndarray, config: TeacherConfig):
+    """Shape completion from the fused object surface and the depth of fused frames spread over the turn."""
+    from demograsp.volume_grid import DepthView
+    from teacher.completion import complete
+
+    used = np.flatnonzero(fusion.track.used)
+    pick = used[np.unique(np.linspace(0, len(used) - 1, min(config.completion.views, len(used))).astype(int))]
+    k = frames.intrinsics
+    views = []
+    for t in pick:
+        depth_m = frames.depth_mm[t].astype(np.float32) / 1000.0
+        depth_m[(depth_m < fusion.config.depth_min_m) | (depth_m > fusion.config.depth_max_m)] = 0.0
+        views.append(DepthView(depth_m, fusion.track.T_camera_model[t], k.fx, k.fy, k.cx, k.cy))
+    return complete(obj_points, views, config.completion)
+
+
+def _with_completion(points, normals, colors, completed):
+    """The observed surface plus the completed surface far from it; added points take the nearest observed colour."""
+    from scipy.spatial import cKDTree
+
+    if len(completed.added_points) == 0:
+        return points, normals, colors
+    all_points = np.concatenate([points, completed.added_points])
+    all_normals = np.concatenate([normals, completed.added_normals])
+    if colors is None:
+        return all_points, all_normals, None
+    _, nearest = cKDTree(points).query(completed.added_points)
+    return all_points, all_normals, np.concatenate([colors, colors[nearest]])
 
 
 def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, config: TeacherConfig):
@@ -334,6 +378,7 @@ def _record(
     quality,
     provenance,
     config: TeacherConfig,
+    completed=None,
 ):
     from library.record import Geometry, Grasp, Hand, Record
     from teacher.record import decimate, symmetry_estimate, thumbnail_png, transform_points
@@ -351,15 +396,26 @@ def _record(
     used = np.unique(faces)
     remap = np.full(len(vertices_model), -1, np.int64)
     remap[used] = np.arange(len(used))
-    vertices = transform_points(T_object_model, vertices_model[used])
-    faces = remap[faces]
+    vertices_model, faces = vertices_model[used], remap[faces]
+    if completed is not None and len(completed.added_faces):  # the completed surface beside the fused one
+        faces = np.concatenate([faces, completed.added_faces + len(vertices_model)])
+        vertices_model = np.concatenate([vertices_model, completed.added_vertices])
+    vertices = transform_points(T_object_model, vertices_model)
     vertices, faces = decimate(vertices, faces, rc.max_mesh_triangles)
     points = transform_points(T_object_model, obj_points)
     normals = obj_normals @ T_object_model[:3, :3].T
     keep = _voxel_pick(points, rc.cloud_voxel_m)
     points, normals = points[keep], normals[keep]
     colors = obj_colors[keep] if obj_colors is not None else None
-    geometry = Geometry(vertices, faces, points, normals, symmetry=symmetry_estimate(points, rc), colors=colors)
+    geometry = Geometry(
+        vertices,
+        faces,
+        points,
+        normals,
+        symmetry=symmetry_estimate(points, rc),
+        colors=colors,
+        completion_confidence=completed.confidence if completed is not None else 0.0,
+    )
     params = {
         "joint_angles": np.array([fit.joint_angles[k] for k in sorted(fit.joint_angles)]),
         "scale": np.array([fit.scale]),

@@ -38,6 +38,11 @@ def summary_table(summary: dict) -> str:
     def mm(x):
         return "-" if x is None else f"{1000 * x:.2f} mm"
 
+    def _completion_text(c: dict) -> str:
+        if not c.get("ran"):
+            return "not run (--no-completion)"
+        return f"ran: confidence {c['confidence']:.2f}, {c['added_points']} points added"
+
     rows = [
         ("object", summary["name"]),
         ("frames used", f"{summary['frames_used']} of {summary['frames_total']}"),
@@ -52,7 +57,7 @@ def summary_table(summary: dict) -> str:
         ),
         ("grasp kind", summary["grasp_kind"]),
         ("opening", f"{summary['opening_m'] * 1000:.1f} mm"),
-        ("completion", "ran" if summary["completion"].get("ran") else "not run"),
+        ("completion", _completion_text(summary["completion"])),
         ("new version", str(summary["version"])),
         ("record id", (summary["record_id"] or "-")[:16]),
     ]

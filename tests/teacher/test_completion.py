@@ -1,0 +1,134 @@
+"""Shape completion: the shipped weights, the loss, the merge that keeps what was seen, and training."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from demograsp.volume_grid import FREE, SURFACE
+from teacher.completion import Completer, CompletionConfig, complete, focal_loss, merge
+
+
+@pytest.fixture(scope="module")
+def completer():
+    return Completer.load()
+
+
+def test_the_shipped_weights_load_and_run_on_a_tiny_grid(completer):
+    manifest = completer.manifest
+    assert manifest["weights_bytes"] <= 20 * 2**20 and manifest["grid"] % 16 == 0
+    assert manifest["data"]["split"]["path"].endswith("split.json") and "seed" in manifest
+    observed = np.zeros((2, 16, 16, 16), np.float32)
+    observed[SURFACE, 6:10, 6:10, 6] = 1  # a seen patch, the rest unknown
+    p = completer.predict(observed)
+    assert p.shape == (16, 16, 16) and np.isfinite(p).all() and (0 <= p).all() and (p <= 1).all()
+
+
+def test_changed_weights_are_refused(tmp_path, completer):
+    from demograsp.errors import FormatError
+    from teacher.completion import WEIGHTS_DIR
+
+    (tmp_path / "completion.json").write_text((WEIGHTS_DIR / "completion.json").read_text())
+    torch.save({k: v + 1 for k, v in completer.net.state_dict().items()}, tmp_path / "completion.pt")
+    with pytest.raises(FormatError, match="not the ones its manifest names"):
+        Completer.load(tmp_path / "completion.pt")
+
+
+def test_the_focal_loss_is_the_class_averaged_one_computed_by_hand():
+    logits = torch.tensor([2.0, -1.0, 0.5, -3.0, 0.0])
+    target = torch.tensor([1.0, 1.0, 0.0, 0.0, 0.0])
+    p = [1 / (1 + math.exp(-v)) for v in logits.tolist()]
+    positives = [-((1 - p[0]) ** 2) * math.log(p[0]), -((1 - p[1]) ** 2) * math.log(p[1])]
+    negatives = [-(p[k] ** 2) * math.log(1 - p[k]) for k in (2, 3, 4)]
+    by_hand = 0.5 * (sum(positives) / 2 + sum(negatives) / 3)
+    assert float(focal_loss(logits, target)) == pytest.approx(by_hand, rel=1e-6)
+    # only one class present: its mean alone, halved
+    assert float(focal_loss(logits[2:], target[2:])) == pytest.approx(0.5 * sum(negatives) / 3, rel=1e-6)
+
+
+def test_the_merge_keeps_seen_free_space_free_and_seen_surface_solid():
+    rng = np.random.default_rng(0)
+    p = rng.random((8, 8, 8)).astype(np.float32)
+    observed = np.zeros((2, 8, 8, 8), np.float32)
+    observed[SURFACE, 2] = 1
+    observed[FREE, 5:] = 1
+    field = merge(p, observed)
+    assert (field[2] == 1).all() and (field[5:] == 0).all()
+    assert np.array_equal(field[[0, 1, 3, 4]], p[[0, 1, 3, 4]])
+
+
+@pytest.fixture(scope="module")
+def half_seen_box():
+    """A box seen through a third of a turn with a hand on it (the data maker's cast demonstration)."""
+    from sim.commands.completion_data import CompletionDataConfig, completion_sample
+
+    mesh = trimesh.creation.box((0.12, 0.07, 0.05))
+    cfg = CompletionDataConfig(full_turn_share=0.0, fraction=(0.3, 0.3))
+    return mesh, completion_sample(mesh.vertices, mesh.faces, np.random.default_rng(3), cfg), cfg
+
+
+def test_completion_never_moves_or_removes_the_observed_surface(completer, half_seen_box):
+    from scipy.spatial import cKDTree
+
+    from demograsp.volume_grid import DepthView  # noqa: F401  (the views' type)
+
+    _, sample, _ = half_seen_box
+    points = sample["surface_points"]
+    views = sample["depth_views"]
+    result = complete(points, views, CompletionConfig(), completer)
+    assert np.array_equal(result.observed, sample["observed"])  # the teacher builds the same input as the data
+    solid = result.field > 0.5
+    assert solid[result.observed[SURFACE] > 0].all()  # every observed surface voxel stays solid
+    assert not solid[result.observed[FREE] > 0].any()  # seen free space stays free
+    if len(result.added_points):  # what is added lies away from the observed surface
+        distance, _ = cKDTree(points).query(result.added_points)
+        assert distance.min() > CompletionConfig().min_far_m
+    assert 0.0 <= result.confidence <= 1.0
+
+
+def test_completion_adds_the_unseen_side_of_a_box(completer, half_seen_box):
+    """The shipped network, on a box seen from a third of the way round: it fills in more of the box."""
+    from demograsp.volume_grid import mesh_occupancy
+    from teacher.completion_training import grid_iou
+
+    mesh, sample, _ = half_seen_box
+    result = complete(sample["surface_points"], sample["depth_views"], CompletionConfig(), completer)
+    truth = mesh_occupancy(sample["mesh_vertices"], mesh.faces, result.box)
+    seen = result.observed[SURFACE] > 0
+    completed = result.field > 0.5
+    assert (completed & truth).sum() > 1.5 * (seen & truth).sum()
+    assert grid_iou(completed, truth) > grid_iou(seen, truth)
+
+
+def test_train_completion_writes_weights_that_load(tmp_path):
+    """A tiny run of the real command (data made by the sim's data maker, 2 steps): weights + manifest."""
+    from sim.commands.completion_data import CompletionDataConfig, make_completion_data
+
+    data = tmp_path / "data"
+    made = make_completion_data(data, 4, 2, seed=1, config=CompletionDataConfig(grid=16, views_per_turn=8))
+    assert made["subsets"]["train"]["samples"] == 4 and made["grid"] == 16
+    split = json.loads(made["split"]["path"] and open(made["split"]["path"]).read())
+    training = {e["name"] for e in split["shapes"] if e["subset"] == "train"}
+    shapes = np.load(data / "train.npz")["shape"]
+    assert set(shapes.tolist()) <= training  # only the split's training shapes
+    out = tmp_path / "weights"
+    done = subprocess.run(
+        [sys.executable, "-m", "demograsp.cli", "teacher", "train-completion", "--data", str(data), "--out", str(out)]
+        + ["--steps", "2", "--batch-size", "2", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["validation"]["samples"] == 2
+    loaded = Completer.load(out / "completion.pt")
+    assert loaded.grid == 16 and loaded.manifest["training"]["steps"] == 2
+    assert loaded.predict(np.zeros((2, 16, 16, 16), np.float32)).shape == (16, 16, 16)
