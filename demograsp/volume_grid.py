@@ -137,10 +137,6 @@ def observe(
         T = np.asarray(view.T_camera_model, dtype=np.float64)
         p = centres @ T[:3, :3].T + T[:3, 3]
         z = p[:, 2]
-        near_z = float(np.median(z[z > 1e-3])) if np.any(z > 1e-3) else 1.0
-        footprint = 2 * int(np.ceil(0.5 * max(view.fx, view.fy) * box.voxel_m / near_z)) + 1
-        depth = np.where(view.depth_m > 0, view.depth_m, np.inf)
-        nearest = minimum_filter(depth, size=footprint, mode="nearest")
         ok = z > 1e-3
         h, w = view.depth_m.shape
         u = np.full(len(p), -1, np.int64)
@@ -149,7 +145,15 @@ def observe(
         v[ok] = np.floor(view.fy * p[ok, 1] / z[ok] + view.cy).astype(np.int64)
         ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
         at = np.flatnonzero(ok)
-        d = nearest[v[at], u[at]]
+        if len(at) == 0:
+            continue
+        # the nearest reading within a voxel's footprint, over the part of the image the grid covers
+        half = int(np.ceil(0.5 * max(view.fx, view.fy) * box.voxel_m / float(np.min(z[at]))))
+        u0, u1 = max(int(u[at].min()) - half, 0), min(int(u[at].max()) + half + 1, w)
+        v0, v1 = max(int(v[at].min()) - half, 0), min(int(v[at].max()) + half + 1, h)
+        crop = view.depth_m[v0:v1, u0:u1]
+        nearest = minimum_filter(np.where(crop > 0, crop, np.inf), size=2 * half + 1, mode="nearest")
+        d = nearest[v[at] - v0, u[at] - u0]
         free[at[(d > 0) & np.isfinite(d) & (z[at] < d - margin)]] = True
     out[FREE] = free.reshape(n, n, n)
     out[FREE][out[SURFACE] > 0] = 0.0

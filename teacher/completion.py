@@ -207,7 +207,7 @@ def merge(probability: np.ndarray, observed: np.ndarray) -> np.ndarray:
 
 def field_mesh(field: np.ndarray, box, level: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Marching cubes of a field on ``box`` (padded, so the surface is closed): vertices (model
-    frame, metres), faces and outward vertex normals.
+    frame, metres), faces (counter-clockwise seen from outside) and outward vertex normals.
     """
     from skimage.measure import marching_cubes
 
@@ -216,8 +216,8 @@ def field_mesh(field: np.ndarray, box, level: float = 0.5) -> tuple[np.ndarray, 
         return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3))
     vertices, faces, normals, _ = marching_cubes(padded, level, spacing=(box.voxel_m,) * 3)
     vertices = vertices + np.asarray(box.origin_m) - 0.5 * box.voxel_m  # padded index 1 = voxel 0's centre
-    # skimage's normals point along the gradient (towards the solid for a 0-outside field)
-    return vertices.astype(np.float64), faces.astype(np.int64), -normals.astype(np.float64)
+    # for a field that is high inside, skimage's normals point out and its triangles wind inwards
+    return vertices.astype(np.float64), faces[:, ::-1].astype(np.int64), normals.astype(np.float64)
 
 
 @dataclass

@@ -215,8 +215,8 @@ def _run(args: argparse.Namespace) -> int:
     trials = _trials_step(Path(taught["library"]), "mug", args.trials, args.json)
     report = {
         "note": "The teacher saw only the demonstration folder; the grasper only head-camera frames over zenoh "
-        "and the library; success is decided by the physics. Shape completion is not built yet: the record "
-        "holds the fused surface.",
+        "and the library; success is decided by the physics. The record holds the fused surface plus what "
+        "shape completion (a 3D U-Net trained only on training shapes) added.",
         "scene": scene,
         "demonstration": demo,
         "taught": taught,

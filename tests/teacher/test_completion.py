@@ -132,3 +132,19 @@ def test_train_completion_writes_weights_that_load(tmp_path):
     loaded = Completer.load(out / "completion.pt")
     assert loaded.grid == 16 and loaded.manifest["training"]["steps"] == 2
     assert loaded.predict(np.zeros((2, 16, 16, 16), np.float32)).shape == (16, 16, 16)
+
+
+def test_the_completed_field_is_meshed_closed_with_outward_normals():
+    from demograsp.volume_grid import GridBox
+    from teacher.completion import field_mesh
+
+    box = GridBox((-0.05, -0.05, -0.05), 0.1 / 32, 32)
+    field = (np.linalg.norm(box.centres(), axis=1) < 0.03).reshape(32, 32, 32).astype(np.float32)
+    vertices, faces, normals = field_mesh(field, box)
+    radius = np.linalg.norm(vertices, axis=1)
+    assert abs(np.median(radius) - 0.03) < box.voxel_m  # the surface sits where the field crosses 0.5
+    assert np.mean(np.sum(vertices * normals, axis=1) / radius) > 0.9  # normals point out
+    tri = vertices[faces]
+    outward = np.sum(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) * tri.mean(axis=1), axis=1) > 0
+    assert outward.all()  # counter-clockwise seen from outside
+    assert trimesh.Trimesh(vertices, faces).is_watertight

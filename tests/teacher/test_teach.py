@@ -63,21 +63,26 @@ def test_a_small_demonstration_is_taught_end_to_end(small_demo, tmp_path):
         record = library.checkout().record("mug")
     assert record.provenance["masks"] == "segmenter" and record.T_camera0_object is not None
     assert len(record.geometry.points_m) > 200 and len(record.geometry.faces) > 100
+    completion = record.provenance["completion"]  # on by default, with the shipped network
+    assert completion["ran"] and len(completion["weights_sha256"]) == 64 and summary["completion"] == completion
+    assert record.geometry.completion_confidence == pytest.approx(completion["confidence"], abs=1e-4)
     distance_m, angle_deg = _grasp_error(record, small_demo)
     assert distance_m < 0.06 and angle_deg < 30
-    for name in ("index.html", "keypoints.png", "object.ply", "hand_fit.ply", "trajectory.json"):
+    for name in ("index.html", "keypoints.png", "object.ply", "completion.ply", "hand_fit.ply", "trajectory.json"):
         assert (debug / name).is_file(), name
 
 
 def test_with_the_users_masks_the_grasp_is_the_demonstrated_one(small_demo, tmp_path):
-    """--masks (the folder's mask/): tracking, hand fit and mapping meet the issue's 1 cm / 5 degrees."""
+    """--masks (the folder's mask/): tracking, hand fit and mapping meet the issue's 1 cm / 5 degrees.
+    Also --no-completion (the ablation): the record says completion did not run."""
     lib = tmp_path / "lib"
-    out = _teach(small_demo, "--name", "mug", "--library", lib, "--masks", "--json")
+    out = _teach(small_demo, "--name", "mug", "--library", lib, "--masks", "--no-completion", "--json")
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["mask_source"] == "user"
     with Library(lib) as library:
         record = library.checkout().record("mug")
-    assert record.provenance["masks"] == "user"
+    assert record.provenance["masks"] == "user" and not record.provenance["completion"]["ran"]
+    assert record.geometry.completion_confidence == 0.0
     distance_m, angle_deg = _grasp_error(record, small_demo)
     assert distance_m < 0.01 and angle_deg < 5
 
