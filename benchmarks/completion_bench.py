@@ -12,9 +12,10 @@ gt/:
 
 - before = the fused object surface the teacher observed (what ``--no-completion`` stores);
   after = the record the teacher stored (the fused surface plus the completed one);
-- volumetric IoU on a 64^3 grid around the true shape: truth = the mesh's occupancy;
-  before = the voxels the fused surface touches, with the space they enclose filled;
-  after = the same for the record's surface, united with the merged completed occupancy;
+- volumetric IoU on a 32^3 grid around the true shape (the network's resolution; also at
+  64^3): truth = the mesh's occupancy; before = the voxels the fused surface touches, with
+  the space they enclose filled; after = the same for the record's surface, united with the
+  merged completed occupancy;
 - Chamfer distance both ways, mean of nearest distances: record -> truth (accuracy) and
   truth -> record (completeness), on 20,000 points sampled on the true surface;
 - completion's confidence and time.
@@ -92,25 +93,39 @@ def _measure(demo: str, name: str, object_dirs: list[str], queue) -> None:
         truth_v = np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3]  # model frame = camera frame `first`
         truth_mesh = trimesh.Trimesh(truth_v, mesh.faces, process=False)
         truth_points, _ = trimesh.sample.sample_surface(truth_mesh, 20000, seed=0)
-        box = grid_around(truth_v, 64, pad_fraction=0.1, pad_m=0.01)
-        truth = mesh_occupancy(truth_v, mesh.faces, box)
         T_mo = result.T_model_object
         observed = result.observed_points
         g = result.record.geometry
         record_points = np.concatenate(
             [g.points_m @ T_mo[:3, :3].T + T_mo[:3, 3], g.vertices_m @ T_mo[:3, :3].T + T_mo[:3, 3]]
         )
-        before = _solid(observed, box)
-        after = _solid(record_points, box)
         c = result.completion
-        if c is not None:
-            after |= _resample(c.field > 0.5, c.box, box)
+        iou = {}
+        for size in (32, 64):
+            box = grid_around(truth_v, size, pad_fraction=0.1, pad_m=0.01)
+            truth = mesh_occupancy(truth_v, mesh.faces, box)
+            before = _solid(observed, box)
+            after = _solid(record_points, box)
+            if c is not None:
+                after |= _resample(c.solid(), c.box, box)
+            iou[size] = (grid_iou(before, truth), grid_iou(after, truth))
+        np.savez_compressed(  # what the figures are computed from, to look at or measure again
+            Path(demo) / "completion_bench.npz",
+            observed_model=observed,
+            record_points_model=record_points,
+            truth_vertices_model=truth_v,
+            truth_faces=np.asarray(mesh.faces),
+            field=c.field if c is not None else np.zeros(0),
+            field_box=json.dumps(c.box.to_dict()) if c is not None else "",
+        )
         queue.put(
             {
                 "ok": True,
                 "frames_used": result.frames_used,
-                "iou_before": grid_iou(before, truth),
-                "iou_after": grid_iou(after, truth),
+                "iou_before": iou[32][0],
+                "iou_after": iou[32][1],
+                "iou64_before": iou[64][0],
+                "iou64_after": iou[64][1],
                 "accuracy_before_mm": 1000 * _chamfer(observed, truth_points),
                 "accuracy_after_mm": 1000 * _chamfer(record_points, truth_points),
                 "completeness_before_mm": 1000 * _chamfer(truth_points, observed),
@@ -156,6 +171,8 @@ def _summary(rows: list[dict], fractions: list[float]) -> dict:
                 for k in (
                     "iou_before",
                     "iou_after",
+                    "iou64_before",
+                    "iou64_after",
                     "accuracy_before_mm",
                     "accuracy_after_mm",
                     "completeness_before_mm",
@@ -201,10 +218,12 @@ def main() -> int:
         for f in fractions
     ]
     started = time.perf_counter()
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(args.workers) as pool:
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    # threads: each job's work runs in its own processes (record-demo, the teaching child)
+    with ThreadPoolExecutor(args.workers) as pool:
         rows = []
-        for row in pool.imap_unordered(_run_one, jobs):
+        for row in (f.result() for f in as_completed([pool.submit(_run_one, job) for job in jobs])):
             rows.append(row)
             if row.get("ok"):
                 print(

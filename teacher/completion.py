@@ -49,7 +49,8 @@ class CompletionConfig(Section):
     Attributes:
         weights: the network's weights (default: the shipped ones, manifest beside them).
         views: fused frames (evenly spread) whose depth carves the free space.
-        threshold: occupancy probability above which a voxel is solid.
+        threshold: occupancy probability above which a voxel is solid (default: the weights'
+            manifest's, chosen on the validation shapes by ``train-completion``).
         far_voxels: completed surface farther than this many voxels from every observed
             point joins the record (nearer, the observed surface is kept as it is).
         min_far_m: ... and never nearer than this.
@@ -58,7 +59,7 @@ class CompletionConfig(Section):
 
     weights: Path | None = None
     views: int = Field(36, ge=1, le=600)
-    threshold: float = Field(0.5, gt=0, lt=1)
+    threshold: float | None = Field(None, gt=0, lt=1)
     far_voxels: float = Field(1.5, ge=0)
     min_far_m: float = Field(0.006, ge=0)
     warn_below_confidence: float = Field(0.5, ge=0, le=1)
@@ -156,6 +157,7 @@ class Completer:
         self.net = net.eval()
         self.manifest = manifest
         self.grid = int(manifest["grid"])
+        self.threshold = float(manifest.get("threshold", 0.5))
 
     @classmethod
     def load(cls, weights: Path | None = None) -> Completer:
@@ -233,6 +235,7 @@ class Completion:
         added_vertices, added_faces: the completed mesh's triangles far from the observed surface.
         confidence: mean of |2p - 1| over the voxels the demonstration left unknown (1 = sure).
         weights_sha256: the network that ran.
+        threshold: the field above this is solid.
     """
 
     box: object
@@ -245,6 +248,11 @@ class Completion:
     added_faces: np.ndarray
     confidence: float
     weights_sha256: str
+    threshold: float = 0.5
+
+    def solid(self) -> np.ndarray:
+        """(G, G, G) bool: the completed solid."""
+        return self.field > self.threshold
 
     def provenance(self) -> dict:
         return {
@@ -253,6 +261,7 @@ class Completion:
             "weights_sha256": self.weights_sha256,
             "grid": int(self.box.size),
             "voxel_m": round(float(self.box.voxel_m), 5),
+            "threshold": float(self.threshold),
             "confidence": round(float(self.confidence), 4),
             "added_points": int(len(self.added_points)),
             "added_triangles": int(len(self.added_faces)),
@@ -277,7 +286,8 @@ def complete(
     observed = observe(box, points_model, views)
     probability = completer.predict(observed)
     field = merge(probability, observed)
-    vertices, faces, normals = field_mesh(field, box, config.threshold)
+    threshold = config.threshold if config.threshold is not None else completer.threshold
+    vertices, faces, normals = field_mesh(field, box, threshold)
     far = max(config.far_voxels * box.voxel_m, config.min_far_m)
     if len(vertices):
         distance, _ = cKDTree(points_model).query(vertices)
@@ -301,4 +311,5 @@ def complete(
         remap[kept] if len(kept) else np.zeros((0, 3), np.int64),
         confidence,
         completer.manifest.get("weights_sha256", ""),
+        threshold,
     )

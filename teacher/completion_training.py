@@ -37,7 +37,7 @@ class CompletionTrainingConfig(Section):
         count, val_count: samples the data is made with when ``--data`` is not given.
     """
 
-    steps: int = Field(2500, ge=1)
+    steps: int = Field(2000, ge=1)
     batch_size: int = Field(8, ge=1)
     learning_rate: float = Field(2e-3, gt=0)
     weight_decay: float = Field(1e-4, ge=0)
@@ -68,9 +68,15 @@ def _symmetry(torch, x, y, rng):
     return x.contiguous(), y.contiguous()
 
 
+THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
 def _validate(net, val: dict, batch: int = 16) -> dict:
-    """IoU with the true occupancy of the observed surface alone and of the merged completion,
-    and the share of true occupancy each holds (completeness), over the validation grids.
+    """On the validation grids (training shapes held out): the occupancy threshold with the best
+    mean IoU of the merged completion (the class-averaged loss weighs the rare occupied voxels
+    as much as the empty ones, so 0.5 fills too much), and at it the IoU with the true
+    occupancy of the observed surface alone and of the completion, and the share of the true
+    occupancy each holds (completeness).
     """
     import torch
 
@@ -78,27 +84,30 @@ def _validate(net, val: dict, batch: int = 16) -> dict:
     from teacher.completion import merge
 
     net.eval()
-    before, after, recall_before, recall_after = [], [], [], []
+    probabilities = []
     with torch.inference_mode():
         for a in range(0, len(val["observed"]), batch):
             x = torch.from_numpy(val["observed"][a : a + batch].astype(np.float32))
-            p = torch.sigmoid(net(x))[:, 0].numpy()
-            for k in range(len(p)):
-                obs = val["observed"][a + k]
-                truth = val["occupancy"][a + k] > 0
-                done = merge(p[k], obs) > 0.5
-                seen = obs[SURFACE] > 0
-                before.append(grid_iou(seen, truth))
-                after.append(grid_iou(done, truth))
-                recall_before.append(float((seen & truth).sum() / max(truth.sum(), 1)))
-                recall_after.append(float((done & truth).sum() / max(truth.sum(), 1)))
+            probabilities.extend(torch.sigmoid(net(x))[:, 0].numpy())
     net.train()
+    truths = [val["occupancy"][k] > 0 for k in range(len(probabilities))]
+    fields = [merge(p, val["observed"][k]) for k, p in enumerate(probabilities)]
+    by_threshold = {t: float(np.mean([grid_iou(f > t, g) for f, g in zip(fields, truths)])) for t in THRESHOLDS}
+    threshold = max(by_threshold, key=by_threshold.get)
+    seen = [val["observed"][k][SURFACE] > 0 for k in range(len(fields))]
+    done = [f > threshold for f in fields]
+
+    def recall(a, b):
+        return float((a & b).sum() / max(b.sum(), 1))
+
     return {
-        "samples": len(before),
-        "iou_observed": round(float(np.mean(before)), 4),
-        "iou_completed": round(float(np.mean(after)), 4),
-        "completeness_observed": round(float(np.mean(recall_before)), 4),
-        "completeness_completed": round(float(np.mean(recall_after)), 4),
+        "samples": len(fields),
+        "threshold": threshold,
+        "iou_by_threshold": {str(t): round(v, 4) for t, v in by_threshold.items()},
+        "iou_observed": round(float(np.mean([grid_iou(s, g) for s, g in zip(seen, truths)])), 4),
+        "iou_completed": round(by_threshold[threshold], 4),
+        "completeness_observed": round(float(np.mean([recall(s, g) for s, g in zip(seen, truths)])), 4),
+        "completeness_completed": round(float(np.mean([recall(d, g) for d, g in zip(done, truths)])), 4),
     }
 
 
@@ -175,6 +184,7 @@ def train_completion(
         "weights_bytes": weights.stat().st_size,
         "parameters": int(sum(p.numel() for p in net.parameters())),
         "grid": grid,
+        "threshold": validation.get("threshold", 0.5),
         "channels_in": ["surface", "free"],
         "network": network,
         "seed": seed,

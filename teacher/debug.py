@@ -95,7 +95,7 @@ def write_debug(result, out_dir: Path) -> Path:
         from teacher.completion import field_mesh
 
         c = result.completion
-        vertices, faces, _ = field_mesh(c.field, c.box)
+        vertices, faces, _ = field_mesh(c.field, c.box, c.threshold)
         (out / "completion.ply").write_bytes(encode_ply(transform_points(T_object_model, vertices), faces))
     hand = result.record.grasps[0].hand
     (out / "hand_fit.ply").write_bytes(encode_ply(hand.vertices_m, hand.faces))

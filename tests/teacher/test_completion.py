@@ -84,7 +84,7 @@ def test_completion_never_moves_or_removes_the_observed_surface(completer, half_
     views = sample["depth_views"]
     result = complete(points, views, CompletionConfig(), completer)
     assert np.array_equal(result.observed, sample["observed"])  # the teacher builds the same input as the data
-    solid = result.field > 0.5
+    solid = result.solid()
     assert solid[result.observed[SURFACE] > 0].all()  # every observed surface voxel stays solid
     assert not solid[result.observed[FREE] > 0].any()  # seen free space stays free
     if len(result.added_points):  # what is added lies away from the observed surface
@@ -102,7 +102,7 @@ def test_completion_adds_the_unseen_side_of_a_box(completer, half_seen_box):
     result = complete(sample["surface_points"], sample["depth_views"], CompletionConfig(), completer)
     truth = mesh_occupancy(sample["mesh_vertices"], mesh.faces, result.box)
     seen = result.observed[SURFACE] > 0
-    completed = result.field > 0.5
+    completed = result.solid()
     assert (completed & truth).sum() > 1.5 * (seen & truth).sum()
     assert grid_iou(completed, truth) > grid_iou(seen, truth)
 
