@@ -19,7 +19,7 @@ __all__ = ["register", "TEACHER_COMMANDS"]
 # name -> (module, function adding the subcommand to ``demograsp teacher``)
 TEACHER_COMMANDS: dict[str, tuple[str, str]] = {
     "train-segmenter": ("teacher.segmenter_training", "add_train_segmenter_command"),
-    "train-completion": ("teacher.completion_training", "add_train_completion_command"),
+    "train-completion": ("teacher.completion_cli", "add_train_completion_command"),
 }
 
 

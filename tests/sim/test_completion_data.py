@@ -8,7 +8,7 @@ import trimesh
 
 from demograsp.errors import InputError
 from demograsp.volume_grid import FREE, SURFACE
-from sim.commands.completion_data import CompletionDataConfig, completion_sample, make_completion_data
+from sim.world.completion_samples import CompletionDataConfig, completion_sample, make_completion_data
 from sim.world.training_objects import evaluation_meshes, mesh_sha256, training_shapes
 from tests.sim.test_training_data import _split_file
 

@@ -67,7 +67,7 @@ def test_the_merge_keeps_seen_free_space_free_and_seen_surface_solid():
 @pytest.fixture(scope="module")
 def half_seen_box():
     """A box seen through a third of a turn with a hand on it (the data maker's cast demonstration)."""
-    from sim.commands.completion_data import CompletionDataConfig, completion_sample
+    from sim.world.completion_samples import CompletionDataConfig, completion_sample
 
     mesh = trimesh.creation.box((0.12, 0.07, 0.05))
     cfg = CompletionDataConfig(full_turn_share=0.0, fraction=(0.3, 0.3))
@@ -109,7 +109,7 @@ def test_completion_adds_the_unseen_side_of_a_box(completer, half_seen_box):
 
 def test_train_completion_writes_weights_that_load(tmp_path):
     """A tiny run of the real command (data made by the sim's data maker, 2 steps): weights + manifest."""
-    from sim.commands.completion_data import CompletionDataConfig, make_completion_data
+    from sim.world.completion_samples import CompletionDataConfig, make_completion_data
 
     data = tmp_path / "data"
     made = make_completion_data(data, 4, 2, seed=1, config=CompletionDataConfig(grid=16, views_per_turn=8))
