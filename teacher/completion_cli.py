@@ -13,53 +13,12 @@ from pathlib import Path
 __all__ = ["add_train_completion_command"]
 
 
-def _default_data_dir(seed: int, count: int, val_count: int) -> Path:
-    import os
-
-    from platformdirs import user_cache_path
-
-    root = Path(os.environ["DEMOGRASP_CACHE"]) if os.environ.get("DEMOGRASP_CACHE") else None
-    root = root or user_cache_path("demograsp", appauthor=False)
-    return root / "training_data" / f"completion-seed{seed}-{count}-{val_count}"
-
-
-def _make_data(out: Path, seed: int, count: int, val_count: int, workers: int, log) -> None:
-    """Run ``demograsp sim make-completion-data`` as a subprocess (the teacher never imports the sim)."""
-    import subprocess
-    import sys
-
-    from demograsp.errors import DemoGraspError
-
-    split = Path(__file__).resolve().parent / "data" / "split.json"
-    command = [
-        sys.executable,
-        "-m",
-        "demograsp.cli",
-        "sim",
-        "make-completion-data",
-        "--out",
-        str(out),
-        "--count",
-        str(count),
-        "--val-count",
-        str(val_count),
-        "--seed",
-        str(seed),
-        "--split",
-        str(split),
-        "--workers",
-        str(workers),
-    ]
-    log(f"train-completion: no --data; making it: {' '.join(command[2:])}")
-    if subprocess.run(command).returncode != 0:
-        raise DemoGraspError("making the completion training data failed; see above")
-
-
 def _run(args: argparse.Namespace) -> int:
     import sys
 
     from demograsp.errors import InputError
     from teacher.completion_training import CompletionTrainingConfig, train_completion
+    from teacher.training_cache import default_data_dir, make_data
 
     updates = {
         k: v
@@ -78,14 +37,14 @@ def _run(args: argparse.Namespace) -> int:
 
     data = args.data
     if data is None:
-        data = _default_data_dir(args.seed, config.count, config.val_count)
+        data = default_data_dir("completion", args.seed, config.count, config.val_count)
         source = {
             "dir": str(data),
             "made_by": f"demograsp sim make-completion-data --count {config.count} --val-count {config.val_count} "
             f"--seed {args.seed} --split teacher/data/split.json",
         }
         if not (data / "manifest.json").is_file():
-            _make_data(data, args.seed, config.count, config.val_count, args.workers, log)
+            make_data(["make-completion-data"], data, args.seed, config.count, config.val_count, args.workers, log)
         else:
             log(f"train-completion: reusing the training data in {data}")
     else:

@@ -340,57 +340,12 @@ def _validate_crops(net, val: dict, seg, config) -> dict:
     return {"iou_hand": round(inter[1] / max(union[1], 1), 4), "iou_object": round(inter[2] / max(union[2], 1), 4)}
 
 
-def _default_data_dir(seed: int, count: int, val_count: int) -> Path:
-    import os
-
-    from platformdirs import user_cache_path
-
-    root = Path(os.environ["DEMOGRASP_CACHE"]) if os.environ.get("DEMOGRASP_CACHE") else None
-    root = root or user_cache_path("demograsp", appauthor=False)
-    return root / "training_data" / f"segmentation-seed{seed}-{count}-{val_count}"
-
-
-def _make_data(out: Path, seed: int, count: int, val_count: int, workers: int, log) -> None:
-    """Run ``demograsp sim make-training-data`` as a subprocess (the teacher never imports the sim)."""
-    import subprocess
-    import sys
-
-    from demograsp.errors import DemoGraspError
-
-    split = Path(__file__).resolve().parent / "data" / "split.json"
-    command = [
-        sys.executable,
-        "-m",
-        "demograsp.cli",
-        "sim",
-        "make-training-data",
-        "--task",
-        "segmentation",
-        "--out",
-        str(out),
-        "--count",
-        str(count),
-        "--val-count",
-        str(val_count),
-        "--seed",
-        str(seed),
-        "--split",
-        str(split),
-        "--workers",
-        str(workers),
-        "--quiet",
-    ]
-    log(f"train-segmenter: no --data; making it: {' '.join(command[2:])}")
-    result = subprocess.run(command)
-    if result.returncode != 0:
-        raise DemoGraspError(f"making the training data failed (exit status {result.returncode}); see above")
-
-
 def _run(args: argparse.Namespace) -> int:
     import sys
 
     from demograsp.errors import InputError
     from teacher.segmentation import SegmenterTrainingConfig
+    from teacher.training_cache import default_data_dir, make_data
 
     config = SegmenterTrainingConfig()
     updates = {k: v for k, v in (("steps", args.steps), ("batch_size", args.batch_size)) if v is not None}
@@ -408,14 +363,16 @@ def _run(args: argparse.Namespace) -> int:
     data = args.data
     source = {"dir": str(data) if data else None, "made_by": None}
     if data is None:
-        data = _default_data_dir(args.seed, count, val_count)
+        data = default_data_dir("segmentation", args.seed, count, val_count)
         made_by = (
             f"demograsp sim make-training-data --task segmentation --count {count} --val-count {val_count} "
             f"--seed {args.seed} --split teacher/data/split.json"
         )
         source = {"dir": str(data), "made_by": made_by}
         if not (data / "manifest.json").is_file():
-            _make_data(data, args.seed, count, val_count, args.workers, log)
+            make_data(
+                ["make-training-data", "--task", "segmentation"], data, args.seed, count, val_count, args.workers, log
+            )
         else:
             log(f"train-segmenter: reusing the training data in {data}")
     elif not Path(data).is_dir():
