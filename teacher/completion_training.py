@@ -3,7 +3,7 @@
 Data: ``demograsp sim make-completion-data`` (partial demonstrations of the split's
 training shapes, ``teacher/data/split.json``; never an evaluation object), made in a
 subprocess when ``--data`` is not given (the teacher never imports the sim). Training: the
-class-averaged focal loss (:func:`teacher.completion.focal_loss`), AdamW with a cosine
+class-averaged focal loss (:func:`teacher.completion.focal_loss`), AdamW with a one-cycle
 schedule, every grid turned by a random one of the cube's 48 symmetries (input and target
 together: a mirrored demonstration is a demonstration of the mirrored shape). Writes
 ``completion.pt`` and ``completion.json`` (the manifest: data, seed, settings, validation).
