@@ -45,7 +45,7 @@ class TeachResult:
         fusion, hand_fit, grasp: the stages' full outputs (for the debug pages and benchmarks).
         completion: shape completion's output (:class:`teacher.completion.Completion`), None
             with ``--no-completion``.
-        observed_points: the fused object surface before completion (model frame).
+        observed_points, observed_normals: the fused object surface before completion (model frame).
         T_model_object: the object frame in the model frame (camera frame 0).
     """
 
@@ -67,6 +67,7 @@ class TeachResult:
     alignment: object | None = None  # set when the demonstration joined a stored record
     completion: object | None = None
     observed_points: np.ndarray | None = None
+    observed_normals: np.ndarray | None = None
 
     def summary(self) -> dict:
         """The figures the CLI prints (and --json carries)."""
@@ -292,6 +293,7 @@ class Teacher:
             warnings=warnings,
             completion=completed,
             observed_points=obj_points,
+            observed_normals=obj_normals,
         )
 
 

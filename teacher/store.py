@@ -93,7 +93,13 @@ def commit(result, store, config, message: str):
     if record.name in head:
         stored = head.record(record.name)
         g, s = record.geometry, stored.geometry
-        alignment = align_to_stored(g.points_m, g.normals, s.points_m, s.normals, record.name, config.merge)
+        new_points, new_normals = g.points_m, g.normals
+        if result.completion is not None and result.observed_points is not None:
+            # what this demonstration saw must lie on the stored shape, not what completion made of it
+            T_object_model = np.linalg.inv(result.T_model_object)
+            new_points = result.observed_points @ T_object_model[:3, :3].T + T_object_model[:3, 3]
+            new_normals = result.observed_normals @ T_object_model[:3, :3].T
+        alignment = align_to_stored(new_points, new_normals, s.points_m, s.normals, record.name, config.merge)
         T_camera0_stored = None
         if record.T_camera0_object is not None:
             T_camera0_stored = record.T_camera0_object @ np.linalg.inv(alignment.T_stored_new)
