@@ -67,7 +67,7 @@ def test_a_small_demonstration_is_taught_end_to_end(small_demo, tmp_path):
     assert completion["ran"] and len(completion["weights_sha256"]) == 64 and summary["completion"] == completion
     assert record.geometry.completion_confidence == pytest.approx(completion["confidence"], abs=1e-4)
     distance_m, angle_deg = _grasp_error(record, small_demo)
-    assert distance_m < 0.07 and angle_deg < 30  # 4.5-6.4 cm over this session's runs (tracking varies)
+    assert distance_m < 0.07 and angle_deg < 30  # 6.4 cm in one of three runs (tracking varies)
     for name in ("index.html", "keypoints.png", "object.ply", "completion.ply", "hand_fit.ply", "trajectory.json"):
         assert (debug / name).is_file(), name
 
