@@ -209,14 +209,7 @@ def _shape_mesh(entry: dict) -> tuple[np.ndarray, np.ndarray]:
     from sim.world.spec import load_mesh_file
     from sim.world.training_objects import TrainingShape, _data_dir, shape_mesh_bytes
 
-    shape = TrainingShape(
-        entry["name"],
-        entry["kind"],
-        entry["mesh"],
-        entry["longest_side_m"],
-        tuple(entry["rpy"]),
-        tuple(entry["params_m"]),
-    )
+    shape = TrainingShape.from_entry(entry)
     if shape.kind == "random_urdf":
         mesh = load_mesh_file(_data_dir() / shape.mesh)  # as the simulator loads it
     else:

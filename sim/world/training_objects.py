@@ -68,6 +68,18 @@ class TrainingShape:
     rpy: tuple[float, float, float]
     params_m: tuple[float, ...] = ()
 
+    @classmethod
+    def from_entry(cls, entry: dict) -> TrainingShape:
+        """The shape of one entry of a split file's ``shapes``."""
+        return cls(
+            entry["name"],
+            entry["kind"],
+            entry["mesh"],
+            entry["longest_side_m"],
+            tuple(entry["rpy"]),
+            tuple(entry["params_m"]),
+        )
+
 
 def _shape_rng(kind: str, index: int, seed: int) -> np.random.Generator:
     return np.random.default_rng([seed, PRIMITIVE_KINDS.index(kind) + 1 if kind in PRIMITIVE_KINDS else 0, index])
@@ -303,14 +315,7 @@ def read_split(path: Path, verify: bool = True) -> tuple[dict, list[TrainingShap
         raise FormatError(f"split file {path}: format_version {document['format_version']} is newer than this reads")
     shapes = []
     for entry in document["shapes"]:
-        shape = TrainingShape(
-            entry["name"],
-            entry["kind"],
-            entry["mesh"],
-            entry["longest_side_m"],
-            tuple(entry["rpy"]),
-            tuple(entry["params_m"]),
-        )
+        shape = TrainingShape.from_entry(entry)
         if verify and mesh_sha256(shape_mesh_bytes(shape)) != entry["sha256"]:
             raise FormatError(
                 f"split file {path}: the mesh of {shape.name} no longer matches its sha256; "
