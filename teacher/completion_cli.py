@@ -18,7 +18,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from demograsp.errors import InputError
     from teacher.completion_training import CompletionTrainingConfig, train_completion
-    from teacher.training_cache import default_data_dir, make_data
+    from teacher.training_cache import default_data_dir, make_data, training_config
 
     updates = {
         k: v
@@ -29,7 +29,7 @@ def _run(args: argparse.Namespace) -> int:
         updates["val_count"] = args.val_count
     if args.count is not None and args.count < 1:
         raise InputError(f"--count {args.count}: need at least one training sample")
-    config = CompletionTrainingConfig.model_validate({**CompletionTrainingConfig().model_dump(), **updates})
+    config = training_config(CompletionTrainingConfig, updates)
 
     def log(text: str) -> None:
         if not args.json:

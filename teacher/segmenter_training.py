@@ -345,12 +345,12 @@ def _run(args: argparse.Namespace) -> int:
 
     from demograsp.errors import InputError
     from teacher.segmentation import SegmenterTrainingConfig
-    from teacher.training_cache import default_data_dir, make_data
+    from teacher.training_cache import default_data_dir, make_data, training_config
 
     config = SegmenterTrainingConfig()
     updates = {k: v for k, v in (("steps", args.steps), ("batch_size", args.batch_size)) if v is not None}
     if updates:
-        config = SegmenterTrainingConfig.model_validate({**config.model_dump(), **updates})
+        config = training_config(SegmenterTrainingConfig, updates)
     if args.count is not None and args.count < 1:
         raise InputError(f"--count {args.count}: need at least one training frame")
     count = args.count or config.count

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["default_data_dir", "make_data", "SPLIT_PATH"]
+__all__ = ["default_data_dir", "make_data", "training_config", "SPLIT_PATH"]
 
 SPLIT_PATH = Path(__file__).resolve().parent / "data" / "split.json"
 
@@ -44,3 +44,21 @@ def make_data(sim_command: list[str], out: Path, seed: int, count: int, val_coun
     result = subprocess.run(command)
     if result.returncode != 0:
         raise DemoGraspError(f"making the training data failed (exit status {result.returncode}); see above")
+
+
+def training_config(cls, updates: dict):
+    """``cls``'s defaults with the command line's ``updates`` (flag name -> value).
+
+    Raises:
+        InputError: a value out of range, naming its flag.
+    """
+    from pydantic import ValidationError
+
+    from demograsp.errors import InputError
+
+    try:
+        return cls.model_validate({**cls().model_dump(), **updates})
+    except ValidationError as exc:
+        problem = exc.errors()[0]
+        flag = "--" + str(problem["loc"][0]).replace("_", "-") if problem.get("loc") else "a value"
+        raise InputError(f"{flag} {problem.get('input')}: {problem['msg'].lower()}") from None

@@ -148,3 +148,27 @@ def test_the_completed_field_is_meshed_closed_with_outward_normals():
     outward = np.sum(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) * tri.mean(axis=1), axis=1) > 0
     assert outward.all()  # counter-clockwise seen from outside
     assert trimesh.Trimesh(vertices, faces).is_watertight
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--steps", "0"], "--steps 0: input should be greater than or equal to 1"),
+        (["--batch-size", "-2"], "--batch-size -2: input should be greater than or equal to 1"),
+        (["--data", "/nonexistent/completion"], "--data /nonexistent/completion: no such folder"),
+    ],
+)
+def test_train_completion_refuses_bad_flags_in_one_line(tmp_path, flags, message):
+    from sim.world.completion_samples import CompletionDataConfig, make_completion_data
+
+    data = tmp_path / "data"
+    make_completion_data(data, 1, 0, seed=2, config=CompletionDataConfig(grid=16, views_per_turn=4))
+    argv = ["--data", str(data), "--out", str(tmp_path / "w"), *flags]
+    done = subprocess.run(
+        [sys.executable, "-m", "demograsp.cli", "teacher", "train-completion", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "w").exists()
