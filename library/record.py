@@ -62,6 +62,9 @@ class Geometry:
             ``{"kind": "rotational", "axis_object": [0, 0, 1], "order": 0}`` (0 = continuous).
         completion_confidence: 0..1, how sure shape completion was.
         colors: (N, 3) uint8 RGB of ``points_m``, or None when not known.
+        observed: (N,) bool, True where the point was seen in a demonstration and False where
+            shape completion added it; None when every point is observed (no completion ran,
+            or a record from before this field).
     """
 
     vertices_m: np.ndarray
@@ -73,6 +76,7 @@ class Geometry:
     symmetry: dict | None = None
     completion_confidence: float = 0.0
     colors: np.ndarray | None = None
+    observed: np.ndarray | None = None
 
     def __post_init__(self):
         v, f = _mesh(self.vertices_m, self.faces, "geometry mesh")
@@ -89,6 +93,11 @@ class Geometry:
             if c.shape != (len(p), 3) or c.dtype != np.uint8:
                 raise InputError(f"geometry colors: expected uint8 of shape ({len(p)}, 3), got {c.dtype} {c.shape}")
             object.__setattr__(self, "colors", np.ascontiguousarray(c))
+        if self.observed is not None:
+            o = np.asarray(self.observed)
+            if o.shape != (len(p),) or o.dtype.kind not in "bu" or (o.dtype.kind == "u" and o.max(initial=0) > 1):
+                raise InputError(f"geometry observed: expected booleans of shape ({len(p)},), got {o.dtype} {o.shape}")
+            object.__setattr__(self, "observed", np.ascontiguousarray(o.astype(bool)))
         if not isinstance(self.features, dict) or len(self.features) > LIMITS.max_feature_arrays:
             raise InputError(f"geometry features: a dict of at most {LIMITS.max_feature_arrays} named arrays")
         feats = {}
@@ -106,6 +115,12 @@ class Geometry:
         if not 0.0 <= c <= 1.0:
             raise InputError(f"geometry completion_confidence {c}: must be within 0..1")
         object.__setattr__(self, "completion_confidence", c)
+
+    def observed_cloud(self) -> tuple[np.ndarray, np.ndarray]:
+        """``points_m`` and ``normals`` of the points a demonstration saw (all of them when not marked)."""
+        if self.observed is None:
+            return self.points_m, self.normals
+        return self.points_m[self.observed], self.normals[self.observed]
 
 
 @dataclass(frozen=True, eq=False)

@@ -75,7 +75,12 @@ def encode_record(record: Record) -> EncodedRecord:
         "mesh": b.ref(encode_ply(g.vertices_m, g.faces), _PLY, vertices=len(g.vertices_m), faces=len(g.faces)),
         "cloud": b.ref(
             encode_npz(
-                {"points_m": g.points_m, "normals": g.normals, **({} if g.colors is None else {"colors": g.colors})}
+                {
+                    "points_m": g.points_m,
+                    "normals": g.normals,
+                    **({} if g.colors is None else {"colors": g.colors}),
+                    **({} if g.observed is None else {"observed": g.observed.astype(np.uint8)}),
+                }
             ),
             _NPZ,
             points=len(g.points_m),
@@ -199,6 +204,7 @@ def decode_record(document_bytes: bytes, fetch: Callable[[dict], bytes], what: s
             geo.get("symmetry"),
             geo.get("completion_confidence", 0.0),
             cloud.get("colors"),
+            cloud.get("observed"),
         )
         grasps = []
         for i, g in enumerate(doc["grasps"][: LIMITS.max_grasps + 1]):

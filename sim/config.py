@@ -273,6 +273,10 @@ class TrainingDataConfig(Section):
             (sideways; two thirds of it up or down).
         tilt_deg: the hand tilts the object up to this much (plus any yaw).
         texture_probability: share of textured primitives (the random URDFs have no texture coordinates).
+        skin_object_probability: share of objects coloured like skin (half of them like the hand
+            holding them), so that colour alone never tells hand from object: without them the
+            segmenter took yellow, red and brown evaluation objects (duck, soup can) for the hand.
+        skin_object_jitter: each channel of a skin-coloured object is moved by up to this much.
         attempts: shapes tried for one sample before it is given up (a shape may not be graspable).
         primitives_per_kind: generated boxes, cylinders, spheres and capsules in the split.
         size_range_m: longest side of the training shapes.
@@ -286,6 +290,8 @@ class TrainingDataConfig(Section):
     offset_fraction: float = Field(0.15, ge=0)
     tilt_deg: float = Field(30.0, ge=0)
     texture_probability: float = Field(0.4, ge=0, le=1)
+    skin_object_probability: float = Field(0.25, ge=0, le=1)
+    skin_object_jitter: float = Field(0.06, ge=0, le=0.5)
     attempts: int = Field(5, ge=1)
     primitives_per_kind: int = Field(50, ge=0)
     size_range_m: tuple[float, float] = (0.05, 0.20)

@@ -409,6 +409,9 @@ def _record(
     keep = _voxel_pick(points, rc.cloud_voxel_m)
     points, normals = points[keep], normals[keep]
     colors = obj_colors[keep] if obj_colors is not None else None
+    observed = None
+    if completed is not None:  # the cloud is the fused surface first, then what completion added
+        observed = (np.arange(len(obj_points)) < len(obj_points) - len(completed.added_points))[keep]
     geometry = Geometry(
         vertices,
         faces,
@@ -417,6 +420,7 @@ def _record(
         symmetry=symmetry_estimate(points, rc),
         colors=colors,
         completion_confidence=completed.confidence if completed is not None else 0.0,
+        observed=observed,
     )
     params = {
         "joint_angles": np.array([fit.joint_angles[k] for k in sorted(fit.joint_angles)]),

@@ -25,6 +25,7 @@ from pathlib import Path
 __all__ = ["add_train_segmenter_command", "train_segmenter", "load_frames", "iou"]
 
 DATA_FORMAT = "demograsp-training-data"
+DATA_VERSION = 2  # the data maker's format_version this trainer expects (2: skin-coloured objects too)
 
 
 def iou(predicted, truth, label: int) -> float:
@@ -114,6 +115,11 @@ def _data_manifest(data_dir: Path) -> dict:
     manifest = json.loads(path.read_text())
     if manifest.get("format") != DATA_FORMAT or manifest.get("task") != "segmentation":
         raise FormatError(f"--data {data_dir}: not segmentation training data ({manifest.get('format')})")
+    if manifest.get("format_version") != DATA_VERSION:
+        raise FormatError(
+            f"--data {data_dir}: made by an older `demograsp sim make-training-data` (format version "
+            f"{manifest.get('format_version')}, this trainer needs {DATA_VERSION}); make the data again"
+        )
     return manifest
 
 
@@ -363,7 +369,7 @@ def _run(args: argparse.Namespace) -> int:
     data = args.data
     source = {"dir": str(data) if data else None, "made_by": None}
     if data is None:
-        data = default_data_dir("segmentation", args.seed, count, val_count)
+        data = default_data_dir("segmentation", args.seed, count, val_count, version=DATA_VERSION)
         made_by = (
             f"demograsp sim make-training-data --task segmentation --count {count} --val-count {val_count} "
             f"--seed {args.seed} --split teacher/data/split.json"

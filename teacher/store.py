@@ -99,7 +99,10 @@ def commit(result, store, config, message: str):
             T_object_model = np.linalg.inv(result.T_model_object)
             new_points = result.observed_points @ T_object_model[:3, :3].T + T_object_model[:3, 3]
             new_normals = result.observed_normals @ T_object_model[:3, :3].T
-        alignment = align_to_stored(new_points, new_normals, s.points_m, s.normals, record.name, config.merge)
+        # and it is checked against what the stored record's demonstrations saw, never its completed part:
+        # another object's surface lying on filled-in volume would pass for the stored object
+        stored_points, stored_normals = s.observed_cloud()
+        alignment = align_to_stored(new_points, new_normals, stored_points, stored_normals, record.name, config.merge)
         T_camera0_stored = None
         if record.T_camera0_object is not None:
             T_camera0_stored = record.T_camera0_object @ np.linalg.inv(alignment.T_stored_new)

@@ -15,15 +15,20 @@ __all__ = ["default_data_dir", "make_data", "training_config", "SPLIT_PATH"]
 SPLIT_PATH = Path(__file__).resolve().parent / "data" / "split.json"
 
 
-def default_data_dir(task: str, seed: int, count: int, val_count: int) -> Path:
-    """``<cache>/training_data/<task>-seed<seed>-<count>-<val_count>``."""
+def default_data_dir(task: str, seed: int, count: int, val_count: int, version: int = 1) -> Path:
+    """``<cache>/training_data/<task>-seed<seed>-<count>-<val_count>`` (``-v<version>`` after it from 2).
+
+    ``version`` is the data maker's ``format_version`` the trainer expects, so data made by an
+    older maker (other content under the same counts and seed) is never reused.
+    """
     import os
 
     from platformdirs import user_cache_path
 
     root = Path(os.environ["DEMOGRASP_CACHE"]) if os.environ.get("DEMOGRASP_CACHE") else None
     root = root or user_cache_path("demograsp", appauthor=False)
-    return root / "training_data" / f"{task}-seed{seed}-{count}-{val_count}"
+    suffix = f"-v{version}" if version > 1 else ""
+    return root / "training_data" / f"{task}-seed{seed}-{count}-{val_count}{suffix}"
 
 
 def make_data(sim_command: list[str], out: Path, seed: int, count: int, val_count: int, workers: int, log) -> None:

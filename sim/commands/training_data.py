@@ -26,7 +26,7 @@ from pathlib import Path
 __all__ = ["add_training_data_command", "add_training_split_command", "make_training_data", "TASKS"]
 
 DATA_FORMAT = "demograsp-training-data"
-DATA_VERSION = 1
+DATA_VERSION = 2  # 2: skin-coloured training objects (TrainingDataConfig.skin_object_probability)
 # Tasks the data can be made for; the segmentation task needs colour, depth and gt masks.
 TASKS = {"segmentation": "RGB-D frames with gt masks 0 background, 1 hand (with forearm), 2 object"}
 _SUBSETS = {"train": 0, "val": 1}
@@ -46,6 +46,25 @@ def _sample_pose(rng, cfg, centre, height_m):
     return translation(pivot) @ R @ rotation_about("z", rng.uniform(0.0, 2.0 * math.pi)) @ translation(-centre)
 
 
+def _object_colour(rng, cfg, appearance, app_cfg):
+    """A training object's RGB: a random colour, or (``skin_object_probability``) a skin colour.
+
+    Half the skin-coloured objects take the holding hand's own tone, the others any tone of
+    the palette; each channel is then jittered, so the segmenter must tell hand from object
+    by shape and depth where the colours agree.
+    """
+    import numpy as np
+
+    from sim.demonstrator.appearance import skin_rgba
+    from sim.demonstrator.textures import random_colour
+
+    if rng.random() >= cfg.skin_object_probability:
+        return random_colour(rng)
+    tone = appearance.skin_tone if rng.random() < 0.5 else rng.uniform(0.0, 1.0)
+    rgb = np.asarray(skin_rgba(tone, app_cfg.skin_palette)[:3])
+    return np.clip(rgb + rng.uniform(-cfg.skin_object_jitter, cfg.skin_object_jitter, size=3), 0.0, 1.0)
+
+
 def _session(job: dict) -> dict:
     """One sample: pose a grasp on a training shape and render its frames into a demonstration folder."""
     import time
@@ -61,7 +80,7 @@ def _session(job: dict) -> dict:
     from sim.config import SimConfig
     from sim.demonstrator.appearance import draw_appearance
     from sim.demonstrator.stage import HeldObjectStage, ObjectLook
-    from sim.demonstrator.textures import random_colour, texture_image
+    from sim.demonstrator.textures import texture_image
     from sim.world.training_objects import TrainingShape, training_spec
 
     sim = SimConfig.model_validate(job["sim"])
@@ -78,7 +97,7 @@ def _session(job: dict) -> dict:
         shape = shapes[attempt]
         grasp = str(rng.choice(GRASP_KINDS))
         appearance = draw_appearance(int(rng.integers(0, 2**31 - 1)), config=app_cfg)
-        rgba = (*random_colour(rng), 1.0)
+        rgba = (*_object_colour(rng, cfg, appearance, app_cfg), 1.0)
         texture, pattern = None, ""
         if shape.kind != "random_urdf" and rng.random() < cfg.texture_probability:
             pattern, texture = texture_image(rng)

@@ -30,6 +30,7 @@ __all__ = [
     "classic_appearance",
     "appearance_rng",
     "parse_skin",
+    "skin_rgba",
     "parse_colour",
     "parse_light",
     "parse_finger_lengths",
@@ -140,7 +141,8 @@ def appearance_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_APPEARANCE_STREAM,)))
 
 
-def _skin_rgba(tone: float, palette) -> tuple[float, float, float, float]:
+def skin_rgba(tone: float, palette) -> tuple[float, float, float, float]:
+    """The colour of skin ``tone`` (0 lightest .. 1 darkest), mixed between the palette's neighbours."""
     colours = np.asarray(palette, dtype=float)
     x = float(np.clip(tone, 0.0, 1.0)) * (len(colours) - 1)
     k = min(int(x), len(colours) - 2)
@@ -215,7 +217,7 @@ def draw_appearance(
         hand_length_m=round(length, 4),
         finger_length=fingers,
         skin_tone=round(tone, 4),
-        skin_rgba=_skin_rgba(tone, config.skin_palette),
+        skin_rgba=skin_rgba(tone, config.skin_palette),
         sleeve_rgba=tuple(float(v) for v in np.round(sleeve, 4)) if sleeve_on else None,
         light_direction=_unit(direction),
         light_color=colour,
@@ -235,7 +237,7 @@ def draw_appearance(
         updates["finger_length"] = {f: float(choice.finger_length.get(f, 1.0)) for f in FINGER_NAMES}
     if choice.skin_tone is not None:
         updates["skin_tone"] = float(choice.skin_tone)
-        updates["skin_rgba"] = _skin_rgba(choice.skin_tone, config.skin_palette)
+        updates["skin_rgba"] = skin_rgba(choice.skin_tone, config.skin_palette)
     if choice.bare_forearm:
         updates["sleeve_rgba"] = None
     elif choice.sleeve_rgba is not None:

@@ -257,3 +257,21 @@ def test_colours_camera_pose_and_provenance_round_trip(tmp_path, make_record):
         dataclasses.replace(base, T_camera0_object=np.diag([1.0, 1.0, -1.0, 2.0]))
     with pytest.raises(InputError, match="colors"):
         dataclasses.replace(base.geometry, colors=colors[:3])
+
+
+def test_observed_marks_round_trip_and_pick_the_seen_surface(tmp_path, make_record):
+    base = make_record("cube", seed=3)
+    g = base.geometry
+    observed = np.arange(len(g.points_m)) % 3 != 0  # every third point "added by completion"
+    record = dataclasses.replace(base, geometry=dataclasses.replace(g, observed=observed))
+    with Library(tmp_path / "lib") as lib:
+        lib.add(record)
+        back = lib.checkout().record("cube").geometry
+    assert back.observed.dtype == bool and np.array_equal(back.observed, observed)
+    points, normals = back.observed_cloud()
+    assert np.array_equal(points, g.points_m[observed]) and np.array_equal(normals, g.normals[observed])
+    assert g.observed is None and g.observed_cloud()[0] is g.points_m  # unmarked: every point was seen
+    with pytest.raises(InputError, match="observed"):
+        dataclasses.replace(g, observed=observed[:-1])
+    with pytest.raises(InputError, match="observed"):
+        dataclasses.replace(g, observed=np.full(len(g.points_m), 2, np.uint8))

@@ -81,12 +81,14 @@ def test_a_second_demonstration_adds_its_grasp_in_the_stored_frame(demos, tmp_pa
 
 
 def test_a_demonstration_of_another_object_is_refused(demos, tmp_path):
-    # Without completion: a completed stored record (its filled-in surface) lets another
-    # object's surface lie on it often enough to be taken for the same object (a known defect
-    # of registering to completed records, reported on the completion issue).
+    # With completion on: the duck is registered to what the mug's demonstration saw, never to
+    # the stored record's filled-in volume (on which another object's surface can lie).
     lib = tmp_path / "lib"
-    assert _teach(demos["side"], lib, "mug", "--no-completion").returncode == 0
-    out = _teach(demos["duck"], lib, "mug", "--no-completion")  # a duck taught under the mug's name
+    assert _teach(demos["side"], lib, "mug").returncode == 0
+    with Library(lib) as library:
+        geometry = library.checkout().record("mug").geometry
+    assert geometry.observed is not None and 0 < geometry.observed.sum() < len(geometry.observed)
+    out = _teach(demos["duck"], lib, "mug")  # a duck taught under the mug's name
     assert out.returncode == 2 and "does not match the stored shape of 'mug'" in out.stderr, out.stderr
     with Library(lib) as library:
         assert library.head().number == 1 and len(library.checkout().record("mug").grasps) == 1
