@@ -115,3 +115,26 @@ def test_training_data_refuses_evaluation_meshes_and_bad_input(tmp_path, shapes)
     with pytest.raises(InputError, match="--out .*busy: exists"):
         make_training_data(tmp_path / "busy", 2, 0)
     assert not (tmp_path / "out").exists() and not (tmp_path / "out.partial").exists()
+
+
+def test_some_training_objects_are_coloured_like_skin():
+    from sim.commands.training_data import _object_colour
+    from sim.demonstrator.appearance import draw_appearance, skin_rgba
+
+    sim = SimConfig()
+    cfg, app_cfg = sim.demonstrator.training, sim.demonstrator.appearance
+    rng = np.random.default_rng(0)
+    appearance = draw_appearance(7, config=app_cfg)
+    palette = np.array([skin_rgba(t, app_cfg.skin_palette)[:3] for t in np.linspace(0, 1, 201)])
+
+    def near_skin(rgb):
+        return np.abs(palette - rgb).max(axis=1).min() <= cfg.skin_object_jitter + 1e-9
+
+    always = cfg.model_copy(update={"skin_object_probability": 1.0})
+    skin = [_object_colour(rng, always, appearance, app_cfg) for _ in range(200)]
+    assert all(near_skin(c) for c in skin)
+    own = np.asarray(appearance.skin_rgba[:3])
+    assert 0.3 < np.mean([np.abs(c - own).max() <= cfg.skin_object_jitter + 1e-9 for c in skin]) < 0.8
+    never = cfg.model_copy(update={"skin_object_probability": 0.0})
+    drawn = [_object_colour(rng, never, appearance, app_cfg) for _ in range(200)]
+    assert np.mean([near_skin(c) for c in drawn]) < 0.5  # random hues: mostly far from any skin
