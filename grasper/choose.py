@@ -246,8 +246,12 @@ class GraspChooser:
             return False
         return not collisions(pre)
 
-    def candidates(self, detection, plane, others_tree) -> list[Candidate]:
-        """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first."""
+    def candidates(self, detection, plane, others_tree, spins_deg=(0.0,)) -> list[Candidate]:
+        """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first.
+
+        ``spins_deg``: each grasp also turned this much about its approach axis (the closing
+        direction turns; a spun grasp gives up ``spin_weight`` per radian).
+        """
         c = self.config
         model = detection.model
         flips = (False, True) if c.flip_palm else (False,)
@@ -258,8 +262,10 @@ class GraspChooser:
             for grasp in model.grasps:
                 if not 0.0 < grasp.opening_m <= MAX_OPENING_M:
                     continue
-                for flip, tilt in [(f, t) for f in flips for t in c.tilts_deg]:
+                for flip, tilt, spin in [(f, t, s) for f in flips for t in c.tilts_deg for s in spins_deg]:
                     T = pose.T_base_object @ grasp.T_object_palm
+                    if spin:
+                        T = T @ _spin(spin)
                     if flip:
                         T = T @ _HALF_TURN_Z
                     if tilt:
@@ -277,11 +283,12 @@ class GraspChooser:
                         pose.verdict.score
                         - c.posture_weight * posture_distance(T)
                         - c.tilt_weight * np.radians(abs(tilt))
+                        - c.spin_weight * np.radians(abs(spin))
                     )
                     out.append(
                         Candidate(
                             k,
-                            f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}",
+                            f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}",
                             pose.T_base_object,
                             T,
                             opening,
@@ -293,9 +300,23 @@ class GraspChooser:
         return _distinct(sorted(out, key=lambda cand: -cand.utility), c)
 
     def choose(self, detection, plane, others_tree) -> list[Candidate]:
-        """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first."""
+        """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first.
+
+        When none of them is reachable, the grasps turned about their approach axes
+        (``spins_deg``) are ranked and checked the same way: a person's pinch across a box's
+        diagonal becomes one across its faces, which the robot may reach where the taught one fails.
+        """
         c = self.config
-        ranked = self.candidates(detection, plane, others_tree)
+        reachable, unchecked = self._check(self.candidates(detection, plane, others_tree), plane, others_tree)
+        if not reachable and c.spins_deg:
+            spun = [cand for cand in self.candidates(detection, plane, others_tree, c.spins_deg) if " spin" in cand.source]
+            reachable, more = self._check(spun, plane, others_tree)
+            unchecked = unchecked + more
+        return (reachable + unchecked)[: c.max_per_object]
+
+    def _check(self, ranked: list[Candidate], plane, others_tree) -> tuple[list[Candidate], list[Candidate]]:
+        """The best ``ik_checks`` of ``ranked`` checked with IK: (reachable, the rest not checked)."""
+        c = self.config
         reachable, unchecked, checks = [], [], 0
         for cand in ranked:
             if checks < c.ik_checks and len(reachable) < c.ik_successes:
@@ -304,7 +325,7 @@ class GraspChooser:
                     reachable.append(_with(cand, True))
                 continue
             unchecked.append(cand)
-        return (reachable + unchecked)[: c.max_per_object]
+        return reachable, unchecked
 
 
 def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig):
@@ -334,6 +355,14 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
 @lru_cache(maxsize=4)
 def _arm_points(spacing_m: float) -> tuple[tuple[str, np.ndarray], ...]:
     return tuple((link, surface_points(link, spacing_m)) for link in _ARM_LINKS)
+
+
+def _spin(deg: float) -> np.ndarray:
+    """hand_palm_link turned ``deg`` about its approach (z) axis: the closing direction turns."""
+    a = np.radians(deg)
+    R = np.eye(4)
+    R[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    return R
 
 
 def _tilt(deg: float, depth_m: float) -> np.ndarray:

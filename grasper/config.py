@@ -179,7 +179,15 @@ class VerifyConfig(Section):
         explained_m: a cluster point this close to the posed model is explained by it.
         probe_points: cluster points (evenly picked) checked for being explained, and for colour.
         min_fit: the posed model may leave at most 1 - this of its visible pixels in seen free space.
-        min_coverage: at least this fraction of the cluster must be explained.
+        min_coverage: at least this fraction of the cluster must be explained, of the points
+            the record could explain: a point whose surface faces a way the record's
+            demonstration never saw (no observed normal within ``unseen_deg``) is left out
+            when it is not explained. A record taught from a third of a turn then is not
+            refused for the sides it never saw, while what it did see must match.
+        completed_weight: in ``fit``, a pixel showing completed (unseen) record surface counts this
+            much of one showing seen surface.
+        min_coverage_all: and at least this fraction of every cluster point, left-out ones included.
+        unseen_deg: a scene normal this far from every seen direction of the record faces an unseen way.
         min_coverage_partial: the same for a record that holds only the surface its
             demonstration saw (taught without shape completion: where the fingers were, it
             has a hole, so part of the real object is left unexplained).
@@ -202,6 +210,9 @@ class VerifyConfig(Section):
     probe_points: int = Field(400, ge=10)
     min_fit: float = Field(0.7, ge=0, le=1)
     min_coverage: float = Field(0.9, ge=0, le=1)
+    min_coverage_all: float = Field(0.6, ge=0, le=1)
+    completed_weight: float = Field(0.5, ge=0, le=1)
+    unseen_deg: float = Field(35.0, ge=0, le=180)
     min_coverage_partial: float = Field(0.75, ge=0, le=1)
     chroma_tolerance: float = Field(0.05, gt=0)
     min_brightness: float = Field(60.0, ge=0)
@@ -227,6 +238,8 @@ class ModelConfig(Section):
         resting_orientations: resting orientations tried by the upright matcher (+z first, then stable poses).
         resting_min_probability: a stable pose less likely than this (by its hull) is not tried.
         resting_distinct_deg: stable poses closer than this to one already kept are the same.
+        seen_direction_deg: grid step of the record's seen surface directions (``ObjectModel.seen_directions``).
+        seen_min_share: a grid cell holding fewer of the observed points' normals than this share is not seen.
         cache_size: feature sets kept by record id (across versions).
     """
 
@@ -237,6 +250,8 @@ class ModelConfig(Section):
     resting_orientations: int = Field(3, ge=1)
     resting_min_probability: float = Field(0.15, ge=0, le=1)
     resting_distinct_deg: float = Field(20.0, ge=0)
+    seen_direction_deg: float = Field(5.0, gt=0, le=90)
+    seen_min_share: float = Field(0.002, ge=0, le=1)
     cache_size: int = Field(512, ge=1)
 
 
@@ -264,6 +279,10 @@ class ChooseConfig(Section):
         tilts_deg: each grasp is also offered turned by these angles about its closing axis
             through the pinch point (the fingers keep their contacts; the approach tilts).
         tilt_weight: score given up per radian of such a turn.
+        spins_deg: when no candidate is reachable, each grasp is also offered turned this much
+            about its approach axis (the closing direction turns; the centring then finds
+            the opening); empty: never.
+        spin_weight: score given up per radian of such a turn.
         centre_fingers: slide each grasp along its closing axis so the fingers sit evenly about
             the stored shape's cross-section between them, and widen the opening when that
             cross-section needs it (a person's pinch is rarely centred; a parallel gripper's is).
@@ -292,6 +311,8 @@ class ChooseConfig(Section):
     max_approach_up_deg: float = Field(10.0, ge=-90, le=90)
     tilts_deg: tuple[float, ...] = (0.0,) + tuple(s * a for a in range(15, 121, 15) for s in (-1.0, 1.0))
     tilt_weight: float = Field(0.3, ge=0)
+    spins_deg: tuple[float, ...] = tuple(s * a for a in (15.0, 30.0, 45.0, 60.0, 90.0) for s in (-1.0, 1.0))
+    spin_weight: float = Field(0.3, ge=0)
     centre_fingers: bool = True
     centre_margin_m: float = Field(0.01, ge=0)
     max_per_object: int = Field(6, ge=1)

@@ -20,7 +20,7 @@ from grasper.config import GrasperConfig
 from grasper.descriptors import cluster_descriptor
 from grasper.matching import upright_sweep
 from grasper.refine import refine
-from grasper.transforms import transform
+from grasper.transforms import rotate, transform
 from grasper.verify import Verdict, verify
 
 __all__ = ["Pose", "Detection", "localize"]
@@ -57,12 +57,17 @@ class _Probe:
 
     points: np.ndarray
     colours: np.ndarray
+    normals: np.ndarray  # base frame, facing the camera: those of the nearest matcher cloud point
 
 
-def _probe(frame, cluster, count: int) -> _Probe:
+def _probe(frame, cluster, scene_cloud, count: int) -> _Probe:
+    from scipy.spatial import cKDTree
+
     step = max(1, -(-len(cluster.points) // count))
     pixels = cluster.pixels[::step]
-    return _Probe(cluster.points[::step], frame.rgb[pixels[:, 1], pixels[:, 0]])
+    points = cluster.points[::step]
+    _, nearest = cKDTree(scene_cloud.points).query(points)
+    return _Probe(points, frame.rgb[pixels[:, 1], pixels[:, 0]], scene_cloud.normals[nearest])
 
 
 def _check(frame, scene, probe: _Probe, model, T_model_scene, config: GrasperConfig) -> Pose:
@@ -76,6 +81,7 @@ def _check(frame, scene, probe: _Probe, model, T_model_scene, config: GrasperCon
         transform(T_model_scene, probe.points),
         config.verify,
         probe.colours,
+        rotate(T_model_scene, probe.normals),
     )
     return Pose(T_base_object, verdict)
 
@@ -128,7 +134,7 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
     colours = frame.rgb[cluster.pixels[:, 1], cluster.pixels[:, 0]]
     descriptor = cluster_descriptor(scene_cloud.points, scene_cloud.features, viewpoint, colours, config.descriptor)
     candidates = models.index.shortlist(descriptor, allowed)
-    check_points = _probe(frame, cluster, config.verify.probe_points)
+    check_points = _probe(frame, cluster, scene_cloud, config.verify.probe_points)
     up = scene.plane.normal
     best: tuple[Pose, object] | None = None
 

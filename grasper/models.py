@@ -56,6 +56,12 @@ class ObjectModel:
         grasps: the record's grasps.
         partial: the record holds only the surface its demonstration saw (taught, shape
             completion not run); the render check expects less of a cluster explained.
+        seen_directions: (K, 3) unit outward normals of the surface the demonstration saw
+            (the record's observed points, thinned on the unit sphere; every point when the
+            record marks none): the render check does not hold a record to explain scene
+            surface facing a way its demonstration never saw.
+        dense_observed: (N,) bool: which ``dense`` points stand for surface the demonstration
+            saw (their nearest record point is an observed one); None when all were seen.
     """
 
     name: str
@@ -71,7 +77,10 @@ class ObjectModel:
     up_axes: np.ndarray
     grasps: list[ModelGrasp]
     partial: bool = False
+    seen_directions: np.ndarray | None = None
+    dense_observed: np.ndarray | None = None
     _tree: object = field(default=None, repr=False)
+    _seen_tree: object = field(default=None, repr=False)
 
     @property
     def tree(self):
@@ -81,6 +90,15 @@ class ObjectModel:
 
             self._tree = cKDTree(self.dense)
         return self._tree
+
+    @property
+    def seen_tree(self):
+        """A KD-tree of ``seen_directions`` (None when the model has none)."""
+        if self._seen_tree is None and self.seen_directions is not None and len(self.seen_directions):
+            from scipy.spatial import cKDTree
+
+            self._seen_tree = cKDTree(self.seen_directions)
+        return self._seen_tree
 
 
 def _turn_about(axis: np.ndarray, angle: float, centre: np.ndarray) -> np.ndarray:
@@ -134,6 +152,31 @@ def _resting_up(points: np.ndarray, config: GrasperConfig) -> np.ndarray:
     return np.asarray(ups)
 
 
+def _seen_directions(geometry, config: GrasperConfig) -> np.ndarray:
+    """The observed points' unit normals, one per cell of a grid on the unit sphere that holds
+    at least ``seen_min_share`` of them (a few stray normals are not a seen side)."""
+    _, normals = geometry.observed_cloud()
+    n = np.asarray(normals, dtype=np.float64)
+    n = n[np.all(np.isfinite(n), axis=1)]
+    length = np.linalg.norm(n, axis=1)
+    n = n[length > 1e-9] / length[length > 1e-9, None]
+    if not len(n):
+        return np.zeros((0, 3))
+    cell = 2 * np.sin(np.radians(config.model.seen_direction_deg) / 2)
+    _, first, counts = np.unique(np.floor(n / cell).astype(np.int64), axis=0, return_index=True, return_counts=True)
+    keep = counts >= max(3, config.model.seen_min_share * len(n))
+    return n[np.sort(first[keep])]
+
+
+def _dense_observed(geometry, dense: np.ndarray) -> np.ndarray | None:
+    if geometry.observed is None or bool(np.all(geometry.observed)):
+        return None
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(np.asarray(geometry.points_m, dtype=np.float64)).query(dense)
+    return np.asarray(geometry.observed, dtype=bool)[nearest]
+
+
 def _dense(points: np.ndarray, normals: np.ndarray, colours, config: GrasperConfig):
     """The dense cloud: points, normals and colours (0-255 floats, or None) on a voxel grid."""
     import open3d as o3d
@@ -181,8 +224,10 @@ def build_model(record, record_id: str, config: GrasperConfig = GrasperConfig(),
         _resting_up(dense, config),
         grasps,
         partial=_partial(record),
+        seen_directions=_seen_directions(g, config),
+        dense_observed=_dense_observed(g, dense),
     )
-    _ = model.tree  # built here, off the frame worker's thread
+    _ = model.tree, model.seen_tree  # built here, off the frame worker's thread
     return model
 
 

@@ -7,7 +7,13 @@ Two numbers, both in 0..1:
   where the sensor saw *farther* than the model's surface means the model fills space
   the camera saw through: a violation. ``fit`` = agreeing / (agreeing + violating);
   pixels where something stands in front of the model, or without a reading, say nothing.
-- ``coverage``: the fraction of the cluster's points within ``explained_m`` of the posed model.
+  A pixel showing surface that shape completion added (not seen by the demonstration)
+  counts ``completed_weight`` of a seen one: completion is a guess, the seen surface is not.
+- ``coverage``: the fraction of the cluster's points within ``explained_m`` of the posed model,
+  of those it could explain: an unexplained point whose surface normal (turned into the
+  model frame) is more than ``unseen_deg`` from every direction the record's demonstration
+  saw faces a side the record holds no observation of, and is left out. ``coverage_all``
+  counts every point; it must clear ``min_coverage_all``.
 - ``colour``: of the explained points bright enough to have a hue, the fraction whose
   chromaticity agrees with the model's nearest point (1 when the record has no colours).
 
@@ -38,13 +44,16 @@ class Verdict:
     score: float
     compared: int
     accepted: bool
+    coverage_all: float = 0.0
 
 
 def _fit(depth_m: np.ndarray, intrinsics, T_camera_model: np.ndarray, model, config: VerifyConfig) -> tuple:
     p = transform(T_camera_model, model.dense)
     n = rotate(T_camera_model, model.dense_normals)
     front = (np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)
-    p = p[front]
+    observed = getattr(model, "dense_observed", None)
+    weight = np.ones(len(p)) if observed is None else np.where(observed, 1.0, config.completed_weight)
+    p, weight = p[front], weight[front]
     if not len(p):
         return 0.0, 0
     s = config.stride
@@ -53,23 +62,27 @@ def _fit(depth_m: np.ndarray, intrinsics, T_camera_model: np.ndarray, model, con
     u = np.rint((k.fx * p[:, 0] / p[:, 2] + k.cx) / s).astype(np.int64)
     v = np.rint((k.fy * p[:, 1] / p[:, 2] + k.cy) / s).astype(np.int64)
     inside = (u >= 0) & (v >= 0) & (u * s < w) & (v * s < h)
-    u, v, z = u[inside], v[inside], p[inside, 2]
+    u, v, z, weight = u[inside], v[inside], p[inside, 2], weight[inside]
     if not len(z):
         return 0.0, 0
     cols = (w + s - 1) // s
     key = v * cols + u
     rendered = np.full(((h + s - 1) // s) * cols, np.inf)
     np.minimum.at(rendered, key, z)  # z-buffer: the nearest point of each pixel
+    nearest = z <= rendered[key]
+    pixel_weight = np.zeros_like(rendered)
+    pixel_weight[key[nearest]] = weight[nearest]  # the weight of the point the pixel shows
     pixels = np.unique(key)
-    r = rendered[pixels]
+    r, wt = rendered[pixels], pixel_weight[pixels]
     measured = depth_m[(pixels // cols) * s, (pixels % cols) * s].astype(np.float64)
     seen = measured > 0
-    r, measured = r[seen], measured[seen]
+    r, measured, wt = r[seen], measured[seen], wt[seen]
     tol = config.depth_tolerance_m + config.depth_tolerance_rel * r
     agree = np.abs(measured - r) <= tol
     violate = measured > r + tol
     compared = int(agree.sum() + violate.sum())
-    return (float(agree.sum()) / compared if compared else 0.0), compared
+    total = float(wt[agree].sum() + wt[violate].sum())
+    return (float(wt[agree].sum()) / total if total > 0 else 0.0), compared
 
 
 def _chroma(rgb: np.ndarray, min_brightness: float) -> tuple[np.ndarray, np.ndarray]:
@@ -89,6 +102,16 @@ def _colour(cluster_colours, model, idx: np.ndarray, explained: np.ndarray, conf
     return float(np.mean(np.linalg.norm(seen[both] - ref[both], axis=1) <= config.chroma_tolerance))
 
 
+def _unseen(model, normals: np.ndarray, config: VerifyConfig) -> np.ndarray | None:
+    """(N,) bool: normals farther than ``unseen_deg`` from every seen direction of the model."""
+    tree = getattr(model, "seen_tree", None)
+    if tree is None:
+        return None
+    chord = 2 * np.sin(np.radians(config.unseen_deg) / 2)
+    dist, _ = tree.query(np.asarray(normals, dtype=np.float64), distance_upper_bound=chord)
+    return ~np.isfinite(dist)
+
+
 def verify(
     depth_m: np.ndarray,
     intrinsics,
@@ -97,6 +120,7 @@ def verify(
     cluster_model: np.ndarray,
     config: VerifyConfig = VerifyConfig(),
     cluster_colours: np.ndarray | None = None,
+    cluster_normals: np.ndarray | None = None,
 ) -> Verdict:
     """Check a posed model against the depth image and its cluster.
 
@@ -108,17 +132,23 @@ def verify(
         cluster_model: the cluster's points in the model frame.
         config: tolerances and thresholds.
         cluster_colours: (N, 3) RGB of those points, or None.
+        cluster_normals: (N, 3) their unit normals in the model frame (facing the camera), or
+            None: then every unexplained point counts against ``coverage``.
     """
     fit, compared = _fit(depth_m, intrinsics, T_camera_model, model, config)
     dist, idx = model.tree.query(cluster_model, distance_upper_bound=config.explained_m)
     explained = np.isfinite(dist)
-    coverage = float(np.mean(explained)) if len(cluster_model) else 0.0
+    coverage_all = float(np.mean(explained)) if len(cluster_model) else 0.0
+    unseen = _unseen(model, cluster_normals, config) if cluster_normals is not None else None
+    counted = ~unseen | explained if unseen is not None else np.ones(len(explained), dtype=bool)
+    coverage = float(explained.sum() / counted.sum()) if counted.any() else 0.0
     colour = _colour(cluster_colours, model, idx, explained, config)
     score = fit * coverage * colour
     accepted = (
         fit >= config.min_fit
         and coverage >= (config.min_coverage_partial if getattr(model, "partial", False) else config.min_coverage)
+        and coverage_all >= config.min_coverage_all
         and colour >= config.min_colour
         and score >= config.min_score
     )
-    return Verdict(fit, coverage, colour, score, compared, bool(accepted))
+    return Verdict(fit, coverage, colour, score, compared, bool(accepted), coverage_all)

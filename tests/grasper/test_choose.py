@@ -101,3 +101,48 @@ def test_the_arm_check_agrees_with_the_simulated_robots_body(robot_and_table):
 
 def arm_joints() -> tuple[str, ...]:
     return ("arm_lift_joint", "arm_flex_joint", "arm_roll_joint", "wrist_flex_joint", "wrist_roll_joint")
+
+
+def _diagonal_pinch_detection(spin_deg: float):
+    """A tall 5 x 7 x 20 cm box on the table with one side grasp whose closing axis is turned
+    ``spin_deg`` about its approach from the box's thin axis (a person's pinch across the diagonal)."""
+    import dataclasses
+
+    from grasper.config import GrasperConfig
+    from grasper.localize import Detection, Pose
+    from grasper.models import build_model
+    from grasper.verify import Verdict
+    from library.synthetic import synthetic_record
+
+    record = synthetic_record("tall_box", n_points=3000, size_m=(0.05, 0.07, 0.2))
+    opening = 0.08
+    T = np.eye(4)
+    T[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]  # approach +x, closing along y
+    T[:3, 3] = [-fingertip_depth(opening), 0.0, 0.0]  # the pinch point at the box's centre
+    a = np.radians(spin_deg)
+    spin = np.eye(4)
+    spin[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    grasp = dataclasses.replace(record.grasps[0], T_object_palm=T @ spin, opening_m=opening)
+    model = build_model(dataclasses.replace(record, grasps=(grasp,)), "tall_box", GrasperConfig())
+    T_base_object = np.eye(4)
+    T_base_object[:3, 3] = [0.9, 0.0, 0.45 + 0.1]  # standing on the table top (z = 0.45)
+    verdict = Verdict(1.0, 1.0, 1.0, 1.0, 100, True, 1.0)
+    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -0.45, (0.6, 1.2, -0.5, 0.5), 1000)
+    return Detection(model, 0, [Pose(T_base_object, verdict)]), plane
+
+
+def test_a_pinch_too_wide_for_the_gripper_is_turned_about_its_approach_onto_the_faces():
+    detection, plane = _diagonal_pinch_detection(60.0)  # across the diagonal: a 14 cm section
+    chooser = GraspChooser(ChooseConfig(ik_checks=0))
+    assert chooser.candidates(detection, plane, None) == []  # no tilt or flip fits the gripper
+    spun = chooser.candidates(detection, plane, None, spins_deg=(-60.0, -30.0))
+    assert spun and all("spin" in c.source for c in spun)
+    y_object = detection.best.T_base_object[:3, 1]
+    assert "spin-30" in spun[0].source  # the least turn that fits comes first
+    across = [c for c in spun if "spin-60" in c.source]
+    assert across and abs(across[0].T_base_palm[:3, 1] @ y_object) > 0.99  # closes across the faces
+    assert all(c.opening_m <= MAX_OPENING_M for c in spun)
+    # choose offers them only because nothing else was there; with a pinch that fits, no spins
+    assert all("spin" in c.source for c in chooser.choose(detection, plane, None))
+    fits, plane = _diagonal_pinch_detection(0.0)
+    assert not any("spin" in c.source for c in chooser.choose(fits, plane, None))

@@ -1,0 +1,112 @@
+"""The render check on partly seen records: unseen sides are not held against a pose, what
+was seen still must match, and completed surface weighs less than seen surface in ``fit``."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from demograsp.camera import CameraIntrinsics
+from grasper.config import GrasperConfig, VerifyConfig
+from grasper.models import build_model
+from grasper.verify import verify
+from library.synthetic import synthetic_record
+
+HALF = 0.05  # a 10 cm cube
+
+
+def _face(axis: int, sign: float, n: int = 21, half: float = HALF, inset: float = 0.012):
+    """A grid of points on one face of the cube (kept ``inset`` from its edges) and their normals."""
+    a, b = [k for k in range(3) if k != axis]
+    s = np.linspace(-half + inset, half - inset, n)
+    grid = np.stack(np.meshgrid(s, s), -1).reshape(-1, 2)
+    points = np.zeros((len(grid), 3))
+    points[:, axis] = sign * half
+    points[:, a], points[:, b] = grid[:, 0], grid[:, 1]
+    normals = np.zeros_like(points)
+    normals[:, axis] = sign
+    return points, normals
+
+
+def _part(axis: int, sign: float, seen: bool = True, n: int = 21, shift=(0.0, 0.0, 0.0)):
+    """One face of the cube as record points: (points, normals, observed)."""
+    points, normals = _face(axis, sign, n=n, inset=0.0)
+    return points + np.asarray(shift), normals, np.full(len(points), seen)
+
+
+def _model(parts):
+    """The grasper's model of a record made of ``parts`` (see :func:`_part`)."""
+    points = np.concatenate([p for p, _, _ in parts])
+    normals = np.concatenate([n for _, n, _ in parts])
+    observed = np.concatenate([o for _, _, o in parts])
+    record = synthetic_record("cube")
+    geometry = dataclasses.replace(
+        record.geometry,
+        points_m=points.astype(np.float32),
+        normals=normals.astype(np.float32),
+        colors=None,
+        observed=None if observed.all() else observed,
+    )
+    return build_model(dataclasses.replace(record, geometry=geometry), "cube", GrasperConfig())
+
+
+SEEN_FOUR = [(2, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)]  # the top and three sides
+
+
+def _coverage(model, cluster_faces, with_normals=True):
+    parts = [_face(axis, sign) for axis, sign in cluster_faces]
+    points = np.concatenate([p for p, _ in parts])
+    normals = np.concatenate([n for _, n in parts])
+    depth = np.zeros((48, 64), np.float32)  # no readings: fit says nothing, coverage is under test
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    T = np.eye(4)
+    T[2, 3] = 1.0
+    v = verify(depth, k, T, model, points, VerifyConfig(), None, normals if with_normals else None)
+    return v.coverage, v.coverage_all
+
+
+def test_scene_surface_facing_a_side_the_demonstration_never_saw_is_not_held_against_the_pose():
+    # the record saw the cube's top and three sides; the camera sees the top and the fourth side
+    model = _model([_part(*f) for f in SEEN_FOUR])
+    coverage, coverage_all = _coverage(model, [(2, 1.0), (0, 1.0)])
+    assert coverage_all == pytest.approx(0.5, abs=0.02)  # the +x face is not in the record
+    assert coverage == pytest.approx(1.0)  # and it faces a way the record never saw
+    assert _coverage(model, [(2, 1.0), (0, 1.0)], with_normals=False)[0] == pytest.approx(coverage_all)
+
+
+def test_what_the_demonstration_saw_must_still_be_explained():
+    # the record saw the +x side, but nearer the middle than the scene's: a wrong size or a wrong object
+    model = _model([_part(*f) for f in SEEN_FOUR] + [_part(0, 1.0, shift=(-0.03, 0.0, 0.0))])
+    coverage, coverage_all = _coverage(model, [(2, 1.0), (0, 1.0)])
+    assert coverage == pytest.approx(coverage_all, abs=0.02) and coverage < 0.6
+
+
+def test_a_few_stray_normals_are_not_a_seen_side():
+    model = _model([_part(*f) for f in SEEN_FOUR] + [_part(0, 1.0, n=1)])  # 1 point on the +x face among 1765
+    assert not np.any(model.seen_directions @ np.array([1.0, 0.0, 0.0]) > 0.9)
+    assert np.any(model.seen_directions @ np.array([-1.0, 0.0, 0.0]) > 0.99)
+    # completed points are not seen directions either
+    completed = _model([_part(2, 1.0), _part(0, -1.0), _part(0, 1.0, seen=False)])
+    assert not np.any(completed.seen_directions @ np.array([1.0, 0.0, 0.0]) > 0.9)
+    assert completed.dense_observed is not None and 0.6 < completed.dense_observed.mean() < 0.7
+
+
+def test_completed_surface_in_seen_free_space_costs_less_than_seen_surface():
+    # the camera looks along +z at a wall 1 m away; the model's front face lies on the wall, and a
+    # patch beside it stands 10 cm nearer, where the camera saw through to the wall
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    depth = np.full((48, 64), 1.0, np.float32)
+    T = np.eye(4)
+    T[2, 3] = 1.0 + HALF  # the model's -z face at z = 1 m, facing the camera
+
+    def fit(patch_seen: bool, weight: float) -> float:
+        model = _model([_part(2, -1.0), _part(2, -1.0, seen=patch_seen, shift=(0.11, 0.0, -0.1))])
+        return verify(depth, k, T, model, np.zeros((0, 3)), VerifyConfig(completed_weight=weight, stride=1)).fit
+
+    all_seen = fit(True, 0.5)
+    assert 0.3 < all_seen < 0.7  # one face agrees with the wall, the other pokes into seen free space
+    assert fit(False, 1.0) == pytest.approx(all_seen)  # weight 1: completed counts as seen
+    assert fit(False, 0.5) == pytest.approx(2 * all_seen / (1 + all_seen), abs=0.02)
+    assert fit(False, 0.0) == pytest.approx(1.0)
