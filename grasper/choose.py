@@ -246,23 +246,25 @@ class GraspChooser:
             return False
         return not collisions(pre)
 
-    def candidates(self, detection, plane, others_tree, spins_deg=(0.0,)) -> list[Candidate]:
+    def candidates(self, detection, plane, others_tree, spins_deg=(0.0,), limit: int | None = None) -> list[Candidate]:
         """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first.
 
         ``spins_deg``: each grasp also turned this much about its approach axis (the closing
-        direction turns; a spun grasp gives up ``spin_weight`` per radian).
+        direction turns; a spun grasp gives up ``spin_weight`` per radian). ``limit``: stop
+        once this many distinct candidates passed (they are checked in the order of their
+        utility before centring, which centring changes only a little).
         """
         c = self.config
         model = detection.model
         flips = (False, True) if c.flip_palm else (False,)
         max_up = np.sin(np.radians(c.max_approach_up_deg))
-        out = []
+        turns = [(f, t, s) for f in flips for t in c.tilts_deg for s in spins_deg]
+        raw = []
         for k, pose in enumerate(detection.poses):
-            own = transform(pose.T_base_object, model.dense)
             for grasp in model.grasps:
                 if not 0.0 < grasp.opening_m <= MAX_OPENING_M:
                     continue
-                for flip, tilt, spin in [(f, t, s) for f in flips for t in c.tilts_deg for s in spins_deg]:
+                for flip, tilt, spin in turns:
                     T = pose.T_base_object @ grasp.T_object_palm
                     if spin:
                         T = T @ _spin(spin)
@@ -272,32 +274,38 @@ class GraspChooser:
                         T = T @ _tilt(tilt, fingertip_depth(grasp.opening_m))
                     if T[2, 2] > max_up:
                         continue
-                    opening = grasp.opening_m
-                    if c.centre_fingers:
-                        T, opening = _centred(T, opening, own, c)
-                        if opening is None:
-                            continue
-                    if not self._clear(T, opening, plane, others_tree, own):
-                        continue
-                    utility = (
-                        pose.verdict.score
-                        - c.posture_weight * posture_distance(T)
-                        - c.tilt_weight * np.radians(abs(tilt))
-                        - c.spin_weight * np.radians(abs(spin))
-                    )
-                    out.append(
-                        Candidate(
-                            k,
-                            f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}",
-                            pose.T_base_object,
-                            T,
-                            opening,
-                            pose.verdict.score,
-                            utility,
-                            None,
-                        )
-                    )
-        return _distinct(sorted(out, key=lambda cand: -cand.utility), c)
+                    cost = c.tilt_weight * np.radians(abs(tilt)) + c.spin_weight * np.radians(abs(spin))
+                    raw.append((pose.verdict.score - cost - c.posture_weight * posture_distance(T), cost, k, grasp, tilt, spin, T))
+        raw.sort(key=lambda r: -r[0])
+        own_by_pose: dict[int, np.ndarray] = {}
+        out: list[Candidate] = []
+        for _, cost, k, grasp, tilt, spin, T in raw:
+            if limit is not None and len(out) >= limit:
+                break
+            pose = detection.poses[k]
+            if k not in own_by_pose:
+                own_by_pose[k] = transform(pose.T_base_object, model.dense)
+            own = own_by_pose[k]
+            opening = grasp.opening_m
+            if c.centre_fingers:
+                T, opening = _centred(T, opening, own, c)
+                if opening is None:
+                    continue
+            if _repeats(T, out, c) or not self._clear(T, opening, plane, others_tree, own):
+                continue
+            out.append(
+                Candidate(
+                    k,
+                    f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}",
+                    pose.T_base_object,
+                    T,
+                    opening,
+                    pose.verdict.score,
+                    pose.verdict.score - cost - c.posture_weight * posture_distance(T),
+                    None,
+                )
+            )
+        return sorted(out, key=lambda cand: -cand.utility)
 
     def choose(self, detection, plane, others_tree) -> list[Candidate]:
         """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first.
@@ -307,9 +315,11 @@ class GraspChooser:
         diagonal becomes one across its faces, which the robot may reach where the taught one fails.
         """
         c = self.config
-        reachable, unchecked = self._check(self.candidates(detection, plane, others_tree), plane, others_tree)
+        limit = c.ik_checks + c.max_per_object  # more are never checked nor returned
+        reachable, unchecked = self._check(self.candidates(detection, plane, others_tree, limit=limit), plane, others_tree)
         if not reachable and c.spins_deg:
-            spun = [cand for cand in self.candidates(detection, plane, others_tree, c.spins_deg) if " spin" in cand.source]
+            spins = tuple(s for s in c.spins_deg if s)
+            spun = self.candidates(detection, plane, others_tree, spins, limit=limit)
             reachable, more = self._check(spun, plane, others_tree)
             unchecked = unchecked + more
         return (reachable + unchecked)[: c.max_per_object]
@@ -375,19 +385,16 @@ def _tilt(deg: float, depth_m: float) -> np.ndarray:
     return to @ R @ back
 
 
-def _distinct(ranked: list[Candidate], config: ChooseConfig) -> list[Candidate]:
-    """``ranked`` without the candidates that repeat a better one's palm pose (symmetric poses often do)."""
-    kept: list[Candidate] = []
+def _repeats(T: np.ndarray, kept: list[Candidate], config: ChooseConfig) -> bool:
+    """Whether palm pose ``T`` repeats a kept candidate's (symmetric poses often do)."""
+    if not kept:
+        return False
     cos = np.cos(np.radians(config.same_deg))
-    for cand in ranked:
-        T = cand.T_base_palm
-        if not any(
-            np.linalg.norm(T[:3, 3] - k.T_base_palm[:3, 3]) < config.same_m
-            and (np.trace(T[:3, :3].T @ k.T_base_palm[:3, :3]) - 1) / 2 > cos
-            for k in kept
-        ):
-            kept.append(cand)
-    return kept
+    positions = np.stack([k.T_base_palm[:3, 3] for k in kept])
+    rotations = np.stack([k.T_base_palm[:3, :3] for k in kept])
+    near = np.linalg.norm(positions - T[:3, 3], axis=1) < config.same_m
+    turned = (np.einsum("kij,ij->k", rotations, T[:3, :3]) - 1) / 2 > cos
+    return bool(np.any(near & turned))
 
 
 def _with(cand: Candidate, reachable: bool) -> Candidate:

@@ -31,9 +31,17 @@ class Refined:
 
 def _step(p: np.ndarray, q: np.ndarray, n: np.ndarray) -> np.ndarray:
     """The small motion (4x4) that best moves points ``p`` onto the planes (``q``, ``n``)."""
-    A = np.hstack([np.cross(p, n), n])
+    A = np.empty((len(p), 6))
+    A[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]  # p x n, written out (np.cross is slow on small arrays)
+    A[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
+    A[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+    A[:, 3:] = n
     b = np.einsum("ij,ij->i", n, q - p)
-    x, *_ = np.linalg.lstsq(A.T @ A, A.T @ b, rcond=None)
+    AtA, Atb = A.T @ A, A.T @ b
+    try:
+        x = np.linalg.solve(AtA, Atb)
+    except np.linalg.LinAlgError:  # degenerate (a plane slides along itself): the least-squares motion
+        x, *_ = np.linalg.lstsq(AtA, Atb, rcond=None)
     T = np.eye(4)
     angle = float(np.linalg.norm(x[:3]))
     if angle > 1e-12:

@@ -122,30 +122,62 @@ _LOWER = np.array([JOINTS_BY_NAME[n].lower for n in WHOLE_BODY_JOINTS])
 _UPPER = np.array([JOINTS_BY_NAME[n].upper for n in WHOLE_BODY_JOINTS])
 
 
+# The palm chain, unpacked once: (origin 4x4, kind, axis, [axis]x, [axis]x^2, joint name) per joint.
+_CHAIN = [
+    (
+        joint_origin(joint),
+        joint.kind,
+        np.asarray(joint.axis, dtype=float),
+        skew(joint.axis) if joint.kind == "revolute" else None,
+        skew(joint.axis) @ skew(joint.axis) if joint.kind == "revolute" else None,
+        joint.name,
+    )
+    for joint in _PALM_CHAIN
+]
+
+
+def _walk(x: np.ndarray, keep: bool):
+    """Forward kinematics along the palm chain; with ``keep`` the world axis and origin of each moving joint."""
+    q = dict(zip(WHOLE_BODY_JOINTS, x))
+    T = np.eye(4)
+    frames = []
+    for origin, kind, axis, K, K2, name in _CHAIN:
+        T = T @ origin  # the joint frame, before its own motion
+        if kind == "fixed":
+            continue
+        if keep:
+            frames.append((T[:3, :3] @ axis, T[:3, 3].copy(), kind))
+        M = np.eye(4)
+        value = float(q[name])
+        if kind == "prismatic":
+            M[:3, 3] = axis * value
+        else:  # Rodrigues, with the axis' cross-product matrices computed once
+            M[:3, :3] += np.sin(value) * K + (1.0 - np.cos(value)) * K2
+        T = T @ M
+    return T, frames
+
+
+def _palm_pose_x(x: np.ndarray) -> np.ndarray:
+    """T_world_palm (4x4) for a whole-body joint vector (order ``WHOLE_BODY_JOINTS``)."""
+    return _walk(x, keep=False)[0]
+
+
 def palm_pose_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Palm pose and its derivatives for a whole-body joint vector (order ``WHOLE_BODY_JOINTS``).
 
     Returns:
         T_world_palm (4x4), dp (3 x 8: d position / d q) and dR (3 x 3 x 8: d rotation / d q).
     """
-    q = dict(zip(WHOLE_BODY_JOINTS, x))
-    T = np.eye(4)
-    axes, origins, kinds = [], [], []
-    for joint in _PALM_CHAIN:
-        T = T @ joint_origin(joint)  # the joint frame, before its own motion
-        if joint.kind != "fixed":
-            axes.append(T[:3, :3] @ np.asarray(joint.axis, dtype=float))
-            origins.append(T[:3, 3].copy())
-            kinds.append(joint.kind)
-            T = T @ joint_motion(joint, q[joint.name])
+    T, frames = _walk(x, keep=True)
     p, R = T[:3, 3], T[:3, :3]
     dp = np.zeros((3, _N))
     dR = np.zeros((3, 3, _N))
-    for i, (a, o, kind) in enumerate(zip(axes, origins, kinds)):
+    for i, (a, o, kind) in enumerate(frames):
         if kind == "prismatic":
             dp[:, i] = a
         else:
-            dp[:, i] = np.cross(a, p - o)
+            r = p - o  # a x r, written out (np.cross is slow on 3-vectors)
+            dp[:, i] = (a[1] * r[2] - a[2] * r[1], a[2] * r[0] - a[0] * r[2], a[0] * r[1] - a[1] * r[0])
             dR[:, :, i] = skew(a) @ R
     return T, dp, dR
 
@@ -177,7 +209,7 @@ def _solve(x0, T_target, x_pref, boxes, posture_weight, base_xy, config: IKConfi
         return c.base_penalty_weight * base_penetration(x[0], x[1], boxes, c.base_clearance_m)
 
     def residual(x):
-        T, _, _ = palm_pose_jacobian(x)
+        T = _palm_pose_x(x)
         parts = [T[:3, 3] - p_t, c.rotation_weight * (T[:3, :3] - R_t).ravel()]
         parts.append(posture_weight * (x[arm] - x_pref[arm]))
         parts.append(pull * (x[:2] - base_xy))
