@@ -19,7 +19,7 @@ from demograsp.geometry import pose_error
 from grasper.config import GrasperConfig
 from grasper.descriptors import cluster_descriptor
 from grasper.matching import upright_sweep
-from grasper.refine import refine
+from grasper.refine import refine, refine_many
 from grasper.transforms import rotate, transform
 from grasper.verify import Verdict, verify
 
@@ -140,8 +140,8 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
 
     def consider(model, hypotheses):
         nonlocal best
-        for hypothesis in hypotheses:
-            refined = refine(scene_cloud.points, model, hypothesis.T_model_scene, config.refine)
+        starts = [h.T_model_scene for h in hypotheses]  # matcher hypotheses or coarse ICP results
+        for refined in refine_many(scene_cloud.points, model, starts, config.refine):
             pose = _check(frame, scene, check_points, model, refined.T_model_scene, config)
             if pose.verdict.accepted and (best is None or pose.verdict.score > best[0].verdict.score):
                 best = (pose, model)
@@ -163,7 +163,7 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
         quick = config.refine.model_copy(
             update={"distances_m": config.refine.distances_m[:1], "iterations": 5, "max_points": m.sweep_points}
         )
-        coarse = [refine(scene_cloud.points, model, h.T_model_scene, quick) for h in sweep]
+        coarse = refine_many(scene_cloud.points, model, [h.T_model_scene for h in sweep], quick)
         consider(model, sorted(coarse, key=lambda r: (-r.fitness, r.rmse_m))[: m.sweep_checks])
     if best is None and candidates and config.matching.full_fallback:
         # nothing stood upright: the likeliest model once more, in any orientation

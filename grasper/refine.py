@@ -75,3 +75,75 @@ def refine(
                 break
         fitness, rmse = float(ok.mean()), float(np.sqrt(np.mean(d[ok] ** 2)))
     return Refined(T, fitness, rmse)
+
+
+def _steps(x: np.ndarray) -> np.ndarray:
+    """(H, 4, 4) motions of (H, 6) solutions (rotation vector, translation), as :func:`_step` builds them."""
+    out = np.tile(np.eye(4), (len(x), 1, 1))
+    angle = np.linalg.norm(x[:, :3], axis=1)
+    turn = angle > 1e-12
+    if turn.any():
+        a = x[turn, :3] / angle[turn, None]
+        K = np.zeros((len(a), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
+        K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
+        s, c = np.sin(angle[turn])[:, None, None], np.cos(angle[turn])[:, None, None]
+        out[turn, :3, :3] = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    out[:, :3, 3] = x[:, 3:]
+    return out
+
+
+def refine_many(
+    scene_points: np.ndarray, model, T_model_scenes: list[np.ndarray], config: RefineConfig = RefineConfig()
+) -> list[Refined]:
+    """:func:`refine` of many hypotheses at once: one KD-tree query and one batched solve per step.
+
+    The same steps as :func:`refine` run hypothesis by hypothesis (each stops where it
+    converges or loses its correspondences); the batch only shares the work (the upright
+    sweep's coarse ranking refines dozens of poses per cluster).
+    """
+    if not len(T_model_scenes):
+        return []
+    T = np.array([np.asarray(t, dtype=np.float64) for t in T_model_scenes])  # (H, 4, 4)
+    src = np.asarray(scene_points, dtype=np.float64)
+    src = src[:: max(1, -(-len(src) // config.max_points))]
+    H, n = len(T), len(src)
+    fitness, rmse = np.zeros(H), np.full(H, np.inf)
+    lost = np.zeros(H, dtype=bool)
+    for distance in config.distances_m:
+        active = ~lost
+        for _ in range(config.iterations):
+            if not active.any():
+                break
+            idx_h = np.flatnonzero(active)
+            p = np.einsum("hij,nj->hni", T[idx_h, :3, :3], src) + T[idx_h, None, :3, 3]
+            d, idx = model.tree.query(p.reshape(-1, 3), distance_upper_bound=distance)
+            d, idx = d.reshape(len(idx_h), n), idx.reshape(len(idx_h), n)
+            ok = np.isfinite(d)
+            few = ok.sum(axis=1) < 6
+            if few.any():
+                gone = idx_h[few]
+                lost[gone], active[gone] = True, False
+                fitness[gone], rmse[gone] = ok[few].mean(axis=1), np.inf
+            keep = ~few
+            if not keep.any():
+                break
+            idx_h, p, d, idx, ok = idx_h[keep], p[keep], d[keep], idx[keep], ok[keep]
+            safe = np.where(ok, idx, 0)
+            q, nrm = model.dense[safe], model.dense_normals[safe]
+            A = np.concatenate([np.cross(p, nrm), nrm], axis=2) * ok[..., None]
+            b = np.einsum("hni,hni->hn", nrm, q - p) * ok
+            AtA, Atb = np.einsum("hni,hnj->hij", A, A), np.einsum("hni,hn->hi", A, b)
+            try:
+                x = np.linalg.solve(AtA, Atb[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                x = np.array([np.linalg.lstsq(M, v, rcond=None)[0] for M, v in zip(AtA, Atb)])
+            step = _steps(x)
+            T[idx_h] = step @ T[idx_h]
+            fitness[idx_h] = ok.mean(axis=1)
+            rmse[idx_h] = np.sqrt(np.where(ok, d, 0.0).__pow__(2).sum(axis=1) / ok.sum(axis=1))
+            still = (np.abs(step[:, :3, 3]).max(axis=1) >= config.converged_m) | (
+                np.abs(step[:, :3, :3] - np.eye(3)).max(axis=(1, 2)) >= 1e-4
+            )
+            active[idx_h[~still]] = False
+    return [Refined(T[h], float(fitness[h]), float(rmse[h])) for h in range(H)]

@@ -161,3 +161,27 @@ def test_the_upright_sweep_stands_the_model_under_the_cluster_in_every_turn():
         T = np.linalg.inv(refine(scene_points, model, h.T_model_scene, config.refine).T_model_scene)
         errors.append(truth.query(points @ T[:3, :3].T + T[:3, 3])[0].mean())
     assert min(errors) < 0.005  # one of the turns refines onto the true pose (ADD-S under 5 mm)
+
+
+def test_batched_icp_gives_the_poses_of_one_by_one_icp(records):
+    """The upright sweep's coarse ranking refines its hypotheses in one batch: the same poses."""
+    from grasper.config import GrasperConfig
+    from grasper.models import build_model
+    from grasper.refine import refine, refine_many
+
+    config = GrasperConfig()
+    model = build_model(records["mug"], "mug", config)
+    rng = np.random.default_rng(3)
+    scene = model.dense[rng.choice(len(model.dense), 400, replace=False)] + rng.normal(0, 0.001, (400, 3))
+    starts = [yaw_pose(rng.normal(0, 0.01), rng.normal(0, 0.01), 0.0, 0.3 * k) for k in range(12)]
+    far = np.eye(4)
+    far[:3, 3] = (1.0, 0.0, 0.0)  # nothing within reach: stops at once
+    starts.append(far)
+    quick = config.refine.model_copy(update={"iterations": 5})
+    one = [refine(scene, model, T, quick) for T in starts]
+    many = refine_many(scene, model, starts, quick)
+    for a, b in zip(one, many):
+        assert np.allclose(a.T_model_scene, b.T_model_scene, atol=1e-9)
+        assert a.fitness == pytest.approx(b.fitness) and (a.rmse_m == pytest.approx(b.rmse_m) or a.rmse_m == b.rmse_m)
+    assert many[-1].fitness == 0.0 and many[-1].rmse_m == float("inf")
+    assert refine_many(scene, model, []) == []
