@@ -15,8 +15,7 @@ Two numbers, both in 0..1:
   saw faces a side the record holds no observation of, and is left out. ``coverage_all``
   counts every point; it must clear ``min_coverage_all``.
 - ``colour``: of the explained points bright enough to have a hue, the fraction whose
-  chromaticity agrees with the model's nearest point (1 when the record has no colours);
-  points explained by completed surface are not compared (completion guesses no colour).
+  chromaticity agrees with the model's nearest point (1 when the record has no colours).
 
 A wrong object (or none of the library's) leaves part of the cluster unexplained, pokes
 into seen free space or has the wrong colours where it lies; the pose is accepted when
@@ -93,10 +92,6 @@ def _chroma(rgb: np.ndarray, min_brightness: float) -> tuple[np.ndarray, np.ndar
 
 
 def _colour(cluster_colours, model, idx: np.ndarray, explained: np.ndarray, config: VerifyConfig) -> float:
-    observed = getattr(model, "dense_observed", None)
-    if observed is not None:  # completed surface has no colour of its own to compare with
-        explained = explained.copy()
-        explained[explained] = observed[idx[explained]]
     if cluster_colours is None or model.dense_colours is None or not explained.any():
         return 1.0
     seen, bright_s = _chroma(np.asarray(cluster_colours)[explained], config.min_brightness)
