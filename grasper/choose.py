@@ -275,7 +275,8 @@ class GraspChooser:
                     if T[2, 2] > max_up:
                         continue
                     cost = c.tilt_weight * np.radians(abs(tilt)) + c.spin_weight * np.radians(abs(spin))
-                    raw.append((pose.verdict.score - cost - c.posture_weight * posture_distance(T), cost, k, grasp, tilt, spin, T))
+                    estimate = pose.verdict.score - cost - c.posture_weight * posture_distance(T)
+                    raw.append((estimate, cost, k, grasp, tilt, spin, T))
         raw.sort(key=lambda r: -r[0])
         own_by_pose: dict[int, np.ndarray] = {}
         out: list[Candidate] = []
@@ -316,7 +317,8 @@ class GraspChooser:
         """
         c = self.config
         limit = c.ik_checks + c.max_per_object  # more are never checked nor returned
-        reachable, unchecked = self._check(self.candidates(detection, plane, others_tree, limit=limit), plane, others_tree)
+        ranked = self.candidates(detection, plane, others_tree, limit=limit)
+        reachable, unchecked = self._check(ranked, plane, others_tree)
         if not reachable and c.spins_deg:
             spins = tuple(s for s in c.spins_deg if s)
             spun = self.candidates(detection, plane, others_tree, spins, limit=limit)

@@ -154,7 +154,8 @@ def _resting_up(points: np.ndarray, config: GrasperConfig) -> np.ndarray:
 
 def _seen_directions(geometry, config: GrasperConfig) -> np.ndarray:
     """The observed points' unit normals, one per cell of a grid on the unit sphere that holds
-    at least ``seen_min_share`` of them (a few stray normals are not a seen side)."""
+    at least ``seen_min_share`` of them (a few stray normals are not a seen side).
+    """
     _, normals = geometry.observed_cloud()
     n = np.asarray(normals, dtype=np.float64)
     n = n[np.all(np.isfinite(n), axis=1)]
