@@ -311,7 +311,7 @@ class GraspChooser:
     def choose(self, detection, plane, others_tree) -> list[Candidate]:
         """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first.
 
-        When none of them is reachable, the grasps turned about their approach axes
+        When the IK reached none of them (or there were none), the grasps turned about their approach axes
         (``spins_deg``) are ranked and checked the same way: a person's pinch across a box's
         diagonal becomes one across its faces, which the robot may reach where the taught one fails.
         """
@@ -319,7 +319,7 @@ class GraspChooser:
         limit = c.ik_checks + c.max_per_object  # more are never checked nor returned
         ranked = self.candidates(detection, plane, others_tree, limit=limit)
         reachable, unchecked = self._check(ranked, plane, others_tree)
-        if not reachable and c.spins_deg:
+        if not reachable and c.spins_deg and (c.ik_checks > 0 or not ranked):  # IK refused them all, or none
             spins = tuple(s for s in c.spins_deg if s)
             spun = self.candidates(detection, plane, others_tree, spins, limit=limit)
             reachable, more = self._check(spun, plane, others_tree)
