@@ -29,7 +29,9 @@ class MergeConfig(Section):
         ransac_iterations: RANSAC tries.
         icp_distance_m: correspondence distance of the final ICP.
         min_fitness: share of the new surface that must lie on the stored one (within
-            ``2 * voxel_m``) for the demonstration to count as the same object.
+            ``2 * voxel_m``) for the demonstration to count as the same object. A second
+            demonstration of the same mug scores about 0.99; a duck registered onto the mug's
+            seen surface 0.54-0.59 (and passed 0.6 now and then).
         max_rmse_m: largest accepted ICP residual.
         max_tilt_deg: how far the registration may tip the object's up axis.
     """
@@ -37,7 +39,7 @@ class MergeConfig(Section):
     voxel_m: float = Field(0.005, gt=0)
     ransac_iterations: int = Field(100000, ge=1000)
     icp_distance_m: float = 0.008
-    min_fitness: float = Field(0.6, gt=0, le=1)
+    min_fitness: float = Field(0.75, gt=0, le=1)
     max_rmse_m: float = Field(0.0045, gt=0)
     max_tilt_deg: float = 25.0
 
