@@ -66,7 +66,9 @@ def _probe(frame, cluster, scene_cloud, count: int) -> _Probe:
     step = max(1, -(-len(cluster.points) // count))
     pixels = cluster.pixels[::step]
     points = cluster.points[::step]
-    _, nearest = cKDTree(scene_cloud.points).query(points)
+    if scene_cloud.point_tree is None:
+        scene_cloud.point_tree = cKDTree(scene_cloud.points)
+    _, nearest = scene_cloud.point_tree.query(points)
     return _Probe(points, frame.rgb[pixels[:, 1], pixels[:, 0]], scene_cloud.normals[nearest])
 
 

@@ -13,11 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from demograsp.geometry import axis_angle_matrix
 from grasper.config import RefineConfig
-from grasper.transforms import transform
 
-__all__ = ["Refined", "refine"]
+__all__ = ["Refined", "refine", "refine_many"]
 
 
 @dataclass(frozen=True)
@@ -29,27 +27,6 @@ class Refined:
     rmse_m: float
 
 
-def _step(p: np.ndarray, q: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """The small motion (4x4) that best moves points ``p`` onto the planes (``q``, ``n``)."""
-    A = np.empty((len(p), 6))
-    A[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]  # p x n, written out (np.cross is slow on small arrays)
-    A[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
-    A[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
-    A[:, 3:] = n
-    b = np.einsum("ij,ij->i", n, q - p)
-    AtA, Atb = A.T @ A, A.T @ b
-    try:
-        x = np.linalg.solve(AtA, Atb)
-    except np.linalg.LinAlgError:  # degenerate (a plane slides along itself): the least-squares motion
-        x, *_ = np.linalg.lstsq(AtA, Atb, rcond=None)
-    T = np.eye(4)
-    angle = float(np.linalg.norm(x[:3]))
-    if angle > 1e-12:
-        T[:3, :3] = axis_angle_matrix(x[:3] / angle, angle)
-    T[:3, 3] = x[3:]
-    return T
-
-
 def refine(
     scene_points: np.ndarray, model, T_model_scene: np.ndarray, config: RefineConfig = RefineConfig()
 ) -> Refined:
@@ -58,23 +35,7 @@ def refine(
     One run per correspondence distance of ``config.distances_m``, each up to
     ``config.iterations`` steps.
     """
-    T = np.asarray(T_model_scene, dtype=np.float64).copy()
-    src = np.asarray(scene_points, dtype=np.float64)
-    src = src[:: max(1, -(-len(src) // config.max_points))]
-    fitness, rmse = 0.0, float("inf")
-    for distance in config.distances_m:
-        for _ in range(config.iterations):
-            p = transform(T, src)
-            d, idx = model.tree.query(p, distance_upper_bound=distance)
-            ok = np.isfinite(d)
-            if ok.sum() < 6:
-                return Refined(T, float(ok.mean()), float("inf"))
-            step = _step(p[ok], model.dense[idx[ok]], model.dense_normals[idx[ok]])
-            T = step @ T
-            if np.abs(step[:3, 3]).max() < config.converged_m and np.abs(step[:3, :3] - np.eye(3)).max() < 1e-4:
-                break
-        fitness, rmse = float(ok.mean()), float(np.sqrt(np.mean(d[ok] ** 2)))
-    return Refined(T, fitness, rmse)
+    return refine_many(scene_points, model, [T_model_scene], config)[0]
 
 
 def _steps(x: np.ndarray) -> np.ndarray:
@@ -98,9 +59,9 @@ def refine_many(
 ) -> list[Refined]:
     """:func:`refine` of many hypotheses at once: one KD-tree query and one batched solve per step.
 
-    The same steps as :func:`refine` run hypothesis by hypothesis (each stops where it
-    converges or loses its correspondences); the batch only shares the work (the upright
-    sweep's coarse ranking refines dozens of poses per cluster).
+    Each hypothesis runs its own steps (it stops where it converges or loses its
+    correspondences); the batch only shares the work (the upright sweep's coarse ranking
+    refines dozens of poses per cluster).
     """
     if not len(T_model_scenes):
         return []

@@ -164,7 +164,7 @@ def test_the_upright_sweep_stands_the_model_under_the_cluster_in_every_turn():
 
 
 def test_batched_icp_gives_the_poses_of_one_by_one_icp(records):
-    """The upright sweep's coarse ranking refines its hypotheses in one batch: the same poses."""
+    """Hypotheses refined in one batch end where each refined alone ends: they do not interfere."""
     from grasper.config import GrasperConfig
     from grasper.models import build_model
     from grasper.refine import refine, refine_many
