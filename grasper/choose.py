@@ -9,7 +9,9 @@ where the person's did while the approach levels out (a person's forearm often c
 below, where the robot's arm would go through the table) or comes from above; each degree
 of tilt costs utility. Every candidate is slid along its closing axis so the fingers sit
 evenly about the stored shape's section between them (a person's pinch is rarely centred),
-its opening widened when that section needs it. A candidate is kept when
+its opening widened when that section needs it; before that it is squared up: turned up to
+``square_deg`` about the axis across its fingers to where that section is narrowest (a hand
+fitted from a partial demonstration is often 20 degrees off, and a slanted pinch slips). A candidate is kept when
 
 - its approach climbs no more than ``max_approach_up_deg`` above the horizontal;
 - its opening is within the gripper's range (:data:`demograsp.hsr.gripper.MAX_OPENING_M`);
@@ -246,13 +248,16 @@ class GraspChooser:
             return False
         return not collisions(pre)
 
-    def candidates(self, detection, plane, others_tree, spins_deg=(0.0,), limit: int | None = None) -> list[Candidate]:
+    def candidates(
+        self, detection, plane, others_tree, spins_deg=(0.0,), limit: int | None = None, square: bool = True
+    ) -> list[Candidate]:
         """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first.
 
         ``spins_deg``: each grasp also turned this much about its approach axis (the closing
         direction turns; a spun grasp gives up ``spin_weight`` per radian). ``limit``: stop
         once this many distinct candidates passed (they are checked in the order of their
-        utility before centring, which centring changes only a little).
+        utility before centring, which centring changes only a little). ``square``: square each
+        grasp up (:func:`_squared`; one whose squared pose climbs or is blocked is dropped).
         """
         c = self.config
         model = detection.model
@@ -288,6 +293,11 @@ class GraspChooser:
                 own_by_pose[k] = transform(pose.T_base_object, model.dense)
             own = own_by_pose[k]
             opening = grasp.opening_m
+            turn = 0.0
+            if square:
+                T, turn = _squared(T, opening, own, c)
+                if T[2, 2] > max_up:
+                    continue
             if c.centre_fingers:
                 T, opening = _centred(T, opening, own, c)
                 if opening is None:
@@ -297,7 +307,8 @@ class GraspChooser:
             out.append(
                 Candidate(
                     k,
-                    f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}",
+                    f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}"
+                    f"{f' square{turn:+.1f}'.rstrip('0').rstrip('.') if turn else ''}",
                     pose.T_base_object,
                     T,
                     opening,
@@ -311,19 +322,24 @@ class GraspChooser:
     def choose(self, detection, plane, others_tree) -> list[Candidate]:
         """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first.
 
-        When the IK reached none of them (or there were none), the grasps turned about their approach axes
-        (``spins_deg``) are ranked and checked the same way: a person's pinch across a box's
-        diagonal becomes one across its faces, which the robot may reach where the taught one fails.
+        The grasps are squared up first (:func:`_squared`). When the IK reached none of them (or
+        there were none), the next of these is ranked and checked the same way: the grasps as
+        taught (not squared), then turned about their approach axes (``spins_deg``: a person's
+        pinch across a box's diagonal becomes one across its faces, which the robot may reach
+        where the taught one fails), squared, then not.
         """
         c = self.config
         limit = c.ik_checks + c.max_per_object  # more are never checked nor returned
-        ranked = self.candidates(detection, plane, others_tree, limit=limit)
-        reachable, unchecked = self._check(ranked, plane, others_tree)
-        if not reachable and c.spins_deg and (c.ik_checks > 0 or not ranked):  # IK refused them all, or none
-            spins = tuple(s for s in c.spins_deg if s)
-            spun = self.candidates(detection, plane, others_tree, spins, limit=limit)
-            reachable, more = self._check(spun, plane, others_tree)
-            unchecked = unchecked + more
+        squares = (True, False) if c.square_deg > 0 and c.square_axes else (False,)
+        spins = tuple(s for s in c.spins_deg if s)
+        passes = [((0.0,), sq) for sq in squares] + ([(spins, sq) for sq in squares] if spins else [])
+        reachable, unchecked = [], []
+        for k, (spin, sq) in enumerate(passes):
+            ranked = self.candidates(detection, plane, others_tree, spin, limit=limit, square=sq)
+            found, more = self._check(ranked, plane, others_tree)
+            reachable, unchecked = found, unchecked + more
+            if reachable or (c.ik_checks == 0 and unchecked):  # reached, or the IK was not asked and some passed
+                break
         return (reachable + unchecked)[: c.max_per_object]
 
     def _check(self, ranked: list[Candidate], plane, others_tree) -> tuple[list[Candidate], list[Candidate]]:
@@ -362,6 +378,59 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     if need > MAX_OPENING_M:
         return T, None
     return T, max(opening_m, need)
+
+
+def _section(T: np.ndarray, depth_m: float, half_x: float, own_base: np.ndarray) -> tuple[float, float] | None:
+    """(lo, hi) along the palm's closing (y) axis of the object's points between the fingers, or None."""
+    local = transform(np.linalg.inv(T), own_base)
+    band = local[(np.abs(local[:, 0]) < half_x) & (local[:, 2] > 0.0) & (local[:, 2] < depth_m)]
+    if len(band) == 0:
+        return None
+    return float(band[:, 1].min()), float(band[:, 1].max())
+
+
+def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig) -> tuple[np.ndarray, float]:
+    """``T`` turned through the pinch point to where the object's section between the fingers is narrowest.
+
+    Turns of up to ``square_deg`` either way in ``square_step_deg`` steps are tried about each
+    axis of ``square_axes`` alone (the finger axis x, the approach axis z); one is taken when the
+    section narrows by more than ``square_slack_m`` per 10 degrees of it (so a round section
+    keeps the taught grasp). Returns the palm pose and the turn taken (degrees, 0 for none).
+    """
+    depth = max(fingertip_depth(opening_m), 0.01)
+    half_x = config.finger_box_m[0] / 2
+    base = _section(T, depth, half_x, own_base)
+    if base is None:
+        return T, 0.0
+    steps = np.arange(config.square_step_deg, config.square_deg + 1e-9, config.square_step_deg)
+    best, best_cost, turn = T, base[1] - base[0], 0.0
+    for axis in (_AXES[name] for name in config.square_axes):
+        for deg in np.concatenate([steps, -steps]):
+            turned = T @ _about(axis, float(deg), depth)
+            section = _section(turned, depth, half_x, own_base)
+            if section is None:
+                continue
+            cost = section[1] - section[0] + config.square_slack_m * abs(deg) / 10.0
+            if cost < best_cost:
+                best, best_cost, turn = turned, cost, float(deg)
+    return best, turn
+
+
+_AXES = {"approach": 2, "fingers": 0}
+
+
+def _about(axis: int, deg: float, depth_m: float) -> np.ndarray:
+    """hand_palm_link turned ``deg`` about its ``axis`` (0: x, 2: z) through the pinch point ``depth_m`` along z."""
+    a = np.radians(deg)
+    c, s = np.cos(a), np.sin(a)
+    R = np.eye(4)
+    if axis == 2:
+        R[:2, :2] = [[c, -s], [s, c]]
+    else:
+        R[1:3, 1:3] = [[c, -s], [s, c]]
+    to, back = np.eye(4), np.eye(4)
+    to[2, 3], back[2, 3] = depth_m, -depth_m
+    return to @ R @ back
 
 
 @lru_cache(maxsize=4)

@@ -9,6 +9,8 @@ Lengths in metres, angles in degrees where the name says ``_deg``.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from demograsp.config import Section
@@ -287,6 +289,18 @@ class ChooseConfig(Section):
             the stored shape's cross-section between them, and widen the opening when that
             cross-section needs it (a person's pinch is rarely centred; a parallel gripper's is).
         centre_margin_m: the opening is at least the cross-section's width plus this.
+        square_deg: before centring, each grasp is turned through its pinch point about the
+            axes of ``square_axes`` by up to this much (in ``square_step_deg`` steps) to where the
+            stored shape's section between the fingers is narrowest: a pinch squared up
+            to the faces it closes on (a hand fitted from a partial demonstration is often
+            some 20 degrees off, and a slanted pinch slips). 0 turns nothing.
+        square_step_deg: the step of those turns.
+        square_axes: which turns are tried: ``"fingers"`` (about the palm's x, across the
+            fingers: the approach and the closing line tilt together) and ``"approach"``
+            (about z). Only the first by default: on records with hand surface left in
+            them (the soup can's), turning about the approach made the grasps worse.
+        square_slack_m: a turn is taken only when it narrows the section by more than this per
+            10 degrees (a round section is as wide every way: the person's grasp stays).
         max_per_object: at most this many grasps per object in a result.
         same_m, same_deg: a candidate this close to a better one (palm position and turn) repeats it.
         ik_checks: whole-body IK runs per object at most (best candidates first).
@@ -315,6 +329,10 @@ class ChooseConfig(Section):
     spin_weight: float = Field(0.3, ge=0)
     centre_fingers: bool = True
     centre_margin_m: float = Field(0.01, ge=0)
+    square_deg: float = Field(30.0, ge=0, le=90)
+    square_step_deg: float = Field(7.5, gt=0)
+    square_slack_m: float = Field(0.001, ge=0)
+    square_axes: tuple[Literal["approach", "fingers"], ...] = ("fingers",)
     max_per_object: int = Field(6, ge=1)
     same_m: float = Field(0.01, ge=0)
     same_deg: float = Field(10.0, ge=0)

@@ -75,7 +75,9 @@ class HandFitConfig(Section):
     Attributes:
         threads: torch intra-op threads.
         seed: seeds the subsampling of the hand points.
-        max_hand_points: hand points used (a random subset beyond).
+        max_hand_points: hand points used beyond: a subset drawn by each point's position
+            (a hash of its millimetre cell), so a point's place in the list does not decide
+            whether it is used (see :func:`_stable_subset`).
         min_hand_points: fewer hand points are refused (InputError).
         min_object_points: fewer object points are refused.
         far_from_object_m: hand points farther than this from the object are the forearm
@@ -402,12 +404,10 @@ class _Problem:
 
         from demograsp.hand.torch_model import TorchHand
 
-        rng = np.random.default_rng(config.seed)
-        if len(hand) > config.max_hand_points:
-            keep = np.sort(rng.choice(len(hand), config.max_hand_points, replace=False))
-            hand, hand_n = hand[keep], hand_n[keep]
+        keep = _stable_subset(hand, config.max_hand_points, config.seed)
+        hand, hand_n = hand[keep], hand_n[keep]
         hand_n = hand_n / np.maximum(np.linalg.norm(hand_n, axis=1, keepdims=True), 1e-12)
-        coarse = np.sort(rng.choice(len(hand), min(config.coarse_points, len(hand)), replace=False))
+        coarse = _stable_subset(hand, config.coarse_points, config.seed + 1)
         obj_n = obj_n / np.maximum(np.linalg.norm(obj_n, axis=1, keepdims=True), 1e-12)
         model = TorchHand(ADULT_HAND, torch.float32)
         sils = []
@@ -448,6 +448,27 @@ class _Problem:
             length_base_m=float(middle.base_xyz_m[0]),
             length_fingers_m=float(sum(middle.lengths_m)),
         )
+
+
+def _stable_subset(points: np.ndarray, count: int, seed: int) -> np.ndarray:
+    """Sorted indices of up to ``count`` points, picked by a hash of each point's millimetre cell.
+
+    A random draw by index changes entirely when one point is added or lost upstream (a
+    re-run of the fusion often differs by a few); this one keeps nearly every point it kept
+    before, so the fit sees nearly the same data and teaching the same folder twice gives
+    nearly the same hand.
+    """
+    if len(points) <= count:
+        return np.arange(len(points))
+    cells = np.floor(np.asarray(points, dtype=np.float64) / 1e-3).astype(np.int64).view(np.uint64)
+    with np.errstate(over="ignore"):
+        h = np.full(len(points), np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(1))
+        for k in range(3):  # splitmix64-style mixing of the three cell coordinates
+            h = (h ^ cells[:, k]) * np.uint64(0xBF58476D1CE4E5B9)
+            h ^= h >> np.uint64(31)
+            h *= np.uint64(0x94D049BB133111EB)
+            h ^= h >> np.uint64(29)
+    return np.sort(np.argsort(h, kind="stable")[:count])
 
 
 def _frame(x_axis: np.ndarray, roll: float) -> np.ndarray:

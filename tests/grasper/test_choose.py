@@ -7,7 +7,7 @@ import pytest
 
 from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
 from demograsp.hsr.kinematics import JOINTS_BY_NAME
-from grasper.choose import GraspChooser, _centred
+from grasper.choose import GraspChooser, _about, _centred, _squared
 from grasper.config import ChooseConfig
 from grasper.scene import SupportPlane
 
@@ -35,6 +35,45 @@ def test_fingers_are_centred_on_the_section_between_them():
     assert wider == pytest.approx(0.1 + config.centre_margin_m)
     assert _centred(np.eye(4), opening, _slab(-0.08, 0.08, depth), config)[1] is None
     assert 0.16 > MAX_OPENING_M
+
+
+def _box_surface(half: tuple[float, float, float], centre: np.ndarray, step: float = 0.004) -> np.ndarray:
+    """Points on the faces of a box (palm frame)."""
+    axes = [np.arange(-h, h + 1e-9, step) for h in half]
+    out = []
+    for k in range(3):
+        i, j = [a for a in range(3) if a != k]
+        u, v = np.meshgrid(axes[i], axes[j])
+        for sign in (-1.0, 1.0):
+            face = np.zeros((u.size, 3))
+            face[:, i], face[:, j], face[:, k] = u.ravel(), v.ravel(), sign * half[k]
+            out.append(face)
+    return np.concatenate(out) + centre
+
+
+def test_a_slanted_pinch_is_squared_up_to_the_faces_between_the_fingers():
+    config = ChooseConfig(square_axes=("fingers", "approach"))
+    opening = 0.08
+    depth = fingertip_depth(opening)
+    # a 4 x 6 x 5 cm box (x across the fingers, y along the closing axis, z along the approach) at the pinch point
+    box = _box_surface((0.02, 0.03, 0.025), np.array([0.0, 0.0, depth]))
+    for axis in (2, 0):  # a pinch slanted 20 degrees about the approach, then about the finger axis
+        slanted = _about(axis, 20.0, depth)
+        squared, turn = _squared(slanted, opening, box, config)
+        assert turn in (-15.0, -22.5)  # turned back to within 5 degrees (7.5-degree steps)
+        closing = squared[:3, 1]
+        assert np.degrees(np.arccos(min(abs(closing[1]), 1.0))) < 8.0  # closes across the y faces again
+        assert np.allclose(squared @ np.array([0.0, 0.0, depth, 1.0]), [0.0, 0.0, depth, 1.0])  # about the pinch point
+    assert _squared(np.eye(4), opening, box, config) == (pytest.approx(np.eye(4)), 0.0)  # a square pinch stays
+    # by default only the turn across the fingers is tried
+    assert _squared(_about(2, 20.0, depth), opening, box, ChooseConfig())[1] == 0.0
+    assert _squared(_about(0, 20.0, depth), opening, box, ChooseConfig())[1] < 0.0
+    # a round section is as wide every way: the taught grasp stays
+    a = np.linspace(0.0, 2 * np.pi, 90, endpoint=False)
+    z = np.arange(-0.03, depth + 0.05, 0.004)
+    can = np.stack(np.broadcast_arrays(0.03 * np.cos(a)[:, None], 0.03 * np.sin(a)[:, None], z[None]), -1).reshape(-1, 3)
+    spun = _about(2, 20.0, depth)
+    assert _squared(spun, opening, can, config) == (pytest.approx(spun), 0.0)
 
 
 def test_a_pregrasp_that_pushes_the_base_into_the_table_is_refused():
@@ -133,7 +172,7 @@ def _diagonal_pinch_detection(spin_deg: float):
 
 def test_a_pinch_too_wide_for_the_gripper_is_turned_about_its_approach_onto_the_faces():
     detection, plane = _diagonal_pinch_detection(60.0)  # across the diagonal: a 14 cm section
-    chooser = GraspChooser(ChooseConfig(ik_checks=0))
+    chooser = GraspChooser(ChooseConfig(ik_checks=0, square_deg=0.0))  # squaring alone turns 30 degrees at most
     assert chooser.candidates(detection, plane, None) == []  # no tilt or flip fits the gripper
     spun = chooser.candidates(detection, plane, None, spins_deg=(-60.0, -30.0))
     assert spun and all("spin" in c.source for c in spun)

@@ -21,7 +21,7 @@ from demograsp.hand import (
 )
 from demograsp.hand.mesh import hand_mesh
 from demograsp.hand.torch_model import TorchHand, box_sdf, capsule_sdf, rodrigues
-from teacher.hand_fit import HandFitConfig, HandObservation, Silhouette, fit_hand
+from teacher.hand_fit import HandFitConfig, HandObservation, Silhouette, _stable_subset, fit_hand
 from tests.teacher.hand_observations import keypoint_errors_mm
 
 TARGET_MM = 10.0  # issue 7, part 4: thumb tip, index tip and wrist each within 10 mm
@@ -124,6 +124,22 @@ def test_fit_on_a_recorded_demo_meets_the_keypoint_target(hand_observation):
     assert sum(d.fine_loss is not None for d in fit.initialisations) == config.keep
     assert fit.loss == min(d.fine_loss for d in fit.initialisations if d.fine_loss is not None)
     assert np.isfinite(fit.mesh_vertices_m).all() and fit.mesh_faces.max() < len(fit.mesh_vertices_m)
+
+
+def test_the_hand_point_subset_keeps_its_points_when_a_few_upstream_are_lost():
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-0.05, 0.05, size=(4000, 3))
+    kept = _stable_subset(points, 1500, seed=0)
+    assert len(kept) == 1500 and np.all(np.diff(kept) > 0)
+    lost = rng.choice(4000, 20, replace=False)  # a re-run of the fusion loses a few points
+    rest = np.delete(points, lost, axis=0)
+    again = rest[_stable_subset(rest, 1500, seed=0)]
+    shared = len({tuple(p) for p in points[kept]} & {tuple(p) for p in again})
+    assert shared >= 1500 - 20  # at most the lost ones are swapped (a random draw by index keeps about half)
+    octants = np.bincount(((points[kept] > 0) * [1, 2, 4]).sum(1), minlength=8)
+    assert octants.min() > 1500 / 8 * 0.8  # spread over the hand, not clumped
+    assert set(_stable_subset(points, 1500, seed=1)) != set(kept)
+    assert np.array_equal(_stable_subset(points[:100], 1500, seed=0), np.arange(100))
 
 
 def _observation(n=200, m=100):
