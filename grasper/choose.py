@@ -11,7 +11,8 @@ of tilt costs utility. Every candidate is slid along its closing axis so the fin
 evenly about the stored shape's section between them (a person's pinch is rarely centred),
 its opening widened when that section needs it; before that it is squared up: turned up to
 ``square_deg`` about the axis across its fingers to where that section is narrowest (a hand
-fitted from a partial demonstration is often 20 degrees off, and a slanted pinch slips). A candidate is kept when
+fitted from a partial demonstration is often 20 degrees off, and a slanted pinch slips).
+A candidate is kept when
 
 - its approach climbs no more than ``max_approach_up_deg`` above the horizontal;
 - its opening is within the gripper's range (:data:`demograsp.hsr.gripper.MAX_OPENING_M`);
@@ -334,7 +335,7 @@ class GraspChooser:
         spins = tuple(s for s in c.spins_deg if s)
         passes = [((0.0,), sq) for sq in squares] + ([(spins, sq) for sq in squares] if spins else [])
         reachable, unchecked = [], []
-        for k, (spin, sq) in enumerate(passes):
+        for spin, sq in passes:
             ranked = self.candidates(detection, plane, others_tree, spin, limit=limit, square=sq)
             found, more = self._check(ranked, plane, others_tree)
             reachable, unchecked = found, unchecked + more

@@ -19,7 +19,7 @@ Frames: everything in the MODEL frame (the camera frame of the first fused frame
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -249,6 +249,19 @@ class Completion:
     confidence: float
     weights_sha256: str
     threshold: float = 0.5
+
+    def without(self, drop_point: np.ndarray, drop_vertex: np.ndarray) -> Completion:
+        """The completion less the added points and mesh vertices flagged (their triangles go too)."""
+        keep = ~np.asarray(drop_vertex, dtype=bool)
+        faces = self.added_faces[keep[self.added_faces].all(axis=1)] if len(self.added_faces) else self.added_faces
+        remap = np.cumsum(keep) - 1
+        return replace(
+            self,
+            added_points=self.added_points[~drop_point],
+            added_normals=self.added_normals[~drop_point],
+            added_vertices=self.added_vertices[keep],
+            added_faces=remap[faces] if len(faces) else faces,
+        )
 
     def solid(self) -> np.ndarray:
         """(G, G, G) bool: the completed solid."""

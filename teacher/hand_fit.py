@@ -127,6 +127,14 @@ class HandFitConfig(Section):
         finger_factor_range: bounds on the finger length factors.
         natural_posture: the posture the joints start at and are weakly pulled to.
         w_*: weights of the terms.
+        strip_radius_m: object points this close to the fitted hand's surface whose normal
+            faces the hand surface's way are hand the segmenter called object, and are
+            removed from the object (:func:`on_hand_surface`; 0: none are).
+        strip_min_cos: the cosine between the two normals above which they face the same way.
+        strip_spacing_m: spacing of the samples of the fitted hand's surface used for it.
+        completion_clearance_m: completed surface closer than this to the fitted hand (or
+            inside it) is dropped: the object is not where the hand was (the network, seeing
+            the hand's shadow as unknown, often fills it).
     """
 
     threads: int = 1
@@ -184,6 +192,10 @@ class HandFitConfig(Section):
     w_finger_prior: float = 1e-5
     w_penetration: float = 10.0
     w_contact: float = 0.5
+    strip_radius_m: float = Field(0.005, ge=0.0, le=0.05)
+    strip_min_cos: float = Field(0.3, ge=-1.0, le=1.0)
+    strip_spacing_m: float = Field(0.0015, gt=0.0002, le=0.02)
+    completion_clearance_m: float | None = Field(0.002, ge=-0.02, le=0.02)
 
 
 @dataclass(frozen=True)
@@ -280,6 +292,40 @@ class HandFit:
     @property
     def hand_length_m(self) -> float:
         return hand_length_m(self.geometry)
+
+
+def on_hand_surface(points: np.ndarray, normals: np.ndarray, fit: HandFit, config: HandFitConfig) -> np.ndarray:
+    """Which object points (model frame) lie on the fitted hand's surface, facing its way: a boolean mask.
+
+    Hand pixels the segmenter called object are fused into the object volume where the hand
+    was: on the hand's surface, with the hand's outward normal. The object's own surface
+    next to a finger faces across it or against it (the finger touches it from outside), so
+    the normals tell the two apart where distance alone cannot (a small can wrapped by the
+    hand lies within millimetres of it nearly everywhere). The surface is sampled evenly
+    (``strip_spacing_m``, seeded: the same fit gives the same mask).
+    """
+    if config.strip_radius_m <= 0 or len(points) == 0 or len(fit.mesh_faces) == 0:
+        return np.zeros(len(points), dtype=bool)
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    mesh = trimesh.Trimesh(fit.mesh_vertices_m, fit.mesh_faces, process=False)
+    count = int(np.clip(mesh.area / config.strip_spacing_m**2, 1000, 200_000))
+    samples, face = trimesh.sample.sample_surface(mesh, count, seed=config.seed)
+    distance, nearest = cKDTree(samples).query(points, distance_upper_bound=config.strip_radius_m)
+    near = np.isfinite(distance)
+    cos = np.zeros(len(points))
+    cos[near] = np.einsum("ij,ij->i", normals[near], mesh.face_normals[face[nearest[near]]])
+    return near & (cos > config.strip_min_cos)
+
+
+def inside_hand(points: np.ndarray, fit: HandFit, clearance_m: float) -> np.ndarray:
+    """Which ``points`` (model frame) lie inside the fitted hand or within ``clearance_m`` of it."""
+    from demograsp.hand.mesh import hand_sdf
+
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    return hand_sdf(fit.geometry, fit.joint_angles, points, fit.T_model_hand) < clearance_m
 
 
 def _checked(name: str, array, columns: int = 3, min_rows: int = 0) -> np.ndarray:

@@ -210,16 +210,30 @@ class Teacher:
                 f"{frames.root}: the object could not be reconstructed ({len(obj_points)} surface points); "
                 "keep it in view, about 0.3-0.8 m from the camera"
             )
+        fit = stages.run("hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg)
+        from teacher.hand_fit import on_hand_surface
+
+        on_hand = on_hand_surface(obj_points, obj_normals, fit, cfg.hand_fit)
+        if len(obj_points) - on_hand.sum() >= 50:  # else the fit, not the surface, is wrong
+            obj_points, obj_normals = obj_points[~on_hand], obj_normals[~on_hand]
+            obj_colors = obj_colors[~on_hand] if obj_colors is not None else None
         completed = None
         all_points, all_normals, all_colors = obj_points, obj_normals, obj_colors
         if completion:
             completed = stages.run("complete", _complete, fusion, frames, obj_points, cfg)
+            clearance = cfg.hand_fit.completion_clearance_m
+            if clearance is not None:
+                from teacher.hand_fit import inside_hand
+
+                completed = completed.without(
+                    inside_hand(completed.added_points, fit, clearance),
+                    inside_hand(completed.added_vertices, fit, clearance),
+                )
             all_points, all_normals, all_colors = _with_completion(obj_points, obj_normals, obj_colors, completed)
         from teacher.grasp import object_frame, taught_grasp
 
         T_model_object = stages.run("object", object_frame, all_points, cfg.grasp)
         T_object_model = np.linalg.inv(T_model_object)
-        fit = stages.run("hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg)
         from teacher.record import transform_points
 
         keypoints_object = transform_points(T_object_model, fit.keypoints_model)
@@ -233,6 +247,7 @@ class Teacher:
             "hand_fit_residual_m": float(fit.residual_m),
             "segmentation_confidence": seg_confidence,
             "grasp_width_m": float(grasp.width_m),
+            "object_points_on_hand": float(on_hand.mean()) if len(on_hand) else 0.0,
         }
         provenance = {
             "teacher": "demograsp teach",

@@ -11,7 +11,7 @@ import numpy as np
 from demograsp.hand.model import HandGeometry, link_poses
 from demograsp.hand.shapes import hand_shapes
 
-__all__ = ["hand_mesh", "capsule_mesh", "box_mesh"]
+__all__ = ["hand_mesh", "hand_sdf", "capsule_mesh", "box_mesh"]
 
 
 def capsule_mesh(a, b, radius: float, segments: int = 12, cap_rings: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -90,3 +90,29 @@ def hand_mesh(
         all_faces.append(f + offset)
         offset += len(v)
     return np.concatenate(all_vertices), np.concatenate(all_faces)
+
+
+def hand_sdf(
+    geometry: HandGeometry, q: dict[str, float], points: np.ndarray, T_ref_hand: np.ndarray | None = None
+) -> np.ndarray:
+    """(N,) signed distance (metres) of ``points`` (N, 3, ``ref`` frame) to the posed hand: negative inside.
+
+    The hand is the union of the solids :func:`hand_mesh` tessellates (the minimum over them).
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    poses = link_poses(geometry, q, T_ref_hand)
+    best = np.full(len(points), np.inf)
+    for shape in hand_shapes(geometry):
+        T = poses[shape.link]
+        if shape.kind == "capsule":
+            a, b = (T[:3, :3] @ e + T[:3, 3] for e in shape.segment_in_link())
+            ab = b - a
+            u = np.clip((points - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+            d = np.linalg.norm(points - (a + u[:, None] * ab), axis=1) - shape.size_m[0]
+        else:
+            T_box = T @ shape.T_link_shape
+            local = (points - T_box[:3, 3]) @ T_box[:3, :3]
+            excess = np.abs(local) - np.asarray(shape.size_m) / 2.0
+            d = np.linalg.norm(np.maximum(excess, 0.0), axis=1) + np.minimum(excess.max(axis=1), 0.0)
+        best = np.minimum(best, d)
+    return best

@@ -71,7 +71,8 @@ def test_a_slanted_pinch_is_squared_up_to_the_faces_between_the_fingers():
     # a round section is as wide every way: the taught grasp stays
     a = np.linspace(0.0, 2 * np.pi, 90, endpoint=False)
     z = np.arange(-0.03, depth + 0.05, 0.004)
-    can = np.stack(np.broadcast_arrays(0.03 * np.cos(a)[:, None], 0.03 * np.sin(a)[:, None], z[None]), -1).reshape(-1, 3)
+    ring = np.broadcast_arrays(0.03 * np.cos(a)[:, None], 0.03 * np.sin(a)[:, None], z[None])
+    can = np.stack(ring, -1).reshape(-1, 3)
     spun = _about(2, 20.0, depth)
     assert _squared(spun, opening, can, config) == (pytest.approx(spun), 0.0)
 

@@ -93,6 +93,22 @@ def test_completion_never_moves_or_removes_the_observed_surface(completer, half_
     assert 0.0 <= result.confidence <= 1.0
 
 
+def test_completed_surface_taken_out_leaves_its_points_and_a_consistent_mesh(completer, half_seen_box):
+    _, sample, _ = half_seen_box
+    result = complete(sample["surface_points"], sample["depth_views"], CompletionConfig(), completer)
+    assert len(result.added_points) > 10 and len(result.added_faces) > 10
+    drop_point = np.arange(len(result.added_points)) % 3 == 0
+    drop_vertex = result.added_vertices[:, 0] > np.median(result.added_vertices[:, 0])
+    less = result.without(drop_point, drop_vertex)
+    np.testing.assert_array_equal(less.added_points, result.added_points[~drop_point])
+    np.testing.assert_array_equal(less.added_normals, result.added_normals[~drop_point])
+    np.testing.assert_array_equal(less.added_vertices, result.added_vertices[~drop_vertex])
+    kept = result.added_faces[(~drop_vertex)[result.added_faces].all(axis=1)]
+    assert 0 < len(less.added_faces) == len(kept) < len(result.added_faces)
+    np.testing.assert_array_equal(less.added_vertices[less.added_faces], result.added_vertices[kept])
+    assert len(result.without(drop_point & False, drop_vertex & False).added_faces) == len(result.added_faces)
+
+
 def test_completion_adds_the_unseen_side_of_a_box(completer, half_seen_box):
     """The shipped network, on a box seen from a third of the way round: it fills in more of the box."""
     from demograsp.volume_grid import mesh_occupancy

@@ -66,6 +66,61 @@ def test_torch_kinematics_and_solids_equal_the_numpy_model():
             assert state.solids.capsule_links[k] == shape.link
 
 
+def test_the_numpy_hand_sdf_equals_the_torch_solids():
+    from demograsp.hand.mesh import hand_sdf
+
+    model, q, scale, factors, R, t, state = _random_hands(np.random.default_rng(5), 3)
+    points = t[:, None, :] + np.random.default_rng(6).normal(scale=0.06, size=(3, 400, 3))
+    expected = state.solids.sdf(torch.as_tensor(points)).numpy()
+    for b in range(len(q)):
+        geometry = ADULT_HAND.scaled(scale[b], dict(zip(FINGER_NAMES, factors[b])))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R[b], t[b]
+        got = hand_sdf(geometry, dict(zip(model.joint_names, q[b])), points[b], T)
+        np.testing.assert_allclose(got, expected[b], atol=2e-6)  # the torch box is smoothed by 1e-6 m
+    assert (expected < 0).any() and (expected > 0.01).any()  # the points reach inside and far outside
+
+
+def _posed_fit(T_model_hand: np.ndarray):
+    """A HandFit of the adult hand in its natural posture at ``T_model_hand``, as the fit returns one."""
+    from teacher.hand_fit import _NATURAL_POSTURE, HandFit
+
+    q = dict(_NATURAL_POSTURE)
+    vertices, faces = hand_mesh(ADULT_HAND, q, T_model_hand)
+    keypoints = forward_kinematics(ADULT_HAND, q, T_model_hand)
+    unit = {name: 1.0 for name in FINGER_NAMES}
+    return HandFit(ADULT_HAND, 1.0, unit, q, T_model_hand, keypoints, 0.0, vertices, faces, 0.0, [], 0.0)
+
+
+def test_object_points_on_the_hand_facing_its_way_are_told_from_the_object_touching_it():
+    """Hand pixels fused as object lie on the hand with its normals; the object's own surface faces the other way."""
+    import trimesh
+
+    from teacher.hand_fit import inside_hand, on_hand_surface
+
+    T = np.eye(4)
+    T[:3, 3] = (0.1, -0.2, 0.5)
+    fit = _posed_fit(T)
+    mesh = trimesh.Trimesh(fit.mesh_vertices_m, fit.mesh_faces, process=False)
+    samples, face = trimesh.sample.sample_surface(mesh, 400, seed=1)
+    normals = mesh.face_normals[face]
+    # keep samples on the hand's outer surface (not buried in an overlapping solid)
+    outer = ~inside_hand(samples + 0.001 * normals, fit, 0.0)
+    on, n = samples[outer] + 0.001 * normals[outer], normals[outer]
+    far = on + 0.03 * n
+    points = np.concatenate([on, on, far])
+    point_normals = np.concatenate([n, -n, n])
+    flagged = on_hand_surface(points, point_normals, fit, HandFitConfig())
+    k = len(on)
+    assert k > 100
+    assert flagged[:k].mean() > 0.95  # on the hand, facing its way: hand
+    assert flagged[k : 2 * k].mean() < 0.05  # facing against it (an object touching it): object
+    assert flagged[2 * k :].mean() < 0.05  # 3 cm off (a few land on a neighbouring finger): object
+    assert not on_hand_surface(points, point_normals, fit, HandFitConfig(strip_radius_m=0.0)).any()
+    palm_centre = T[:3, 3] + T[:3, 0] * 0.04  # inside the palm box
+    assert inside_hand(np.array([palm_centre, palm_centre + (0.0, 0.0, 0.2)]), fit, 0.002).tolist() == [True, False]
+
+
 def test_point_to_capsule_and_box_distances_match_hand_computed_values():
     a = torch.tensor([[[0.0, 0.0, 0.0]]], dtype=torch.float64)
     b = torch.tensor([[[0.1, 0.0, 0.0]]], dtype=torch.float64)
