@@ -174,6 +174,14 @@ class RefineConfig(Section):
 class VerifyConfig(Section):
     """The render check against the depth image (:mod:`grasper.verify`).
 
+    The fit and score minimums (0.6, 0.45) are set from the verdicts of taught records on 99
+    simulated scenes (single objects, four on the table, and objects never taught, among
+    them a second can): right poses of records taught from a third of a turn scored
+    0.45-0.6 (their completed sides poke a little into seen free space) and often explained
+    only 75-90% of the cluster, while no hypothesis of a wrong object scored above 0.26.
+    Full records keep coverage 0.9: it is what tells a yellow brick from a yellow duck of
+    its size (fit 0.97, colour 0.98, coverage 0.83).
+
     Attributes:
         stride: pixel step of the rendered check.
         depth_tolerance_m: a rendered and a measured depth this close agree (plus ``depth_tolerance_rel`` x depth).
@@ -193,6 +201,11 @@ class VerifyConfig(Section):
         min_coverage_partial: the same for a record that holds only the surface its
             demonstration saw (taught without shape completion: where the fingers were, it
             has a hole, so part of the real object is left unexplained).
+        min_coverage_short: the same for a record taught from a short demonstration (one that
+            turned the object less than ``short_turn_deg``: most of its shape is completed, and
+            the completion is a guess); a full record keeps ``min_coverage``, which is what
+            tells a yellow brick from a yellow duck of its size (coverage 0.83).
+        short_turn_deg: a demonstration that turned the object less than this is short.
         chroma_tolerance: a seen and a stored colour agree when their chromaticities (r, g over
             r+g+b) are this close.
         min_brightness: darker colours (r+g+b) say little about hue and are not compared.
@@ -210,17 +223,19 @@ class VerifyConfig(Section):
     depth_tolerance_rel: float = Field(0.01, ge=0)
     explained_m: float = Field(0.008, gt=0)
     probe_points: int = Field(400, ge=10)
-    min_fit: float = Field(0.7, ge=0, le=1)
+    min_fit: float = Field(0.6, ge=0, le=1)
     min_coverage: float = Field(0.9, ge=0, le=1)
     min_coverage_all: float = Field(0.6, ge=0, le=1)
     completed_weight: float = Field(0.5, ge=0, le=1)
     unseen_deg: float = Field(35.0, ge=0, le=180)
     min_coverage_partial: float = Field(0.75, ge=0, le=1)
+    min_coverage_short: float = Field(0.75, ge=0, le=1)
+    short_turn_deg: float = Field(150.0, ge=0, le=3600)
     chroma_tolerance: float = Field(0.05, gt=0)
     min_brightness: float = Field(60.0, ge=0)
     min_colour_points: int = Field(20, ge=1)
     min_colour: float = Field(0.5, ge=0, le=1)
-    min_score: float = Field(0.6, ge=0, le=1)
+    min_score: float = Field(0.45, ge=0, le=1)
     equal_score: float = Field(0.05, ge=0, le=1)
     confident_score: float = Field(0.92, ge=0, le=1)
     symmetric_margin: float = Field(0.2, ge=0, le=1)

@@ -56,6 +56,9 @@ class ObjectModel:
         grasps: the record's grasps.
         partial: the record holds only the surface its demonstration saw (taught, shape
             completion not run); the render check expects less of a cluster explained.
+        short: the record was taught from a demonstration that turned the object less than
+            ``verify.short_turn_deg`` (provenance ``turn_deg``): most of its shape is completed,
+            a guess, and the render check expects less of a cluster explained.
         seen_directions: (K, 3) unit outward normals of the surface the demonstration saw
             (the record's observed points, thinned on the unit sphere; every point when the
             record marks none): the render check does not hold a record to explain scene
@@ -77,6 +80,7 @@ class ObjectModel:
     up_axes: np.ndarray
     grasps: list[ModelGrasp]
     partial: bool = False
+    short: bool = False
     seen_directions: np.ndarray | None = None
     dense_observed: np.ndarray | None = None
     _tree: object = field(default=None, repr=False)
@@ -131,6 +135,12 @@ def _partial(record) -> bool:
     """A taught record whose shape was not completed: the fused surface only."""
     completion = (record.provenance or {}).get("completion")
     return isinstance(completion, dict) and not completion.get("ran", False)
+
+
+def _short(record, config: GrasperConfig) -> bool:
+    """A taught record whose demonstration turned the object less than ``verify.short_turn_deg``."""
+    turn = (record.provenance or {}).get("turn_deg")
+    return isinstance(turn, (int, float)) and float(turn) < config.verify.short_turn_deg
 
 
 def _resting_up(points: np.ndarray, config: GrasperConfig) -> np.ndarray:
@@ -225,6 +235,7 @@ def build_model(record, record_id: str, config: GrasperConfig = GrasperConfig(),
         _resting_up(dense, config),
         grasps,
         partial=_partial(record),
+        short=_short(record, config),
         seen_directions=_seen_directions(g, config),
         dense_observed=_dense_observed(g, dense),
     )

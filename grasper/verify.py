@@ -144,9 +144,15 @@ def verify(
     coverage = float(explained.sum() / counted.sum()) if counted.any() else 0.0
     colour = _colour(cluster_colours, model, idx, explained, config)
     score = fit * coverage * colour
+    if getattr(model, "partial", False):
+        min_coverage = config.min_coverage_partial
+    elif getattr(model, "short", False):
+        min_coverage = config.min_coverage_short
+    else:
+        min_coverage = config.min_coverage
     accepted = (
         fit >= config.min_fit
-        and coverage >= (config.min_coverage_partial if getattr(model, "partial", False) else config.min_coverage)
+        and coverage >= min_coverage
         and coverage_all >= config.min_coverage_all
         and colour >= config.min_colour
         and score >= config.min_score

@@ -122,6 +122,13 @@ class Track:
         return np.array([s in ("first", "tracked", "relocalised") for s in self.status])
 
     @property
+    def turned_deg(self) -> float:
+        """How far the object turned over the frames used: the sum of the rotations between them, degrees."""
+        used = np.flatnonzero(self.used)
+        poses = self.T_camera_model
+        return float(sum(_rotation_deg(poses[b] @ np.linalg.inv(poses[a])) for a, b in zip(used[:-1], used[1:])))
+
+    @property
     def residual_m(self) -> float:
         """RMS of the per-frame ICP residuals over the frames used."""
         r = self.rmse_m[self.used & np.isfinite(self.rmse_m)]
@@ -546,9 +553,7 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
     if len(used) < 10 or config.loop_fraction <= 0:
         return 0
     poses = track.T_camera_model
-    # Total turn: the largest rotation between the first frame and any later one, by path.
-    turned = sum(_rotation_deg(poses[b] @ np.linalg.inv(poses[a])) for a, b in zip(used[:-1], used[1:]))
-    if turned < config.loop_min_turn_deg:
+    if track.turned_deg < config.loop_min_turn_deg:
         return 0
     k = max(1, int(round(config.loop_fraction * len(used))))
     heads, tails = used[:k], used[-k:]

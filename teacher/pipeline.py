@@ -257,6 +257,7 @@ class Teacher:
             else {"ran": False, "requested": False, "why": "--no-completion: the fused surface is stored"},
             "frames_total": frames.count,
             "frames_fused": int(fusion.track.used.sum()),
+            "turn_deg": round(fusion.track.turned_deg, 1),  # how far the demonstration turned the object
             "model_frame_index": int(fusion.track.first),  # T_camera0_object holds at this frame
             "hand_length_m": round(float(fit.hand_length_m), 4),
         }

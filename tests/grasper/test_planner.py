@@ -6,6 +6,8 @@ object's diameter, with the right identity, alone and with all four built-ins on
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -57,26 +59,32 @@ def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records
     result = planner.plan(shots["mug"].frame)
     kinds = {f"{g.kind}#{i}" for i, g in enumerate(records["mug"].grasps)}
     for o in result.objects:
-        source, *tilt = o.grasp_source.split(" tilt")  # "side#0", or "side#0 tilt-15": turned about closing
+        # "side#0", "side#0 tilt-15" (turned about the closing axis), "... square+7.5" (then about the fingers')
+        source = o.grasp_source.split(" ")[0]
+        tilt = " tilt" in o.grasp_source
+        square = re.search(r" square([+-][0-9.]+)", o.grasp_source)
+        turn = np.radians(float(square.group(1))) if square else 0.0
         assert source in kinds
         assert 0 < o.opening_m <= MAX_OPENING_M
         back = o.T_base_palm[:3, 3] - o.T_base_pregrasp[:3, 3]
         assert np.allclose(back, 0.1 * o.T_base_palm[:3, 2], atol=1e-9)  # 0.1 m back along the approach axis
         assert np.allclose(o.T_camera_object, np.linalg.inv(shots["mug"].frame.T_base_camera) @ o.T_base_object)
         # the palm's pose relative to the object is one of the record's grasps (possibly turned half
-        # about z); a tilted one keeps the closing axis and the pinch point, which may slide along
-        # that axis only (the fingers centred on the object's section between them)
+        # about z); a tilted one keeps the closing axis and the pinch point, a squared one turns the
+        # closing axis by its turn about the pinch point; the pinch point may then slide along the
+        # closing axis only (the fingers centred on the object's section between them)
         T_object_palm = np.linalg.inv(o.T_base_object) @ o.T_base_palm
         stored = records["mug"].grasps[int(source.split("#")[1])]
         depth = fingertip_depth(stored.opening_m)
         closing = stored.T_object_palm[:3, 1]
         pinch = T_object_palm[:3, 3] + depth * T_object_palm[:3, 2]
         slide = pinch - (stored.T_object_palm[:3, 3] + depth * stored.T_object_palm[:3, 2])
-        assert np.allclose(slide, (slide @ closing) * closing, atol=1e-6)
-        assert abs(slide @ closing) < MAX_OPENING_M / 2
-        assert abs(abs(T_object_palm[:3, 1] @ closing) - 1) < 1e-6
+        closing_now = T_object_palm[:3, 1]
+        assert np.allclose(slide, (slide @ closing_now) * closing_now, atol=1e-6)
+        assert abs(slide @ closing_now) < MAX_OPENING_M / 2
+        assert abs(abs(closing_now @ closing) - np.cos(turn)) < 1e-6
         assert o.opening_m >= stored.opening_m - 1e-9
-        if not tilt:
+        if not tilt and not square:
             assert np.allclose(np.cross(T_object_palm[:3, 3] - stored.T_object_palm[:3, 3], closing), 0, atol=1e-6)
     assert result.objects, "the mug has at least one grasp"
 

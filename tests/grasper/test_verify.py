@@ -36,7 +36,7 @@ def _part(axis: int, sign: float, seen: bool = True, n: int = 21, shift=(0.0, 0.
     return points + np.asarray(shift), normals, np.full(len(points), seen)
 
 
-def _model(parts):
+def _model(parts, provenance: dict | None = None):
     """The grasper's model of a record made of ``parts`` (see :func:`_part`)."""
     points = np.concatenate([p for p, _, _ in parts])
     normals = np.concatenate([n for _, n, _ in parts])
@@ -49,7 +49,10 @@ def _model(parts):
         colors=None,
         observed=None if observed.all() else observed,
     )
-    return build_model(dataclasses.replace(record, geometry=geometry), "cube", GrasperConfig())
+    record = dataclasses.replace(record, geometry=geometry)
+    if provenance is not None:
+        record = dataclasses.replace(record, provenance={**(record.provenance or {}), **provenance})
+    return build_model(record, "cube", GrasperConfig())
 
 
 SEEN_FOUR = [(2, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)]  # the top and three sides
@@ -110,3 +113,21 @@ def test_completed_surface_in_seen_free_space_costs_less_than_seen_surface():
     assert fit(False, 1.0) == pytest.approx(all_seen)  # weight 1: completed counts as seen
     assert fit(False, 0.5) == pytest.approx(2 * all_seen / (1 + all_seen), abs=0.02)
     assert fit(False, 0.0) == pytest.approx(1.0)
+
+
+def test_a_record_from_a_short_demonstration_is_held_to_less_coverage():
+    """Taught from less than ``short_turn_deg`` of turn, most of a record is a guess: 80% explained passes."""
+    parts = [_part(*f) for f in SEEN_FOUR]
+    full, short = _model(parts, {"turn_deg": 360.0}), _model(parts, {"turn_deg": 100.0})
+    assert short.short and not full.short and not _model(parts).short  # no turn recorded: a full record
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    depth = np.full((48, 64), 1.0, np.float32)  # a wall 1 m away, on which the cube's top (+z) face lies
+    T = np.diag([1.0, -1.0, -1.0, 1.0])  # turned half about x: its top faces the camera
+    T[2, 3] = 1.0 + HALF
+    face, _ = _face(2, 1.0)
+    stray = face[: len(face) // 4] + (0.0, 0.0, 0.2)  # 20 cm in front of the cube: nothing of the record
+    cluster = np.concatenate([face, stray])  # 80% of it explained
+    config = VerifyConfig(stride=1)
+    verdicts = [verify(depth, k, T, model, cluster, config) for model in (full, short)]
+    assert [v.coverage for v in verdicts] == [pytest.approx(0.8, abs=0.01)] * 2 and verdicts[0].fit > 0.9
+    assert [v.accepted for v in verdicts] == [False, True]

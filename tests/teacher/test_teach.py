@@ -82,6 +82,7 @@ def test_with_the_users_masks_the_grasp_is_the_demonstrated_one(small_demo, tmp_
     with Library(lib) as library:
         record = library.checkout().record("mug")
     assert record.provenance["masks"] == "user" and not record.provenance["completion"]["ran"]
+    assert 320 < record.provenance["turn_deg"] < 420  # the demonstration turns the mug once
     assert record.geometry.completion_confidence == 0.0
     distance_m, angle_deg = _grasp_error(record, small_demo)
     assert distance_m < 0.01 and angle_deg < 5
