@@ -74,7 +74,8 @@ class HandFitConfig(Section):
 
     Attributes:
         threads: torch intra-op threads.
-        seed: seeds the subsampling of the hand points.
+        seed: seeds the subsampling of the hand points and the samples of the fitted surface
+            that :func:`on_hand_surface` compares with.
         max_hand_points: hand points used beyond: a subset drawn by each point's position
             (a hash of its millimetre cell), so a point's place in the list does not decide
             whether it is used (see :func:`_stable_subset`).

@@ -214,9 +214,11 @@ class Teacher:
         from teacher.hand_fit import on_hand_surface
 
         on_hand = on_hand_surface(obj_points, obj_normals, fit, cfg.hand_fit)
-        if len(obj_points) - on_hand.sum() >= 50:  # else the fit, not the surface, is wrong
-            obj_points, obj_normals = obj_points[~on_hand], obj_normals[~on_hand]
-            obj_colors = obj_colors[~on_hand] if obj_colors is not None else None
+        if len(obj_points) - on_hand.sum() < 50:  # nearly all of it "on the hand": the fit, not the surface, is wrong
+            on_hand[:] = False
+        share_on_hand = float(on_hand.mean())
+        obj_points, obj_normals = obj_points[~on_hand], obj_normals[~on_hand]
+        obj_colors = obj_colors[~on_hand] if obj_colors is not None else None
         completed = None
         all_points, all_normals, all_colors = obj_points, obj_normals, obj_colors
         if completion:
@@ -247,7 +249,7 @@ class Teacher:
             "hand_fit_residual_m": float(fit.residual_m),
             "segmentation_confidence": seg_confidence,
             "grasp_width_m": float(grasp.width_m),
-            "object_points_on_hand": float(on_hand.mean()) if len(on_hand) else 0.0,
+            "object_points_on_hand": share_on_hand,
         }
         provenance = {
             "teacher": "demograsp teach",
