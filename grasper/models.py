@@ -140,7 +140,9 @@ def _partial(record) -> bool:
 def _short(record, config: GrasperConfig) -> bool:
     """A taught record whose demonstration turned the object less than ``verify.short_turn_deg``."""
     turn = (record.provenance or {}).get("turn_deg")
-    return isinstance(turn, (int, float)) and float(turn) < config.verify.short_turn_deg
+    if isinstance(turn, bool) or not isinstance(turn, (int, float)) or not np.isfinite(turn):
+        return False  # not recorded (a record from before it, or not taught): judged as a full record
+    return float(turn) < config.verify.short_turn_deg
 
 
 def _resting_up(points: np.ndarray, config: GrasperConfig) -> np.ndarray:
