@@ -14,11 +14,11 @@ terms of Hasson et al. 2019), all in one batch of hypotheses, by torch autograd 
    at eight rolls about it (both palm senses included): 40 hypotheses at the natural grasp
    posture and adult size, each moved so the model's part the cut keeps sits on the points.
 2. Coarse stage, all of them: pose and scale on data, coverage, silhouette and shape terms.
-3. Middle stage, the best eight with distinct rotations: joints and finger lengths free too,
+3. Middle stage, the best twelve with distinct rotations: joints and finger lengths free too,
    every term (below), still on a subset of the points.
 4. Finger re-curling: for the best, each finger's alternative curls (open, closed) are tried
    briefly; fingers whose alternative scores better are switched (a copy).
-5. Fine stage, the best three (and the re-curled copy): every term on all points, the data
+5. Fine stage, the best six (and the re-curled copy): every term on all points, the data
    kernel's scale shrinking from wide to sharp and the step sizes decaying.
 6. The hypothesis with the lowest final loss wins.
 
@@ -34,7 +34,9 @@ Terms (per hypothesis; weights in :class:`HandFitConfig`):
   finger spread; shape: hand length within bounds, finger length factors near 1;
 * no-penetration: samples behind the planes of their nearest object points (the object's
   signed distance from points + normals, trusted within 1 cm and a cone about the normal);
-* contact: fingertips whose surface ends within a few mm of the object pulled onto it.
+* contact: fingertips whose surface ends within a few mm of the object pulled onto it (only
+  tips whose centre is in front of the object's planes: object points on the tip's own
+  surface, hand the segmenter called object, would read as a tip deep inside).
 """
 
 from __future__ import annotations
@@ -147,8 +149,8 @@ class HandFitConfig(Section):
     init_tilts_rad: tuple[float, ...] = (0.0, 0.45)
     init_tilt_directions: int = 4
     init_rolls: int = 8
-    middle_keep: int = 8
-    keep: int = 3
+    middle_keep: int = 12
+    keep: int = 6
     distinct_rad: float = 0.5
     coarse_iterations: int = 30
     middle_iterations: int = 40
@@ -645,8 +647,13 @@ class _Correspondences:
             reach = config.contact_m + radii.reshape(-1).numpy()
             index, trusted = _object_neighbours(problem, tips.reshape(-1, 3).numpy(), reach, config)
             self.tip_index = index.reshape(B, 5, -1)
-            gap = _object_sdf(problem, tips, self.tip_index) - radii
-            self.tip_contact = (torch.as_tensor(trusted.reshape(B, 5)) & (gap < config.contact_m)).float()
+            centre = _object_sdf(problem, tips, self.tip_index)
+            gap = centre - radii
+            # a tip whose centre is behind the object's planes is not touching it: the points are
+            # the tip's own surface the segmenter called object (or the tip is deep inside, which
+            # the penetration term handles)
+            in_front = centre > 0.0
+            self.tip_contact = (torch.as_tensor(trusted.reshape(B, 5)) & in_front & (gap < config.contact_m)).float()
 
 
 def _object_neighbours(problem: _Problem, points: np.ndarray, radius_m: float, config: HandFitConfig):

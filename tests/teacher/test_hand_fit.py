@@ -121,6 +121,47 @@ def test_object_points_on_the_hand_facing_its_way_are_told_from_the_object_touch
     assert inside_hand(np.array([palm_centre, palm_centre + (0.0, 0.0, 0.2)]), fit, 0.002).tolist() == [True, False]
 
 
+def test_a_fingertip_is_in_contact_with_an_object_in_front_of_it_not_with_its_own_surface_called_object():
+    """Object points on the tip's own surface (hand the segmenter called object) must not pull it as a contact."""
+    from teacher.hand_fit import _NATURAL_POSTURE, _TERMS, _Correspondences, _Hypotheses, _Problem, _Stage
+
+    config = HandFitConfig()
+    model = TorchHand(dtype=torch.float32)
+    q = model.q_tensor(dict(_NATURAL_POSTURE))
+    T = np.eye(4)
+    T[:3, 3] = (0.0, 0.0, 0.5)
+    hyp = _Hypotheses(
+        torch.tensor(T[None, :3, :3], dtype=torch.float32),
+        torch.tensor(T[None, :3, 3], dtype=torch.float32),
+        q,
+        torch.zeros(1),
+        torch.ones(1, 5),
+    )
+    with torch.no_grad():
+        state = hyp.state(model)
+        tip = state.solids.capsule_b[0, 7].double().numpy()  # the index fingertip's cap centre
+        radius = float(state.solids.capsule_radius[0, 7])
+    rng = np.random.default_rng(0)
+    hand_points = rng.normal(size=(200, 3)) * 0.02 + T[:3, 3]
+    hand_normals = rng.normal(size=(200, 3))
+    # a patch of points round one direction from the tip centre
+    u = np.array([0.0, 0.0, -1.0])
+    a, b = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    offsets = rng.uniform(-0.004, 0.004, size=(60, 2))
+    outcomes = []
+    for distance, normal in ((radius, u), (radius + 0.001, -u)):  # on the tip, facing out; an object facing it
+        patch = tip + distance * u + offsets[:, :1] * a + offsets[:, 1:] * b
+        normals = np.repeat(normal[None], len(patch), axis=0)
+        problem = _Problem.build(hand_points, hand_normals, patch, normals, (), config)
+        stage = _Stage(1, _TERMS, True, config.coarse_samples, 1.0, True, (0.004, 0.004))
+        with torch.no_grad():
+            samples = state.solids.surface_samples(*stage.samples)
+            masks = (torch.ones(samples.points.shape[:2], dtype=torch.bool),) * 2
+            corr = _Correspondences(problem, state, samples, problem.hand, config, stage, masks)
+        outcomes.append(float(corr.tip_contact[0, 1]))
+    assert outcomes == [0.0, 1.0]
+
+
 def test_point_to_capsule_and_box_distances_match_hand_computed_values():
     a = torch.tensor([[[0.0, 0.0, 0.0]]], dtype=torch.float64)
     b = torch.tensor([[[0.1, 0.0, 0.0]]], dtype=torch.float64)
