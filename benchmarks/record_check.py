@@ -1,0 +1,86 @@
+"""Taught records against their demonstrations' ground truth: how far the taught grasp is from the demonstrated one.
+
+Usage: python benchmarks/record_check.py --library LIB DEMO_DIR [DEMO_DIR ...] [--json FILE]
+
+For each simulated demonstration folder (``sim record-demo``; it must hold gt/), the record
+named after its object (gt/info.json ``object_name``) is read from the library's head
+version, its fitted hand's keypoints are taken into the demonstration camera's frame with
+the record's ``T_camera0_object`` (the camera frame of ``provenance.model_frame_index``),
+and the paper's HSR mapping is applied to them and to the gt keypoints of that frame. Reported:
+pinch point distance (mm), approach angle (degrees), taught opening (mm), thumb and index
+tip errors (mm), the share of fused object points removed as hand
+(``quality.object_points_on_hand``) and the demonstration's turn (``provenance.turn_deg``).
+
+This reads ground truth, so it is a benchmark, never part of teaching. Teaching the same
+folder several times into fresh libraries and checking each shows how repeatable teaching is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def check(library, demo: Path) -> dict:
+    from demograsp.demo_folder import read_demo_folder
+    from demograsp.hsr.hand_mapping import INDEX_TIP, THUMB_TIP, hsr_grasp_from_keypoints
+
+    folder = read_demo_folder(demo)
+    _, gt = folder.gt()
+    name = json.loads((demo / "gt" / "info.json").read_text())["object_name"]
+    record = library.get(name)
+    if record.T_camera0_object is None:
+        raise SystemExit(f"{demo}: record {name!r} has no T_camera0_object (not taught by demograsp teach)")
+    first = int(record.provenance.get("model_frame_index", 0))
+    T = np.asarray(record.T_camera0_object, dtype=float).reshape(4, 4)
+    grasp = record.grasps[0]
+    taught = grasp.hand.keypoints_m @ T[:3, :3].T + T[:3, 3]
+    truth = np.asarray(gt["keypoints_camera"][first], dtype=float)
+    ours, theirs = hsr_grasp_from_keypoints(taught), hsr_grasp_from_keypoints(truth)
+    approach = float(np.degrees(np.arccos(np.clip(ours.approach @ theirs.approach, -1.0, 1.0))))
+    return {
+        "demo": demo.name,
+        "object": name,
+        "pinch_mm": 1000 * float(np.linalg.norm(ours.grasp_point - theirs.grasp_point)),
+        "approach_deg": approach,
+        "opening_mm": 1000 * float(grasp.opening_m),
+        "thumb_tip_mm": 1000 * float(np.linalg.norm(taught[THUMB_TIP] - truth[THUMB_TIP])),
+        "index_tip_mm": 1000 * float(np.linalg.norm(taught[INDEX_TIP] - truth[INDEX_TIP])),
+        "object_points_on_hand": record.quality.get("object_points_on_hand"),
+        "turn_deg": record.provenance.get("turn_deg"),
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("demos", type=Path, nargs="+", help="simulated demonstration folders (with gt/)")
+    parser.add_argument("--library", type=Path, required=True, help="the library the demonstrations were taught into")
+    parser.add_argument("--json", type=Path, help="also write the rows here")
+    args = parser.parse_args(argv)
+    from library.store import Library
+
+    library = Library(args.library, create=False)
+    rows = [check(library, demo) for demo in args.demos]
+    head = ("pinch mm", "approach", "opening", "thumb", "index", "on hand")
+    print(f"{'demonstration':44s} " + " ".join(f"{h:>8s}" for h in head))
+    for r in rows:
+        on_hand = r["object_points_on_hand"]
+        print(
+            f"{r['demo']:44s} {r['pinch_mm']:8.1f} {r['approach_deg']:8.1f} {r['opening_mm']:8.1f} "
+            f"{r['thumb_tip_mm']:8.1f} {r['index_tip_mm']:8.1f} {'' if on_hand is None else f'{on_hand:8.3f}'}"
+        )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
