@@ -30,14 +30,18 @@ sys.path.insert(0, str(ROOT))
 
 def check(library, demo: Path) -> dict:
     from demograsp.demo_folder import read_demo_folder
+    from demograsp.errors import InputError
     from demograsp.hsr.hand_mapping import INDEX_TIP, THUMB_TIP, hsr_grasp_from_keypoints
 
+    info = demo / "gt" / "info.json"
+    if not info.is_file():
+        raise InputError(f"{demo}: no gt/info.json; give simulated demonstration folders (`demograsp sim record-demo`)")
     folder = read_demo_folder(demo)
     _, gt = folder.gt()
-    name = json.loads((demo / "gt" / "info.json").read_text())["object_name"]
+    name = json.loads(info.read_text())["object_name"]
     record = library.get(name)
     if record.T_camera0_object is None:
-        raise SystemExit(f"{demo}: record {name!r} has no T_camera0_object (not taught by demograsp teach)")
+        raise InputError(f"{demo}: record {name!r} has no T_camera0_object (not taught by `demograsp teach`)")
     first = int(record.provenance.get("model_frame_index", 0))
     T = np.asarray(record.T_camera0_object, dtype=float).reshape(4, 4)
     grasp = record.grasps[0]
@@ -64,10 +68,15 @@ def main(argv=None) -> int:
     parser.add_argument("--library", type=Path, required=True, help="the library the demonstrations were taught into")
     parser.add_argument("--json", type=Path, help="also write the rows here")
     args = parser.parse_args(argv)
+    from demograsp.errors import DemoGraspError
     from library.store import Library
 
-    library = Library(args.library, create=False)
-    rows = [check(library, demo) for demo in args.demos]
+    try:
+        library = Library(args.library, create=False)
+        rows = [check(library, demo) for demo in args.demos]
+    except (DemoGraspError, OSError, KeyError, ValueError) as error:
+        print(f"record_check: {error}", file=sys.stderr)
+        return 2
     head = ("pinch mm", "approach", "opening", "thumb", "index", "on hand")
     print(f"{'demonstration':44s} " + " ".join(f"{h:>8s}" for h in head))
     for r in rows:
