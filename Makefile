@@ -3,6 +3,8 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.demograsp-installed
 PYTEST_ARGS ?=
+# the default suite runs in this many pytest-xdist workers (0: in this process, one test at a time)
+PYTEST_WORKERS ?= 2
 
 .PHONY: demo lint test test-slow bench clean-venv
 
@@ -18,7 +20,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 
 test: lint
-	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not slow" -n $(PYTEST_WORKERS) $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m "slow" $(PYTEST_ARGS)
