@@ -19,6 +19,10 @@ A candidate is kept when
 - the palm and both fingers (boxes at the opening), at the grasp and at the pre-grasp,
   stay above the support plane and clear of every other cluster, and do not cut into the
   object itself;
+- the stored surface between its fingers is not surface the camera saw through (given the
+  frame: :class:`SceneView`): a record can hold surface the object does not have, most
+  often the demonstrator's hand the segmenter called object, and it lies where the person
+  held the object, where the taught grasp closes;
 
 then ranked by the pose's score less a posture penalty (how far the wrist must wind from
 the HSR's usual reaching postures, :func:`demograsp.hsr.ik.posture_distance`), and the best
@@ -44,9 +48,9 @@ from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
 from demograsp.hsr.ik import ARM_SEEDS, base_penetration, palm_pose_jacobian, whole_body_ik
 from demograsp.hsr.kinematics import JOINTS_BY_NAME, forward_kinematics
 from grasper.config import ChooseConfig
-from grasper.transforms import transform
+from grasper.transforms import rotate, transform
 
-__all__ = ["Candidate", "IKCache", "GraspChooser", "gripper_boxes", "posture_distance"]
+__all__ = ["Candidate", "IKCache", "GraspChooser", "SceneView", "gripper_boxes", "posture_distance"]
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
 # The arm's links from the shoulder to the wrist (the hand itself is checked as boxes at the grasp).
@@ -65,6 +69,15 @@ class Candidate:
     score: float
     utility: float
     reachable: bool | None  # None: not checked with IK
+
+
+@dataclass(frozen=True)
+class SceneView:
+    """What the camera saw: the frame's depth (metres, 0 = no reading), its camera and ``T_camera_base``."""
+
+    depth_m: np.ndarray
+    intrinsics: object
+    T_camera_base: np.ndarray
 
 
 def _seed_rotations() -> np.ndarray:
@@ -250,7 +263,14 @@ class GraspChooser:
         return not collisions(pre)
 
     def candidates(
-        self, detection, plane, others_tree, spins_deg=(0.0,), limit: int | None = None, square: bool = True
+        self,
+        detection,
+        plane,
+        others_tree,
+        spins_deg=(0.0,),
+        limit: int | None = None,
+        square: bool = True,
+        view: SceneView | None = None,
     ) -> list[Candidate]:
         """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first.
 
@@ -259,6 +279,7 @@ class GraspChooser:
         once this many distinct candidates passed (they are checked in the order of their
         utility before centring, which centring changes only a little). ``square``: square each
         grasp up (:func:`_squared`; one whose squared pose climbs or is blocked is dropped).
+        ``view``: the frame, for the seen-through check (:func:`_seen_through`); None skips it.
         """
         c = self.config
         model = detection.model
@@ -291,8 +312,9 @@ class GraspChooser:
                 break
             pose = detection.poses[k]
             if k not in own_by_pose:
-                own_by_pose[k] = transform(pose.T_base_object, model.dense)
-            own = own_by_pose[k]
+                T_bo = pose.T_base_object
+                own_by_pose[k] = (transform(T_bo, model.dense), rotate(T_bo, model.dense_normals))
+            own, own_normals = own_by_pose[k]
             opening = grasp.opening_m
             turn = 0.0
             if square:
@@ -304,6 +326,8 @@ class GraspChooser:
                 if opening is None:
                     continue
             if _repeats(T, out, c) or not self._clear(T, opening, plane, others_tree, own):
+                continue
+            if view is not None and _seen_through(T, opening, own, own_normals, view, c):
                 continue
             out.append(
                 Candidate(
@@ -320,7 +344,7 @@ class GraspChooser:
             )
         return sorted(out, key=lambda cand: -cand.utility)
 
-    def choose(self, detection, plane, others_tree) -> list[Candidate]:
+    def choose(self, detection, plane, others_tree, view: SceneView | None = None) -> list[Candidate]:
         """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first.
 
         The grasps are squared up first (:func:`_squared`). When the IK reached none of them (or
@@ -336,7 +360,7 @@ class GraspChooser:
         passes = [((0.0,), sq) for sq in squares] + ([(spins, sq) for sq in squares] if spins else [])
         reachable, unchecked = [], []
         for spin, sq in passes:
-            ranked = self.candidates(detection, plane, others_tree, spin, limit=limit, square=sq)
+            ranked = self.candidates(detection, plane, others_tree, spin, limit=limit, square=sq, view=view)
             found, more = self._check(ranked, plane, others_tree)
             reachable, unchecked = found, unchecked + more
             if reachable or (c.ik_checks == 0 and unchecked):  # reached, or the IK was not asked and some passed
@@ -379,6 +403,48 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     if need > MAX_OPENING_M:
         return T, None
     return T, max(opening_m, need)
+
+
+def _seen_through(
+    T: np.ndarray, opening_m: float, own_base: np.ndarray, own_normals: np.ndarray, view: SceneView, config
+) -> bool:
+    """Whether the camera saw through the stored surface between the fingers of ``T``.
+
+    The object's model points between the fingers (within half a finger's width of the
+    closing plane, between the palm and the fingertips, within the opening) that face the
+    camera are compared with the frame's depth at their pixels: seen through where the sensor
+    read farther than the point (beyond the tolerance), agreeing where it read the point's
+    depth; points hidden behind something nearer, outside the image or without a reading say
+    nothing. True when at least ``seen_through_min_points`` were compared and the seen-through
+    share reaches ``seen_through_fraction``.
+    """
+    if config.seen_through_fraction is None:
+        return False
+    depth = max(fingertip_depth(opening_m), 0.01)
+    local = transform(np.linalg.inv(T), own_base)
+    band = (
+        (np.abs(local[:, 0]) < config.finger_box_m[0] / 2)
+        & (local[:, 2] > 0.0)
+        & (local[:, 2] < depth)
+        & (np.abs(local[:, 1]) <= opening_m / 2)
+    )
+    p = transform(view.T_camera_base, own_base[band])
+    n = rotate(view.T_camera_base, own_normals[band])
+    p = p[(np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)]
+    if len(p) < config.seen_through_min_points:
+        return False
+    k = view.intrinsics
+    h, w = view.depth_m.shape
+    u = np.rint(k.fx * p[:, 0] / p[:, 2] + k.cx).astype(np.int64)
+    v = np.rint(k.fy * p[:, 1] / p[:, 2] + k.cy).astype(np.int64)
+    inside = (u >= 0) & (v >= 0) & (u < w) & (v < h)
+    z = p[inside, 2]
+    measured = view.depth_m[v[inside], u[inside]].astype(np.float64)
+    tol = config.seen_through_m + config.seen_through_rel * z
+    through = (measured > 0) & (measured > z + tol)
+    agree = (measured > 0) & (np.abs(measured - z) <= tol)
+    compared = int(through.sum() + agree.sum())
+    return compared >= config.seen_through_min_points and through.sum() >= config.seen_through_fraction * compared
 
 
 def _section(T: np.ndarray, depth_m: float, half_x: float, own_base: np.ndarray) -> tuple[float, float] | None:

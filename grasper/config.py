@@ -316,6 +316,15 @@ class ChooseConfig(Section):
             them (the soup can's), turning about the approach made the grasps worse.
         square_slack_m: a turn is taken only when it narrows the section by more than this per
             10 degrees (a round section is as wide every way: the person's grasp stays).
+        seen_through_fraction: a candidate is dropped when the camera saw through at least this
+            fraction of the stored surface between its fingers (the points of that section facing
+            the camera, posed, against the frame's depth: the sensor read farther than the point
+            by more than ``seen_through_m`` plus ``seen_through_rel`` of its depth): the fingers
+            would close on surface the record holds and the scene does not, most often the
+            demonstrator's hand left in the record where the person held it. None: never.
+        seen_through_min_points: fewer compared points than this say nothing (the section is
+            hidden from the camera, or outside its image).
+        seen_through_m, seen_through_rel: the depth tolerance of that comparison.
         max_per_object: at most this many grasps per object in a result.
         same_m, same_deg: a candidate this close to a better one (palm position and turn) repeats it.
         ik_checks: whole-body IK runs per object at most (best candidates first).
@@ -348,6 +357,10 @@ class ChooseConfig(Section):
     square_step_deg: float = Field(7.5, gt=0)
     square_slack_m: float = Field(0.001, ge=0)
     square_axes: tuple[Literal["approach", "fingers"], ...] = ("fingers",)
+    seen_through_fraction: float | None = Field(0.5, gt=0, le=1)
+    seen_through_min_points: int = Field(10, ge=1)
+    seen_through_m: float = Field(0.008, ge=0)
+    seen_through_rel: float = Field(0.01, ge=0)
     max_per_object: int = Field(6, ge=1)
     same_m: float = Field(0.01, ge=0)
     same_deg: float = Field(10.0, ge=0)

@@ -22,7 +22,7 @@ import numpy as np
 
 from demograsp.errors import NotFoundError
 from demograsp.protocol import FoundObject, GraspResult
-from grasper.choose import GraspChooser, IKCache
+from grasper.choose import GraspChooser, IKCache, SceneView
 from grasper.config import GrasperConfig
 from grasper.localize import localize
 from grasper.matching import make_matcher
@@ -111,11 +111,12 @@ class GraspPlanner:
         from scipy.spatial import cKDTree
 
         T_camera_base = np.linalg.inv(scene.T_base_camera)
+        view = SceneView(scene.depth_m, frame.intrinsics, T_camera_base)
         with_grasps, blocked = [], []
         for det in sorted(detections, key=lambda d: -d.score):
             others = [c.points for k, c in enumerate(scene.clusters) if k != det.cluster_index]
             tree = cKDTree(np.concatenate(others)) if others else None
-            chosen = self.chooser.choose(det, scene.plane, tree)
+            chosen = self.chooser.choose(det, scene.plane, tree, view)
             if chosen:
                 with_grasps.append((any(c.reachable for c in chosen), chosen, det))
             else:
