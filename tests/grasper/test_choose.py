@@ -7,7 +7,7 @@ import pytest
 
 from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
 from demograsp.hsr.kinematics import JOINTS_BY_NAME
-from grasper.choose import GraspChooser, _about, _centred, _squared
+from grasper.choose import GraspChooser, SceneView, _about, _centred, _seen_through, _squared
 from grasper.config import ChooseConfig
 from grasper.scene import SupportPlane
 
@@ -75,6 +75,63 @@ def test_a_slanted_pinch_is_squared_up_to_the_faces_between_the_fingers():
     can = np.stack(ring, -1).reshape(-1, 3)
     spun = _about(2, 20.0, depth)
     assert _squared(spun, opening, can, config) == (pytest.approx(spun), 0.0)
+
+
+def _box_with_normals(half, centre, step: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
+    """(points, outward normals) on the faces of a box."""
+    points, normals = [], []
+    axes = [np.arange(-h, h + 1e-9, step) for h in half]
+    for k in range(3):
+        i, j = [a for a in range(3) if a != k]
+        u, v = np.meshgrid(axes[i], axes[j])
+        for sign in (-1.0, 1.0):
+            face = np.zeros((u.size, 3))
+            face[:, i], face[:, j], face[:, k] = u.ravel(), v.ravel(), sign * half[k]
+            points.append(face + centre)
+            normals.append(np.tile(np.eye(3)[k] * sign, (u.size, 1)))
+    return np.concatenate(points), np.concatenate(normals)
+
+
+def test_a_grasp_on_surface_the_camera_saw_through_is_dropped():
+    from demograsp.camera import CameraIntrinsics
+
+    config = ChooseConfig()
+    opening = 0.08
+    depth = fingertip_depth(opening)
+    # the stored section between the fingers: a 4 x 6 x 5 cm box at the pinch point (palm frame = base frame)
+    points, normals = _box_with_normals((0.02, 0.03, 0.025), np.array([0.0, 0.0, depth]))
+    # a camera 0.5 m behind the palm looking along the approach: it sees the box's -z face
+    T_camera_base = np.eye(4)
+    T_camera_base[2, 3] = 0.5
+    k = CameraIntrinsics.from_fov(160, 120, 60.0)
+    near_face_m = 0.5 + depth - 0.025
+
+    def seen_through(depth_m: float) -> bool:
+        view = SceneView(np.full((k.height, k.width), depth_m, np.float32), k, T_camera_base)
+        return _seen_through(np.eye(4), opening, points, normals, view, config)
+
+    assert not seen_through(near_face_m)  # the frame shows the surface where the record has it
+    assert seen_through(near_face_m + 0.3)  # the camera saw the wall behind it: the record's surface is not there
+    assert not seen_through(near_face_m - 0.2)  # something nearer hides it: no evidence either way
+    assert not seen_through(0.0)  # no reading: no evidence
+    assert not seen_through(near_face_m + 0.005)  # within the tolerance
+    assert not _seen_through(
+        np.eye(4),
+        opening,
+        points,
+        normals,
+        SceneView(np.full((k.height, k.width), 2.0), k, T_camera_base),
+        ChooseConfig(seen_through_fraction=None),
+    )
+    # a section the camera sees from behind (all its points face away) says nothing
+    assert not _seen_through(
+        np.eye(4),
+        opening,
+        points[normals[:, 2] > 0.5],
+        normals[normals[:, 2] > 0.5],
+        SceneView(np.full((k.height, k.width), 2.0), k, T_camera_base),
+        config,
+    )
 
 
 def test_a_pregrasp_that_pushes_the_base_into_the_table_is_refused():
