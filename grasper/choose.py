@@ -12,6 +12,9 @@ evenly about the stored shape's section between them (a person's pinch is rarely
 its opening widened when that section needs it; before that it is squared up: turned up to
 ``square_deg`` about the axis across its fingers to where that section is narrowest (a hand
 fitted from a partial demonstration is often 20 degrees off, and a slanted pinch slips).
+A candidate whose fingertips stop short of the place where that section is widest (a
+can's axis) is slid forward along its approach until they pass it by ``engage_m``, when
+the slid one is clear: fingers closing on a can's near side squeeze it out of the hand.
 A candidate is kept when
 
 - its approach climbs no more than ``max_approach_up_deg`` above the horizontal;
@@ -325,6 +328,17 @@ class GraspChooser:
                 T, opening = _centred(T, opening, own, c)
                 if opening is None:
                     continue
+            slide = _deepening(T, opening, own, c)
+            if slide > 0.0:
+                deep = T.copy()
+                deep[:3, 3] = T[:3, 3] + slide * T[:3, 2]
+                deep_opening = opening
+                if c.centre_fingers:
+                    deep, deep_opening = _centred(deep, opening, own, c)
+                if deep_opening is not None and self._clear(deep, deep_opening, plane, others_tree, own):
+                    T, opening = deep, deep_opening
+                else:
+                    slide = 0.0
             if _repeats(T, out, c) or not self._clear(T, opening, plane, others_tree, own):
                 continue
             if view is not None and _seen_through(T, opening, own, own_normals, view, c):
@@ -333,7 +347,8 @@ class GraspChooser:
                 Candidate(
                     k,
                     f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}"
-                    f"{f' square{turn:+.1f}'.rstrip('0').rstrip('.') if turn else ''}",
+                    f"{f' square{turn:+.1f}'.rstrip('0').rstrip('.') if turn else ''}"
+                    f"{f' deeper{slide * 1000:.0f}mm' if slide else ''}",
                     pose.T_base_object,
                     T,
                     opening,
@@ -403,6 +418,44 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     if need > MAX_OPENING_M:
         return T, None
     return T, max(opening_m, need)
+
+
+def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) -> float:
+    """How far (m) to slide ``T`` along its approach so its fingertips pass the section's widest part.
+
+    The section: the object's model points within half a finger's width of the closing plane
+    and within the opening, from the palm to ``deepen_max_m`` past the fingertips, its width
+    (extent along the closing axis) measured in ``deepen_bin_m`` steps of depth. The nearest
+    depth at which it reaches ``engage_width`` of its widest is where the fingers must reach
+    past by ``engage_m``. 0 when they already do (a box's flat sides), when too few points lie
+    there, or with ``engage_m`` None.
+    """
+    if config.engage_m is None or config.deepen_max_m <= 0:
+        return 0.0
+    depth = max(fingertip_depth(opening_m), 0.01)
+    local = transform(np.linalg.inv(T), own_base)
+    keep = (
+        (np.abs(local[:, 0]) < config.finger_box_m[0] / 2)
+        & (np.abs(local[:, 1]) <= opening_m / 2)
+        & (local[:, 2] > 0.0)
+        & (local[:, 2] < depth + config.deepen_max_m)
+    )
+    band = local[keep]
+    if len(band) < 10:
+        return 0.0
+    step = config.deepen_bin_m
+    bins = np.floor(band[:, 2] / step).astype(np.int64)
+    widths = {}
+    for b in np.unique(bins):
+        y = band[bins == b, 1]
+        if len(y) >= 3:
+            widths[int(b)] = float(y.max() - y.min())
+    if not widths:
+        return 0.0
+    widest = max(widths.values())
+    nearest = min(b for b, w in widths.items() if w >= config.engage_width * widest)
+    need = (nearest + 0.5) * step + config.engage_m - depth
+    return float(min(max(need, 0.0), config.deepen_max_m))
 
 
 def _seen_through(

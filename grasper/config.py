@@ -316,6 +316,14 @@ class ChooseConfig(Section):
             them (the soup can's), turning about the approach made the grasps worse.
         square_slack_m: a turn is taken only when it narrows the section by more than this per
             10 degrees (a round section is as wide every way: the person's grasp stays).
+        engage_m: the fingertips reach at least this far past the nearest depth at which the
+            stored section between the fingers is (nearly: ``engage_width``) at its widest; a
+            grasp whose tips stop short is slid forward along its approach, up to
+            ``deepen_max_m``, when the slid one is clear (fingers closing on a can's near side
+            squeeze it out of the hand). None: never.
+        engage_width: the share of the widest section that counts as widest.
+        deepen_max_m: the longest such slide.
+        deepen_bin_m: the depth steps in which the section's width is measured.
         seen_through_fraction: a candidate is dropped when the camera saw through at least this
             fraction of the stored surface between its fingers (the points of that section facing
             the camera, posed, against the frame's depth: the sensor read farther than the point
@@ -357,6 +365,10 @@ class ChooseConfig(Section):
     square_step_deg: float = Field(7.5, gt=0)
     square_slack_m: float = Field(0.001, ge=0)
     square_axes: tuple[Literal["approach", "fingers"], ...] = ("fingers",)
+    engage_m: float | None = Field(0.015, ge=0)
+    engage_width: float = Field(0.95, gt=0, le=1)
+    deepen_max_m: float = Field(0.04, ge=0)
+    deepen_bin_m: float = Field(0.005, gt=0)
     seen_through_fraction: float | None = Field(0.5, gt=0, le=1)
     seen_through_min_points: int = Field(10, ge=1)
     seen_through_m: float = Field(0.008, ge=0)

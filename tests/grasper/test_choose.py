@@ -7,7 +7,7 @@ import pytest
 
 from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
 from demograsp.hsr.kinematics import JOINTS_BY_NAME
-from grasper.choose import GraspChooser, SceneView, _about, _centred, _seen_through, _squared
+from grasper.choose import GraspChooser, SceneView, _about, _centred, _deepening, _seen_through, _squared
 from grasper.config import ChooseConfig
 from grasper.scene import SupportPlane
 
@@ -132,6 +132,33 @@ def test_a_grasp_on_surface_the_camera_saw_through_is_dropped():
         SceneView(np.full((k.height, k.width), 2.0), k, T_camera_base),
         config,
     )
+
+
+def test_fingertips_short_of_a_cans_widest_section_are_slid_past_it():
+    config = ChooseConfig()
+    opening = 0.08
+    depth = fingertip_depth(opening)
+    r = 0.033
+    # a can lying across the fingers (its axis along the palm x), its axis 1 cm beyond the fingertips:
+    # closed there, the fingers would meet its near side and squeeze it out of the hand
+    a = np.linspace(0.0, 2 * np.pi, 180, endpoint=False)
+    x = np.arange(-0.04, 0.041, 0.004)
+    ring = np.stack([np.zeros_like(a), r * np.cos(a), depth + 0.01 + r * np.sin(a)], -1)
+    can = (ring[None] + np.stack([x, 0 * x, 0 * x], -1)[:, None]).reshape(-1, 3)
+    slide = _deepening(np.eye(4), opening, can, config)
+    assert 0.01 < slide <= config.deepen_max_m
+    slid = np.eye(4)
+    slid[2, 3] = slide
+    assert _deepening(slid, opening, can, config) < 0.003  # slid once, the tips pass the widest part
+    # the widest part then lies between the fingers, at least engage_m inside the tips (to a bin)
+    assert depth + slide >= depth + 0.01 - 0.31 * r + config.engage_m - config.deepen_bin_m
+    # a box's flat sides are as wide from its near face on: a grasp reaching past that face stays
+    box = _box_surface((0.02, 0.03, 0.03), np.array([0.0, 0.0, depth + 0.005]))
+    assert _deepening(np.eye(4), opening, box, config) == 0.0
+    assert _deepening(np.eye(4), opening, can, ChooseConfig(engage_m=None)) == 0.0
+    # never more than deepen_max_m
+    far = can + np.array([0.0, 0.0, 0.2])
+    assert _deepening(np.eye(4), opening, far, config) <= config.deepen_max_m
 
 
 def test_a_pregrasp_that_pushes_the_base_into_the_table_is_refused():
