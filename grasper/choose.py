@@ -15,6 +15,10 @@ fitted from a partial demonstration is often 20 degrees off, and a slanted pinch
 A candidate whose fingertips stop short of the place where that section is widest (a
 can's axis) is slid forward along its approach until they pass it by ``engage_m``, when
 the slid one is clear: fingers closing on a can's near side squeeze it out of the hand.
+Then it is slid along the axis across its fingers towards the stored shape's centroid (up
+to ``toward_centre_max_m``, or half of that), when the section there fits the gripper
+and the slid one is clear: a person pinches a can by its rim, where the HSR's narrow pads
+let it turn out of the hand.
 A candidate is kept when
 
 - its approach climbs no more than ``max_approach_up_deg`` above the horizontal;
@@ -308,7 +312,8 @@ class GraspChooser:
                     estimate = pose.verdict.score - cost - c.posture_weight * posture_distance(T)
                     raw.append((estimate, cost, k, grasp, tilt, spin, T))
         raw.sort(key=lambda r: -r[0])
-        own_by_pose: dict[int, np.ndarray] = {}
+        own_by_pose: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        own_centre: dict[int, np.ndarray] = {}
         out: list[Candidate] = []
         for _, cost, k, grasp, tilt, spin, T in raw:
             if limit is not None and len(out) >= limit:
@@ -339,6 +344,19 @@ class GraspChooser:
                     T, opening = deep, deep_opening
                 else:
                     slide = 0.0
+            along = 0.0
+            if c.toward_centre_max_m > 0:
+                centroid = own_centre.get(k)
+                if centroid is None:
+                    centroid = own_centre[k] = own.mean(axis=0)
+                want = float(np.clip((centroid - T[:3, 3]) @ T[:3, 0], -c.toward_centre_max_m, c.toward_centre_max_m))
+                for step in (want, want / 2) if abs(want) >= c.toward_centre_min_m else ():
+                    moved = T.copy()
+                    moved[:3, 3] = T[:3, 3] + step * T[:3, 0]
+                    moved, moved_opening = _centred(moved, opening, own, c) if c.centre_fingers else (moved, opening)
+                    if moved_opening is not None and self._clear(moved, moved_opening, plane, others_tree, own):
+                        T, opening, along = moved, moved_opening, step
+                        break
             if _repeats(T, out, c) or not self._clear(T, opening, plane, others_tree, own):
                 continue
             if view is not None and _seen_through(T, opening, own, own_normals, view, c):
@@ -348,7 +366,8 @@ class GraspChooser:
                     k,
                     f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}"
                     f"{f' square{turn:+.1f}'.rstrip('0').rstrip('.') if turn else ''}"
-                    f"{f' deeper{slide * 1000:.0f}mm' if slide else ''}",
+                    f"{f' deeper{slide * 1000:.0f}mm' if slide else ''}"
+                    f"{f' along{along * 1000:+.0f}mm' if along else ''}",
                     pose.T_base_object,
                     T,
                     opening,

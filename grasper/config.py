@@ -324,6 +324,11 @@ class ChooseConfig(Section):
         engage_width: the share of the widest section that counts as widest.
         deepen_max_m: the longest such slide.
         deepen_bin_m: the depth steps in which the section's width is measured.
+        toward_centre_max_m: each grasp is slid along the axis across its fingers (the palm's
+            x) towards the stored shape's centroid by up to this much (or half of it) when the
+            section between the fingers there fits the gripper and the slid grasp is clear
+            (a pinch near an object's end lets it turn out of the HSR's narrow pads). 0: never.
+        toward_centre_min_m: a centroid closer than this along that axis moves nothing.
         seen_through_fraction: a candidate is dropped when the camera saw through at least this
             fraction of the stored surface between its fingers (the points of that section facing
             the camera, posed, against the frame's depth: the sensor read farther than the point
@@ -369,6 +374,8 @@ class ChooseConfig(Section):
     engage_width: float = Field(0.95, gt=0, le=1)
     deepen_max_m: float = Field(0.04, ge=0)
     deepen_bin_m: float = Field(0.005, gt=0)
+    toward_centre_max_m: float = Field(0.03, ge=0)
+    toward_centre_min_m: float = Field(0.005, ge=0)
     seen_through_fraction: float | None = Field(0.5, gt=0, le=1)
     seen_through_min_points: int = Field(10, ge=1)
     seen_through_m: float = Field(0.008, ge=0)
