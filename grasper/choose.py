@@ -344,19 +344,11 @@ class GraspChooser:
                     T, opening = deep, deep_opening
                 else:
                     slide = 0.0
-            along = 0.0
-            if c.toward_centre_max_m > 0:
-                centroid = own_centre.get(k)
-                if centroid is None:
-                    centroid = own_centre[k] = own.mean(axis=0)
-                want = float(np.clip((centroid - T[:3, 3]) @ T[:3, 0], -c.toward_centre_max_m, c.toward_centre_max_m))
-                for step in (want, want / 2) if abs(want) >= c.toward_centre_min_m else ():
-                    moved = T.copy()
-                    moved[:3, 3] = T[:3, 3] + step * T[:3, 0]
-                    moved, moved_opening = _centred(moved, opening, own, c) if c.centre_fingers else (moved, opening)
-                    if moved_opening is not None and self._clear(moved, moved_opening, plane, others_tree, own):
-                        T, opening, along = moved, moved_opening, step
-                        break
+            if k not in own_centre:
+                own_centre[k] = own.mean(axis=0)
+            T, opening, along = _toward_centre(
+                T, opening, own, own_centre[k], lambda T_, o_, own=own: self._clear(T_, o_, plane, others_tree, own), c
+            )
             if _repeats(T, out, c) or not self._clear(T, opening, plane, others_tree, own):
                 continue
             if view is not None and _seen_through(T, opening, own, own_normals, view, c):
@@ -437,6 +429,29 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     if need > MAX_OPENING_M:
         return T, None
     return T, max(opening_m, need)
+
+
+def _toward_centre(T: np.ndarray, opening_m: float, own_base: np.ndarray, centroid: np.ndarray, clear, config):
+    """``T`` slid along its x (across the fingers) towards ``centroid``: (palm pose, opening, slide m).
+
+    The slide is the centroid's offset along x, at most ``toward_centre_max_m`` (then half of
+    it); the slid grasp is re-centred on the section there (:func:`_centred`) and taken when
+    that section fits the gripper and ``clear(T, opening)`` says it is clear. Otherwise, or
+    when the offset is under ``toward_centre_min_m``, ``T`` stays.
+    """
+    limit = config.toward_centre_max_m
+    want = float(np.clip((np.asarray(centroid) - T[:3, 3]) @ T[:3, 0], -limit, limit))
+    if limit <= 0 or abs(want) < config.toward_centre_min_m:
+        return T, opening_m, 0.0
+    for step in (want, want / 2):
+        moved = T.copy()
+        moved[:3, 3] = T[:3, 3] + step * T[:3, 0]
+        moved_opening = opening_m
+        if config.centre_fingers:
+            moved, moved_opening = _centred(moved, opening_m, own_base, config)
+        if moved_opening is not None and clear(moved, moved_opening):
+            return moved, moved_opening, step
+    return T, opening_m, 0.0
 
 
 def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) -> float:

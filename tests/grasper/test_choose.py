@@ -7,7 +7,16 @@ import pytest
 
 from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
 from demograsp.hsr.kinematics import JOINTS_BY_NAME
-from grasper.choose import GraspChooser, SceneView, _about, _centred, _deepening, _seen_through, _squared
+from grasper.choose import (
+    GraspChooser,
+    SceneView,
+    _about,
+    _centred,
+    _deepening,
+    _seen_through,
+    _squared,
+    _toward_centre,
+)
 from grasper.config import ChooseConfig
 from grasper.scene import SupportPlane
 
@@ -159,6 +168,36 @@ def test_fingertips_short_of_a_cans_widest_section_are_slid_past_it():
     # never more than deepen_max_m
     far = can + np.array([0.0, 0.0, 0.2])
     assert _deepening(np.eye(4), opening, far, config) <= config.deepen_max_m
+
+
+def test_a_pinch_near_a_cans_rim_is_slid_towards_its_middle():
+    config = ChooseConfig()
+    opening = 0.08
+    depth = fingertip_depth(opening)
+    # a can 10 cm long along the palm x (across the fingers), pinched 1.5 cm from its end
+    a = np.linspace(0.0, 2 * np.pi, 90, endpoint=False)
+    x = np.arange(-0.015, 0.0851, 0.004)
+    ring = np.stack([np.zeros_like(a), 0.03 * np.cos(a), depth - 0.03 + 0.03 * np.sin(a)], -1)
+    can = (ring[None] + np.stack([x, 0 * x, 0 * x], -1)[:, None]).reshape(-1, 3)
+    centroid = can.mean(axis=0)
+    always = lambda T, o: True  # noqa: E731
+    T, new_opening, slide = _toward_centre(np.eye(4), opening, can, centroid, always, config)
+    assert slide == pytest.approx(config.toward_centre_max_m)  # 3.5 cm to the middle: the longest slide
+    assert T[0, 3] == pytest.approx(slide) and abs(T[1, 3]) < 1e-3 and T[2, 3] == 0.0
+    assert new_opening >= 0.06  # still fits the can's 6 cm section
+    # the slid grasp must be clear; the half slide is tried next; neither clear: the grasp stays
+    half = lambda T, o: T[0, 3] < 0.02  # noqa: E731
+    assert _toward_centre(np.eye(4), opening, can, centroid, half, config)[2] == pytest.approx(slide / 2)
+    never = lambda T, o: False  # noqa: E731
+    T, same, slide = _toward_centre(np.eye(4), opening, can, centroid, never, config)
+    assert slide == 0.0 and same == opening and np.array_equal(T, np.eye(4))
+    # a pinch already near the middle, or the slide turned off, moves nothing
+    assert _toward_centre(np.eye(4), opening, can, np.array([0.004, 0.0, 0.0]), always, config)[2] == 0.0
+    off = ChooseConfig(toward_centre_max_m=0.0)
+    assert _toward_centre(np.eye(4), opening, can, centroid, always, off)[2] == 0.0
+    # where the section is wider than the gripper opens, the grasp stays
+    wide = can * np.array([1.0, 3.0, 1.0])
+    assert _toward_centre(np.eye(4), opening, wide, centroid, always, config)[2] == 0.0
 
 
 def test_a_pregrasp_that_pushes_the_base_into_the_table_is_refused():
