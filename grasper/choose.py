@@ -333,6 +333,8 @@ class GraspChooser:
                 T, opening = _centred(T, opening, own, c)
                 if opening is None:
                     continue
+            if view is not None and _seen_through(T, opening, own, own_normals, view, c):
+                continue  # before the slides too: they may carry it off the surface that is not there
             slide = _deepening(T, opening, own, c)
             if slide > 0.0:
                 deep = T.copy()
