@@ -72,7 +72,8 @@ def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records
         # the palm's pose relative to the object is one of the record's grasps (possibly turned half
         # about z); a tilted one keeps the closing axis and the pinch point, a squared one turns the
         # closing axis by its turn about the pinch point; the pinch point may then slide along the
-        # closing axis only (the fingers centred on the object's section between them)
+        # closing axis (the fingers centred on the object's section between them), and along the
+        # approach and across the fingers as its label says
         T_object_palm = np.linalg.inv(o.T_base_object) @ o.T_base_palm
         stored = records["mug"].grasps[int(source.split("#")[1])]
         depth = fingertip_depth(stored.opening_m)
@@ -80,11 +81,18 @@ def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records
         pinch = T_object_palm[:3, 3] + depth * T_object_palm[:3, 2]
         slide = pinch - (stored.T_object_palm[:3, 3] + depth * stored.T_object_palm[:3, 2])
         closing_now = T_object_palm[:3, 1]
-        assert np.allclose(slide, (slide @ closing_now) * closing_now, atol=1e-6)
+        # "... deeper12mm" (slid along the approach), "... along-17mm" (across the fingers): labels in mm
+        deeper = re.search(r" deeper([0-9]+)mm", o.grasp_source)
+        along = re.search(r" along([+-][0-9]+)mm", o.grasp_source)
+        moved = (float(deeper.group(1)) / 1000 if deeper else 0.0) * T_object_palm[:3, 2]
+        moved = moved + (float(along.group(1)) / 1000 if along else 0.0) * T_object_palm[:3, 0]
+        slide = slide - moved
+        atol = 1e-3 if deeper or along else 1e-6  # the labels' rounding
+        assert np.allclose(slide, (slide @ closing_now) * closing_now, atol=atol)
         assert abs(slide @ closing_now) < MAX_OPENING_M / 2
         assert abs(abs(closing_now @ closing) - np.cos(turn)) < 1e-6
         assert o.opening_m >= stored.opening_m - 1e-9
-        if not tilt and not square:
+        if not tilt and not square and not deeper and not along:
             assert np.allclose(np.cross(T_object_palm[:3, 3] - stored.T_object_palm[:3, 3], closing), 0, atol=1e-6)
     assert result.objects, "the mug has at least one grasp"
 
