@@ -80,13 +80,33 @@ class Services:
         self.stop()
 
 
+def _interrupt_on_sigterm() -> None:
+    """From now on SIGTERM reads as Ctrl-C in this process, so the caller's cleanup stops the services.
+
+    Without it a ``kill`` of ``sim evaluate`` (the default signal of ``kill``, ``timeout``,
+    systemd and container runtimes) ended the command at once and left its library and
+    grasper services running. Only the main thread can set a handler; one already set stays.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, interrupt)
+
+
 def start_services(
     library: Path, namespace: str = keys.DEFAULT_NAMESPACE, timeout_s: float = 300.0, config: Path | None = None
 ) -> Services:
     """Start ``library serve`` (listening on a free loopback port) and ``grasper serve`` joined to it.
 
-    ``config``: a config overrides file the grasper is started with (``--config``).
+    ``config``: a config overrides file the grasper is started with (``--config``). From the
+    first call on, SIGTERM to this process interrupts it like Ctrl-C (:func:`_interrupt_on_sigterm`).
     """
+    _interrupt_on_sigterm()
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     base = [sys.executable, "-m", "demograsp.cli"]

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -125,3 +129,53 @@ def test_the_whole_path_over_zenoh_teaches_and_grasps_with_the_services(tmp_path
         assert "perception" in trial["timings_s"]  # the grasper was asked over zenoh
     assert json.loads(report.read_text())["teaching"]["library"] == data["teaching"]["library"]
     assert "<table>" in report.with_suffix(".html").read_text()
+
+
+_SERVICES_SCRIPT = """
+import sys, time
+from pathlib import Path
+from library.store import Library
+from sim.evaluation.processes import start_services
+Library(Path(sys.argv[1])).close()
+with start_services(Path(sys.argv[1]), timeout_s=120) as services:
+    print("pids", *[p.pid for p in services.processes], flush=True)
+    time.sleep(600)
+"""
+
+
+def test_sigterm_to_a_process_that_started_services_stops_them(tmp_path):
+    """SIGTERM (kill's default) to a process that started services stops them, as Ctrl-C does."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SERVICES_SCRIPT, str(tmp_path / "lib")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=Path(__file__).resolve().parents[2],
+    )
+    try:
+        line = ""
+        for line in proc.stdout:
+            if line.startswith("pids"):
+                break
+        pids = [int(p) for p in line.split()[1:]]
+        assert len(pids) == 2, f"services did not start: {line!r}"
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+        deadline = time.monotonic() + 15
+        alive = pids
+        while alive and time.monotonic() < deadline:
+            alive = [p for p in alive if _running(p)]
+            time.sleep(0.2)
+        assert not alive, f"services {alive} outlived the terminated process"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
