@@ -353,7 +353,8 @@ class GraspChooser:
             )
             if _repeats(T, out, c) or not self._clear(T, opening, plane, others_tree, own):
                 continue
-            if view is not None and _seen_through(T, opening, own, own_normals, view, c):
+            moved = slide or along
+            if moved and view is not None and _seen_through(T, opening, own, own_normals, view, c):
                 continue
             out.append(
                 Candidate(

@@ -48,16 +48,7 @@ def test_fingers_are_centred_on_the_section_between_them():
 
 def _box_surface(half: tuple[float, float, float], centre: np.ndarray, step: float = 0.004) -> np.ndarray:
     """Points on the faces of a box (palm frame)."""
-    axes = [np.arange(-h, h + 1e-9, step) for h in half]
-    out = []
-    for k in range(3):
-        i, j = [a for a in range(3) if a != k]
-        u, v = np.meshgrid(axes[i], axes[j])
-        for sign in (-1.0, 1.0):
-            face = np.zeros((u.size, 3))
-            face[:, i], face[:, j], face[:, k] = u.ravel(), v.ravel(), sign * half[k]
-            out.append(face)
-    return np.concatenate(out) + centre
+    return _box_with_normals(half, centre, step)[0]
 
 
 def test_a_slanted_pinch_is_squared_up_to_the_faces_between_the_fingers():
