@@ -38,6 +38,7 @@ __all__ = [
     "IKResult",
     "Footprint",
     "base_penetration",
+    "base_path_blocked",
     "whole_body_ik",
     "palm_pose_jacobian",
     "palm_pose",
@@ -196,6 +197,30 @@ def base_penetration(x: float, y: float, boxes: Sequence[Footprint], clearance_m
     return out
 
 
+def base_path_blocked(
+    start_xy, goal_xy, boxes: Sequence[Footprint], clearance_m: float, step_m: float = 0.02, slack_m: float = 0.005
+) -> bool:
+    """Whether driving the base in a straight line from ``start_xy`` to ``goal_xy`` runs through a footprint.
+
+    The HSR drives to a grasp's base pose in a straight line, so a solution on the far side
+    of a table is no solution. Penetration at the two ends themselves (within ``slack_m`` of
+    the deeper of them) is not counted: the solve's penalty is smooth and leaves a trace.
+    """
+    if not boxes:
+        return False
+    start, goal = np.asarray(start_xy, dtype=float)[:2], np.asarray(goal_xy, dtype=float)[:2]
+    ends = max(
+        base_penetration(start[0], start[1], boxes, clearance_m).max(),
+        base_penetration(goal[0], goal[1], boxes, clearance_m).max(),
+    )
+    steps = int(np.ceil(np.linalg.norm(goal - start) / step_m))
+    for k in range(1, steps):
+        x, y = start + (goal - start) * (k / steps)
+        if base_penetration(x, y, boxes, clearance_m).max() > ends + slack_m:
+            return True
+    return False
+
+
 def _solve(x0, T_target, x_pref, boxes, posture_weight, base_xy, config: IKConfig):
     """Bounded least squares from ``x0``; ``posture_weight`` 0 drops the posture and base pulls (polish)."""
     from scipy.optimize import least_squares
@@ -324,7 +349,8 @@ def whole_body_ik(
     Args:
         T_world_palm_target: 4x4 target pose of hand_palm_link in the world.
         base_xy: where the base is now (the solver drives it as little as it can).
-        footprints: x-y boxes of obstacles the base must stay out of.
+        footprints: x-y boxes of obstacles the base must stay out of, at the solution and on the
+            straight drive from ``base_xy`` to it (:func:`base_path_blocked`).
         collisions: ``q -> ["what touches what", ...]`` for a candidate solution (empty when
             clear); None accepts every solution within tolerance.
         config: tolerances and weights.
@@ -362,6 +388,8 @@ def whole_body_ik(
                 break  # far out of reach from every posture so far: more restarts will not help
             continue
         hits = collisions(q) if collisions is not None else []
+        if base_path_blocked(base_xy, x[:2], boxes, config.base_clearance_m):
+            hits = ["the base's straight drive there crosses an obstacle footprint", *hits]
         if not hits:
             return IKResult(True, "ok", q, dpos, dang, "", tried)
         if collided is None:
