@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 
 from PIL import Image
+
+from library.store import Library
 
 
 def test_demo_writes_report_images_and_demonstration(tmp_path):
@@ -44,3 +50,52 @@ def test_demo_refuses_bad_counts_before_doing_anything(tmp_path):
         )
         assert run.returncode == 2 and flag in run.stderr and "Traceback" not in run.stderr
         assert not (tmp_path / "d").exists()
+
+
+def test_ctrl_c_while_teaching_stops_the_demo_and_everything_it_started(tmp_path):
+    """Ctrl-C in a terminal is SIGINT to the whole foreground process group: here the demo and the
+    `demograsp teach` it runs. The demo says so in one line and exits 130; nothing it started
+    runs on, and no report or library version is left half-made. (Ctrl-C once the services run
+    is tested on the services themselves: tests/sim/test_evaluation.py.)"""
+    out = tmp_path / "demo"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--trials", "1", "--frames", "80"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a shell gives a job
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 300
+        while not any("demo: 3/4" in line for line in lines) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        assert any("demo: 3/4" in line for line in lines), "".join(lines)[-2000:]
+        time.sleep(3.0)  # `demograsp teach` is under way
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=60) == 130
+        reader.join(timeout=10)
+        err = "".join(lines)
+        assert "interrupted" in err and "Traceback" not in err, err[-2000:]
+        deadline = time.monotonic() + 15
+        while _group_alive(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not _group_alive(proc.pid), "a process the demo started still runs after Ctrl-C"
+        assert not (out / "report.json").exists()
+        if (out / "library" / "library.json").exists():  # the teacher had opened it
+            with Library(out / "library", create=False) as library:
+                assert library.head_number() <= 0, "an interrupted teaching left a version"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True

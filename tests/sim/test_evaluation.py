@@ -143,14 +143,21 @@ with start_services(Path(sys.argv[1]), timeout_s=120) as services:
 """
 
 
-def test_sigterm_to_a_process_that_started_services_stops_them(tmp_path):
-    """SIGTERM (kill's default) to a process that started services stops them, as Ctrl-C does."""
+@pytest.mark.parametrize(
+    "how",
+    [
+        "sigterm",  # kill's default, to the one process
+        "ctrl-c",  # a terminal's Ctrl-C: SIGINT to the whole foreground process group
+    ],
+)
+def test_a_process_that_started_services_stops_them_when_killed_or_interrupted(tmp_path, how):
     proc = subprocess.Popen(
         [sys.executable, "-c", _SERVICES_SCRIPT, str(tmp_path / "lib")],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
         cwd=Path(__file__).resolve().parents[2],
+        start_new_session=True,  # its own process group, as a shell gives a job
     )
     try:
         line = ""
@@ -159,18 +166,25 @@ def test_sigterm_to_a_process_that_started_services_stops_them(tmp_path):
                 break
         pids = [int(p) for p in line.split()[1:]]
         assert len(pids) == 2, f"services did not start: {line!r}"
-        proc.send_signal(signal.SIGTERM)
+        if how == "sigterm":
+            proc.send_signal(signal.SIGTERM)
+        else:
+            os.killpg(proc.pid, signal.SIGINT)
         proc.wait(timeout=60)
-        deadline = time.monotonic() + 15
-        alive = pids
-        while alive and time.monotonic() < deadline:
-            alive = [p for p in alive if _running(p)]
-            time.sleep(0.2)
-        assert not alive, f"services {alive} outlived the terminated process"
+        _assert_gone(pids, f"after {how} to the process that started them")
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _assert_gone(pids: list[int], when: str, within_s: float = 15.0) -> None:
+    deadline = time.monotonic() + within_s
+    alive = pids
+    while alive and time.monotonic() < deadline:
+        alive = [p for p in alive if _running(p)]
+        time.sleep(0.2)
+    assert not alive, f"processes {alive} still running {when}"
 
 
 def _running(pid: int) -> bool:
