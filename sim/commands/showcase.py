@@ -2,17 +2,19 @@
 
 1. a seeded table scene with the built-in objects, seen by the HSR head camera
    (RGB, depth, segmentation overlay);
-2. a simulated human demonstration of the mug (a hand turning it once) written as a
-   demonstration folder, with a contact sheet;
-3. the teacher learns the mug from that folder alone (``demograsp teach``, a subprocess)
-   into a fresh library;
-4. grasp trials through the real processes: a library service and a grasper service are
-   started, the grasper is sent each trial's head-camera frame over zenoh, the simulated
-   HSR executes what it answers and physics decides; the same trials with oracle grasps
-   (true pose, the ceiling) beside them.
+2. for each of ``--objects`` (three built-ins by default): a simulated human demonstration
+   (a hand turning it once) written as a demonstration folder, with a contact sheet, and
+   the teacher learning it from that folder alone (``demograsp teach``, a subprocess) into
+   one fresh library;
+3. grasp trials through the real processes on tables holding all the taught objects: a
+   library service and a grasper service are started, the grasper is sent each trial's
+   head-camera frame over zenoh with the target's name, the simulated HSR executes what it
+   answers and physics decides; the same trials with oracle grasps (true pose, the
+   ceiling) beside them.
 
-Everything goes to ``--out`` (default ``out/demo``): PNGs, ``report.json`` and
-``report.html``.
+Everything goes to ``--out`` (default ``out/demo``): PNGs, an image of each grasp,
+``report.json`` and ``report.html``. Every process it starts is stopped at the end and on
+Ctrl-C.
 """
 
 from __future__ import annotations
@@ -24,7 +26,10 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["register"]
+__all__ = ["register", "DEFAULT_OBJECTS"]
+
+# Three built-in objects the teacher learns well from a side grasp (README "Latest figures").
+DEFAULT_OBJECTS = "mug,block,lego"
 
 
 def _depth_png(depth_m, path: Path) -> None:
@@ -100,70 +105,93 @@ def _scene_step(out: Path, objects, seed: int) -> dict:
     }
 
 
-def _demo_step(out: Path, obj: str, frames: int, quiet: bool) -> dict:
-    from demograsp.progress import progress_bar
-    from sim.demonstrator.recorder import DemoConfig, record_demo
-
-    config = DemoConfig(object_name=obj, grasp="side", frames=frames, seed=0)
-    bar = progress_bar(config.frames_kept(), "demonstration", unit="frame", enabled=not quiet)
-    with bar:
-        summary = record_demo(config, out / f"demo_{obj}", overwrite=True, progress=bar)
-    _contact_sheet(out / f"demo_{obj}", out / "demo_contact_sheet.png")
-    return summary.to_dict()
-
-
-def _teach_step(out: Path, obj: str) -> dict:
-    """``demograsp teach`` on the demonstration folder (no ground truth, no masks), a subprocess."""
+def _teach_step(out: Path, objects: list[str], frames: int, quiet: bool, say) -> dict:
+    """A simulated demonstration of each object (``sim record-demo``), each taught from its folder
+    alone (``demograsp teach``: segmenter masks, no ground truth) into a fresh library; subprocesses.
+    """
     import shutil
 
-    from sim.evaluation.teaching import run_step
+    from sim.evaluation.teaching import teach_objects
 
     library = out / "library"
     shutil.rmtree(library, ignore_errors=True)
-    cmd = [sys.executable, "-m", "demograsp.cli", "teach", str(out / f"demo_{obj}"), "--name", obj]
-    cmd += ["--library", str(library), "--json", "--debug-dir", str(out / "teach_debug")]
-    t0 = time.perf_counter()
-    summary = json.loads(run_step(cmd, f"teaching {obj} from the demonstration"))
-    return {"library": str(library), "summary": summary, "seconds": time.perf_counter() - t0}
+    shutil.rmtree(out / "teach_debug", ignore_errors=True)
+    steps = {
+        "record": f"recording a simulated demonstration ({frames} frames)",
+        "teach": "teaching it from the folder alone (demograsp teach)",
+    }
+
+    def announce(name: str, step: str) -> None:
+        say(f"demo: 2/3 {name}: {steps[step]}")
+
+    taught = teach_objects(
+        objects,
+        [],
+        library,
+        frames=frames,
+        demo_seed=0,
+        work=out,
+        show=not quiet,
+        debug_dir=out / "teach_debug",
+        announce=announce,
+    )
+    for name, entry in taught["objects"].items():
+        _contact_sheet(Path(entry["demo"]), out / f"demo_{name}_contact_sheet.png")
+    return taught
 
 
-def _trials_step(library: Path, obj: str, trials: int, quiet: bool) -> dict:
+def _trials_step(library: Path, objects: list[str], trials: int, workers: int, out: Path, quiet: bool) -> dict:
+    """Grasp trials on tables holding every taught object, through the library and grasper services."""
     from demograsp import keys
     from demograsp.progress import progress_bar
     from sim.evaluation.harness import run_trials, summarize
     from sim.evaluation.processes import start_services
 
-    out = {}
+    results = {}
     services = start_services(library, keys.DEFAULT_NAMESPACE)
     try:
         options = {"endpoint": services.endpoint, "namespace": keys.DEFAULT_NAMESPACE}
         for method in ("demograsp", "oracle"):
-            bar = progress_bar(trials, f"{method} grasps", unit="trial", enabled=not quiet)
+            bar = progress_bar(len(objects) * trials, f"{method} grasps", unit="trial", enabled=not quiet)
             with bar:
-                results = run_trials(
-                    [obj],
+                done = run_trials(
+                    objects,
                     trials,
                     seed0=0,
+                    others=len(objects) - 1,
                     source=method,
                     progress=bar,
+                    workers=workers,
                     source_options=options if method == "demograsp" else None,
+                    images_dir=out / "grasps" if method == "demograsp" else None,
                 )
-            out[method] = {"summary": summarize(results), "trials": [r.to_dict() for r in results]}
+            results[method] = {"summary": summarize(done), "trials": [r.to_dict() for r in done]}
     finally:
         services.stop()
-    return out
+    return results
 
 
 def _html(report: dict) -> str:
+    from sim.evaluation.harness import TrialJob, trial_image_name
     from sim.evaluation.report import summary_table_html
 
-    demo = report["demonstration"]
-    taught = report["taught"]["summary"]
-    teach_line = (
-        f"Version {taught.get('version')} of {report['taught']['library']}: "
-        f"{taught.get('frames_used')} frames fused, masks by the {taught.get('mask_source')}, "
-        f"grasp kind {taught.get('grasp_kind')}, {report['taught']['seconds']:.0f} s."
+    rows = []
+    for name, entry in report["taught"]["objects"].items():
+        t = entry["teacher"]
+        rows.append(
+            f"<tr><td>{html.escape(name)}</td><td>{t.get('frames_used')}</td><td>{html.escape(str(t.get('mask_source')))}"
+            f"</td><td>{html.escape(str(t.get('grasp_kind')))}</td><td>{entry['record_s']:.0f} + {entry['teach_s']:.0f}"
+            f'</td><td><a href="teach_debug/{html.escape(name)}/index.html">debug page</a></td></tr>'
+        )
+        rows.append(f'<tr><td colspan="6"><img src="demo_{html.escape(name)}_contact_sheet.png" width="60%"></td></tr>')
+    images = "".join(
+        f'<figure style="display:inline-block;width:31%;margin:4px">'
+        f'<img src="grasps/{html.escape(trial_image_name(TrialJob(t["target"], t["seed"], None, ())))}">'
+        f"<figcaption>{html.escape(t['target'])} (seed {t['seed']}): {'held' if t['success'] else t['reason']}"
+        "</figcaption></figure>"
+        for t in report["trials"]["demograsp"]["trials"]
     )
+    objects = ", ".join(report["objects"])
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>DemoGrasp demo</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}img{{max-width:100%}}
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}</style></head><body>
@@ -172,20 +200,33 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px}}<
 <h2>1. Scene seen by the HSR head camera</h2>
 <p>Seed {report["scene"]["seed"]}; objects: {html.escape(", ".join(o["name"] for o in report["scene"]["objects"]))}.</p>
 <img src="scene_rgb.png" width="32%"> <img src="scene_depth.png" width="32%"> <img src="scene_overlay.png" width="32%">
-<h2>2. Simulated human demonstration</h2>
-<p>{demo.get("frames_written", "")} frames of '{html.escape(str(demo.get("object_name", "")))}' held in a
-{html.escape(str(demo.get("grasp", "")))} grasp, written to
-<code>{html.escape(str(demo.get("out_dir", "")))}</code>.</p>
-<img src="demo_contact_sheet.png">
-<h2>3. Taught from the demonstration</h2>
-<p>{html.escape(teach_line)} The teacher's debug page: <a href="teach_debug/index.html">teach_debug</a>.</p>
-<h2>4. Grasp trials through the library and grasper services (physics decides)</h2>
-<h3>DemoGrasp (the taught record, the grasper over zenoh)</h3>
+<h2>2. Simulated human demonstrations, each taught from its folder alone</h2>
+<p>Into version {report["library_version"]} of <code>{html.escape(report["taught"]["library"])}</code>.</p>
+<table><tr><th>object</th><th>frames fused</th><th>masks by</th><th>grasp kind</th><th>record + teach (s)</th>
+<th>teacher</th></tr>{"".join(rows)}</table>
+<h2>3. Grasp trials with {html.escape(objects)} on the table together (physics decides)</h2>
+<h3>DemoGrasp (the taught records; the grasper over zenoh, told only the target's name)</h3>
 {summary_table_html(report["trials"]["demograsp"]["summary"])}
 <h3>Oracle (true object pose; the ceiling, not perception)</h3>
 {summary_table_html(report["trials"]["oracle"]["summary"])}
+<h3>Each DemoGrasp grasp as the fingers close</h3>
+{images}
 <p>Machine: {html.escape(json.dumps(report["machine"]))}. Total {report["elapsed_s"]:.0f} s.</p>
 </body></html>"""
+
+
+def _objects(text: str) -> list[str]:
+    from demograsp.errors import InputError
+    from sim.world.objects import builtin_objects
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    known = sorted(builtin_objects())
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise InputError(f"--objects: {', '.join(unknown)} not built in; choose from {', '.join(known)}")
+    if not 1 <= len(names) <= len(known) or len(set(names)) != len(names):
+        raise InputError(f"--objects {text!r}: give 1 to {len(known)} different built-in objects")
+    return names
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -195,31 +236,47 @@ def _run(args: argparse.Namespace) -> int:
     from sim.evaluation.harness import format_table
     from sim.world.objects import builtin_objects
 
+    objects = _objects(args.objects)
     if not 1 <= args.trials <= 100:
         raise InputError(f"--trials {args.trials}: must be 1 to 100")
+    if not 1 <= args.workers <= 16:
+        raise InputError(f"--workers {args.workers}: must be 1 to 16")
     lo, hi = SimConfig().demonstrator.frames_allowed
     if not lo <= args.frames <= hi:
         raise InputError(f"--frames {args.frames}: must be {lo} to {hi}")
     t0 = time.perf_counter()
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    objects = sorted(builtin_objects())
-    say = (lambda *a: None) if args.json else (lambda *a: print(*a, file=sys.stderr, flush=True))
-    say(f"demo: 1/4 scene with {', '.join(objects)} seen by the HSR head camera")
-    scene = _scene_step(out, objects, args.seed)
-    say(f"demo: 2/4 simulated human demonstration of the mug ({args.frames} frames)")
-    demo = _demo_step(out, "mug", args.frames, args.json)
-    say("demo: 3/4 teaching the mug from the demonstration folder (demograsp teach)")
-    taught = _teach_step(out, "mug")
-    say(f"demo: 4/4 grasp trials through the library and grasper services, {args.trials} per method")
-    trials = _trials_step(Path(taught["library"]), "mug", args.trials, args.json)
+    if args.json:
+        say = lambda *a: None  # noqa: E731
+    else:
+        from tqdm import tqdm
+
+        def say(text: str) -> None:
+            tqdm.write(text, file=sys.stderr)
+            sys.stderr.flush()
+
+    scene_objects = sorted(builtin_objects())
+    say(f"demo: 1/3 scene with {', '.join(scene_objects)} seen by the HSR head camera")
+    scene = _scene_step(out, scene_objects, args.seed)
+    taught = _teach_step(out, objects, args.frames, args.json, say)
+    say(
+        f"demo: 3/3 grasp trials with {', '.join(objects)} on the table together, through the library and "
+        f"grasper services, {args.trials} per object and method"
+    )
+    trials = _trials_step(Path(taught["library"]), objects, args.trials, args.workers, out, args.json)
+    from library.store import Library
+
+    with Library(Path(taught["library"]), create=False) as library:
+        version = library.head_number()
     report = {
-        "note": "The teacher saw only the demonstration folder; the grasper only head-camera frames over zenoh "
-        "and the library; success is decided by the physics. The record holds the fused surface plus what "
+        "note": "The teacher saw only the demonstration folders; the grasper only head-camera frames over zenoh "
+        "and the library; success is decided by the physics. Each record holds the fused surface plus what "
         "shape completion (a 3D U-Net trained only on training shapes) added.",
+        "objects": objects,
         "scene": scene,
-        "demonstration": demo,
         "taught": taught,
+        "library_version": version,
         "trials": trials,
         "machine": machine_info(),
         "elapsed_s": time.perf_counter() - t0,
@@ -244,7 +301,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default: %(default)s)")
     p.add_argument("--seed", type=int, default=4, help="scene seed (default: %(default)s)")
-    p.add_argument("--frames", type=int, default=120, help="demonstration frames (default: %(default)s)")
-    p.add_argument("--trials", type=int, default=5, help="grasp trials per method (default: %(default)s)")
+    p.add_argument(
+        "--objects",
+        default=DEFAULT_OBJECTS,
+        help="built-in objects to demonstrate, teach and grasp, comma-separated (default: %(default)s)",
+    )
+    p.add_argument("--frames", type=int, default=120, help="frames per demonstration (default: %(default)s)")
+    p.add_argument("--trials", type=int, default=3, help="grasp trials per object and method (default: %(default)s)")
+    p.add_argument(
+        "--workers", type=int, default=2, help="trials in this many simulator processes (default: %(default)s)"
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_run)

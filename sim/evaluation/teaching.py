@@ -39,10 +39,14 @@ def teach_objects(
     work: Path = Path("out/evaluate"),
     show: bool = True,
     config: Path | None = None,
+    debug_dir: Path | None = None,
+    announce=None,
 ) -> dict:
     """Record and teach every object into ``library`` (a fresh one: an existing folder is refused).
 
     ``config``: a config overrides file the teacher is run with (``--config``).
+    ``debug_dir``: the teacher writes its debug page for each object to ``debug_dir/<name>``.
+    ``announce(name, step)``: told before each step ("record" or "teach") starts.
 
     Returns what was taught: per object the demonstration folder, seed and the teacher's summary.
     """
@@ -61,6 +65,9 @@ def teach_objects(
             seed = demo_seed + k
             demo = Path(work) / "demos" / f"{name}_{grasp}_f{frames}_x{fraction}_s{seed}"
             t0 = time.perf_counter()
+            bar.set_description(f"recording {name}")
+            if announce is not None:
+                announce(name, "record")
             run_step(
                 base
                 + [
@@ -88,6 +95,10 @@ def teach_objects(
             bar.update(1)
             t1 = time.perf_counter()
             flags = ([] if completion else ["--no-completion"]) + (["--config", str(config)] if config else [])
+            flags += ["--debug-dir", str(Path(debug_dir) / name)] if debug_dir is not None else []
+            bar.set_description(f"teaching {name}")
+            if announce is not None:
+                announce(name, "teach")
             summary = json.loads(
                 run_step(
                     base + ["teach", str(demo), "--name", name, "--library", str(library), "--json", *flags],

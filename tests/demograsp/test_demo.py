@@ -9,41 +9,50 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 from PIL import Image
 
 from library.store import Library
 
 
-def test_demo_writes_report_images_and_demonstration(tmp_path):
+def test_demo_teaches_its_objects_and_grasps_them_on_one_table(tmp_path):
     out = tmp_path / "demo"
     run = subprocess.run(
-        [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--trials", "1", "--frames", "80"],
+        [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--objects", "mug,block"]
+        + ["--trials", "1", "--frames", "80"],
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=900,
     )
     assert run.returncode == 0, run.stderr
     assert "mean" in run.stdout and "report.html" in run.stdout
     report = json.loads((out / "report.json").read_text())
     assert {o["name"] for o in report["scene"]["objects"]} == {"block", "duck", "lego", "mug"}
-    assert report["demonstration"]["frames_written"] == 80
-    taught = report["taught"]["summary"]
-    assert taught["version"] == 1 and taught["mask_source"] == "segmenter"  # from the folder alone
+    taught = report["taught"]["objects"]
+    assert set(taught) == {"mug", "block"} and report["library_version"] == 2
+    for name, entry in taught.items():
+        assert entry["teacher"]["mask_source"] == "segmenter"  # from the folder alone
+        assert len(list((Path(entry["demo"]) / "color").glob("*.png"))) == 80
+        assert Image.open(out / f"demo_{name}_contact_sheet.png").size[0] > 100
+        assert (out / "teach_debug" / name / "index.html").is_file()
     for method in ("demograsp", "oracle"):
+        trials = report["trials"][method]["trials"]
+        assert [t["target"] for t in trials] == ["mug", "block"]
+        assert all(sorted(t["objects"]) == ["block", "mug"] for t in trials)  # both on the table
         rows = report["trials"][method]["summary"]
         assert rows[-1]["object"] == "mean" and rows[0]["trials"] == 1
-    for png in ("scene_rgb.png", "scene_depth.png", "scene_overlay.png", "demo_contact_sheet.png"):
+    for png in ("scene_rgb.png", "scene_depth.png", "scene_overlay.png"):
         assert Image.open(out / png).size[0] > 100
-    assert len(list((out / "demo_mug" / "color").glob("*.png"))) == 80
-    assert (out / "teach_debug" / "index.html").is_file()
-    assert "<table>" in (out / "report.html").read_text()
+    assert len(list((out / "grasps").glob("*.png"))) == 2
+    page = (out / "report.html").read_text()
+    assert "<table>" in page and "grasps/mug_seed0.png" in page
 
 
 def test_demo_refuses_bad_counts_before_doing_anything(tmp_path):
-    for flag in ("--trials", "--frames"):
+    for flag, value in (("--trials", "0"), ("--frames", "0"), ("--workers", "0"), ("--objects", "mug,banana")):
         run = subprocess.run(
-            [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(tmp_path / "d"), flag, "0"],
+            [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(tmp_path / "d"), flag, value],
             capture_output=True,
             text=True,
             timeout=60,
@@ -59,7 +68,7 @@ def test_ctrl_c_while_teaching_stops_the_demo_and_everything_it_started(tmp_path
     is tested on the services themselves: tests/sim/test_evaluation.py.)"""
     out = tmp_path / "demo"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--trials", "1", "--frames", "80"],
+        [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--objects", "mug", "--frames", "80"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -70,9 +79,13 @@ def test_ctrl_c_while_teaching_stops_the_demo_and_everything_it_started(tmp_path
     reader.start()
     try:
         deadline = time.monotonic() + 300
-        while not any("demo: 3/4" in line for line in lines) and time.monotonic() < deadline and proc.poll() is None:
+
+        def teaching() -> bool:
+            return any("mug: teaching" in line for line in lines)
+
+        while not teaching() and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.2)
-        assert any("demo: 3/4" in line for line in lines), "".join(lines)[-2000:]
+        assert teaching(), "".join(lines)[-2000:]
         time.sleep(3.0)  # `demograsp teach` is under way
         os.killpg(proc.pid, signal.SIGINT)
         assert proc.wait(timeout=60) == 130

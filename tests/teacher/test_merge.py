@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -52,10 +53,23 @@ def _teach(demo, lib, name="mug", *flags):
     )
 
 
-def test_a_second_demonstration_adds_its_grasp_in_the_stored_frame(demos, tmp_path):
-    lib = tmp_path / "lib"
+@pytest.fixture(scope="module")
+def mug_library(demos, tmp_path_factory):
+    """A library with the mug taught from its side demonstration (once for this module: each
+    test works on its own copy)."""
+    lib = tmp_path_factory.mktemp("merge_lib") / "lib"
     first = _teach(demos["side"], lib)
     assert first.returncode == 0, first.stderr
+    return lib
+
+
+def _copy(lib, tmp_path):
+    shutil.copytree(lib, tmp_path / "lib")
+    return tmp_path / "lib"
+
+
+def test_a_second_demonstration_adds_its_grasp_in_the_stored_frame(demos, mug_library, tmp_path):
+    lib = _copy(mug_library, tmp_path)
     second = _teach(demos["top"], lib)
     assert second.returncode == 0, second.stderr
     summary = json.loads(second.stdout)
@@ -80,11 +94,10 @@ def test_a_second_demonstration_adds_its_grasp_in_the_stored_frame(demos, tmp_pa
     assert np.degrees(np.arccos(np.clip(ours.approach @ truth.approach, -1, 1))) < 5
 
 
-def test_a_demonstration_of_another_object_is_refused(demos, tmp_path):
+def test_a_demonstration_of_another_object_is_refused(demos, mug_library, tmp_path):
     # With completion on: the duck is registered to what the mug's demonstration saw, never to
     # the stored record's filled-in volume (on which another object's surface can lie).
-    lib = tmp_path / "lib"
-    assert _teach(demos["side"], lib, "mug").returncode == 0
+    lib = _copy(mug_library, tmp_path)
     with Library(lib) as library:
         geometry = library.checkout().record("mug").geometry
     assert geometry.observed is not None and 0 < geometry.observed.sum() < len(geometry.observed)
