@@ -50,6 +50,9 @@ class SceneConfig(Section):
         cluster_voxel_m: voxel of the connected-component clustering.
         min_cluster_points: smaller clusters are noise.
         max_clusters: at most this many clusters (largest first) are examined.
+        merge_gap_m: two clusters that come this close (nearest points), not both explained by
+            a library object, are tried once more as one: an object the camera sees in two
+            pieces (a drill's handle below its body, parted by its own shadow in depth). 0: never.
     """
 
     stride: int = Field(2, ge=1, le=16)
@@ -70,6 +73,7 @@ class SceneConfig(Section):
     cluster_voxel_m: float = Field(0.01, gt=0)
     min_cluster_points: int = Field(60, ge=3)
     max_clusters: int = Field(8, ge=1)
+    merge_gap_m: float = Field(0.03, ge=0)
 
 
 class DescriptorConfig(Section):

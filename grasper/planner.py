@@ -16,6 +16,7 @@ It sees only the frame and the library: never simulator state or ground truth.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -94,10 +95,12 @@ class GraspPlanner:
         scene = segment_scene(frame, self.config.scene)
         detections = []
         if scene.plane is not None and self.models.models:
-            for i in range(len(scene.clusters)):
-                found = localize(frame, scene, i, self.models, self.matcher, self.config, allowed)
-                if found is not None and (target is None or found.model.name == target):
-                    detections.append(found)
+            found = [
+                localize(frame, scene, i, self.models, self.matcher, self.config, allowed)
+                for i in range(len(scene.clusters))
+            ]
+            found = self._merged(frame, scene, found, allowed)
+            detections = [d for d in found if d is not None and (target is None or d.model.name == target)]
         objects = self._grasps(frame, scene, detections)
         return GraspResult(
             frame_id=frame.frame_id,
@@ -106,6 +109,61 @@ class GraspPlanner:
             objects=objects,
             camera_id=frame.camera_id,
         )
+
+    def _merged(self, frame, scene, found: list, allowed) -> list:
+        """Neighbouring clusters (closer than ``merge_gap_m``) that may be one object, tried again as one.
+
+        An object the camera sees in two pieces is matched badly or not at all from either
+        piece, or found twice, each piece then an obstacle to the other's grasps. Nearest
+        pairs first, a pair is merged when a library object explains the union: for two
+        pieces taken for the same object, when the render check accepts the union as it;
+        for a piece and an unexplained neighbour, when it scores at least as well as the
+        piece alone. The merged cluster replaces the two in ``scene``. Returns ``found`` for
+        the clusters as they are then, one per cluster.
+        """
+        from scipy.spatial import cKDTree
+
+        from grasper.scene import Cluster
+
+        gap = self.config.scene.merge_gap_m
+        if gap <= 0 or len(found) < 2:
+            return found
+        pairs = []
+        for i in range(len(found)):
+            tree = cKDTree(scene.clusters[i].points)
+            for j in range(i + 1, len(found)):
+                if found[i] is not None and found[j] is not None and found[i].model.name != found[j].model.name:
+                    continue  # two objects
+                d = float(tree.query(scene.clusters[j].points, distance_upper_bound=gap)[0].min())
+                if d < gap:
+                    pairs.append((d, i, j))
+        used: set[int] = set()
+        merged = []
+        for _, i, j in sorted(pairs):
+            if i in used or j in used:
+                continue
+            a, b = scene.clusters[i], scene.clusters[j]
+            scene.clusters.append(Cluster(np.concatenate([a.points, b.points]), np.concatenate([a.pixels, b.pixels])))
+            det = localize(frame, scene, len(scene.clusters) - 1, self.models, self.matcher, self.config, allowed)
+            union = scene.clusters.pop()
+            pieces = [found[k] for k in (i, j) if found[k] is not None]
+            if det is None or any(p.model.name != det.model.name for p in pieces):
+                continue
+            if len(pieces) == 2 or det.score >= max((p.score for p in pieces), default=0.0):
+                used |= {i, j}
+                merged.append((union, det))
+        if not merged:
+            return found
+        clusters, out = [], []
+        for i, cluster in enumerate(scene.clusters):  # the clusters not merged, as they were
+            if i not in used:
+                out.append(None if found[i] is None else dataclasses.replace(found[i], cluster_index=len(clusters)))
+                clusters.append(cluster)
+        for union, det in merged:
+            out.append(dataclasses.replace(det, cluster_index=len(clusters)))
+            clusters.append(union)
+        scene.clusters = clusters
+        return out
 
     def _grasps(self, frame, scene, detections) -> list[FoundObject]:
         from scipy.spatial import cKDTree

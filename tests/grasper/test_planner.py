@@ -132,3 +132,34 @@ def test_a_frame_without_a_table_finds_nothing(planner, shots):
     wall[:, :] = 2.0  # a flat wall straight ahead: no horizontal support
     result = planner.plan(_with_depth(frame, wall.astype(np.float32)))
     assert result.objects == []
+
+
+def _split(frame: SceneFrame, config, band_m: float) -> SceneFrame:
+    """The frame with no readings where its one object is within ``band_m / 2`` of its middle height:
+    the object in two pieces about ``band_m`` apart, as a camera sees one parted by its own shadow."""
+    from grasper.scene import segment_scene
+
+    (cluster,) = segment_scene(frame, config).clusters
+    z = cluster.points[:, 2]
+    depth = frame.depth.copy()
+    s = config.stride
+    for u, v in cluster.pixels[np.abs(z - np.median(z)) < band_m / 2]:
+        depth[v - s : v + s + 1, u - s : u + s + 1] = 0.0
+    return _with_depth(frame, depth)
+
+
+def test_an_object_seen_in_two_pieces_is_found_once_as_one(planner_factory, shots, records):
+    """Each piece of a mug parted 2.5 cm by a band of no readings passes for a mug, so without
+    merging the mug is found twice, each piece an obstacle to the other's grasps; merged, it
+    is one mug in its pose."""
+    from grasper.scene import segment_scene
+
+    planner = planner_factory()
+    shot = shots["mug"]
+    frame = _split(shot.frame, planner.config.scene, 0.015)
+    assert len(segment_scene(frame, planner.config.scene).clusters) == 2  # the split is real
+    result = planner.plan(frame)
+    _check_accuracy(result, shot, records, ["mug"])
+    assert len({o.score for o in result.objects}) == 1  # one detection (each has its render-check score)
+    unmerged = planner_factory(overrides={"scene": {"merge_gap_m": 0.0}}).plan(frame)
+    assert len({o.score for o in unmerged.objects if o.name == "mug"}) == 2
