@@ -143,11 +143,13 @@ def _inside(points_palm: np.ndarray, boxes, margin: float) -> int:
 
 
 class IKCache:
-    """Whole-body IK verdicts by quantised palm pose and table footprint (least recently used dropped)."""
+    """Whole-body IK verdicts (see :meth:`GraspChooser.reachable`) by quantised palm pose and table footprint
+    (least recently used dropped).
+    """
 
     def __init__(self, size: int, step_m: float = 0.01, step_deg: float = 5.0):
         self.size, self.step_m, self.step_rad = size, step_m, np.radians(step_deg)
-        self._items: OrderedDict[tuple, bool] = OrderedDict()
+        self._items: OrderedDict[tuple, int] = OrderedDict()
         self._lock = threading.Lock()
         self.hits = self.misses = 0
 
@@ -161,7 +163,7 @@ class IKCache:
             tuple(np.round(np.asarray(footprint) / self.step_m).astype(int)),
         )
 
-    def get(self, key: tuple) -> bool | None:
+    def get(self, key: tuple) -> int | None:
         with self._lock:
             value = self._items.get(key)
             if value is None:
@@ -171,7 +173,7 @@ class IKCache:
                 self._items.move_to_end(key)
             return value
 
-    def put(self, key: tuple, value: bool) -> None:
+    def put(self, key: tuple, value: int) -> None:
         if self.size <= 0:
             return
         with self._lock:
@@ -233,8 +235,13 @@ class GraspChooser:
 
         return collisions
 
-    def reachable(self, T_base_palm: np.ndarray, plane, others_tree) -> bool:
-        """Whether the whole-body IK reaches ``T_base_palm`` clear of the table and the other clusters (cached)."""
+    def reachable(self, T_base_palm: np.ndarray, plane, others_tree) -> int:
+        """Whether the whole-body IK reaches ``T_base_palm`` clear of the table and the other clusters (cached).
+
+        Returns 2 when the base gets there by a straight drive, 1 when only by going round the
+        table (its far side: how far the table reaches there the camera may not have seen), 0
+        when not at all.
+        """
         key = self.cache.key(T_base_palm, plane.footprint)
         known = self.cache.get(key)
         if known is not None:
@@ -246,10 +253,12 @@ class GraspChooser:
             footprints=[plane.footprint],
             collisions=collisions,
             config=self.config.ik,
+            prefer_clear_path=True,
         )
         ok = bool(result.success) and self._pregrasp_clear(result.q, T_base_palm, plane, collisions)
-        self.cache.put(key, ok)
-        return ok
+        verdict = (2 if result.path_clear else 1) if ok else 0
+        self.cache.put(key, verdict)
+        return verdict
 
     def _pregrasp_clear(self, q, T_base_palm, plane, collisions) -> bool:
         """Whether the pre-grasp posture is clear too: the grasp's joints moved back along the approach.
@@ -397,17 +406,22 @@ class GraspChooser:
         return (reachable + unchecked)[: c.max_per_object]
 
     def _check(self, ranked: list[Candidate], plane, others_tree) -> tuple[list[Candidate], list[Candidate]]:
-        """The best ``ik_checks`` of ``ranked`` checked with IK: (reachable, the rest not checked)."""
+        """The best ``ik_checks`` of ``ranked`` checked with IK: (reachable, the rest not checked).
+
+        Reachable ones the base gets to by a straight drive come first (they count towards
+        ``ik_successes``), then those it reaches only round the table.
+        """
         c = self.config
-        reachable, unchecked, checks = [], [], 0
+        straight, round_about, unchecked, checks = [], [], [], 0
         for cand in ranked:
-            if checks < c.ik_checks and len(reachable) < c.ik_successes:
+            if checks < c.ik_checks and len(straight) < c.ik_successes:
                 checks += 1
-                if self.reachable(cand.T_base_palm, plane, others_tree):
-                    reachable.append(_with(cand, True))
+                verdict = self.reachable(cand.T_base_palm, plane, others_tree)
+                if verdict:
+                    (straight if verdict == 2 else round_about).append(_with(cand, True))
                 continue
             unchecked.append(cand)
-        return reachable, unchecked
+        return straight + round_about, unchecked
 
 
 def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig):

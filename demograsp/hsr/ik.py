@@ -106,6 +106,9 @@ class IKResult:
         position_error_m, angle_error_rad: remaining error of ``q``.
         detail: human-readable explanation (what collided, how far off).
         restarts: how many starting postures were tried.
+        path_clear: whether the base reaches its pose by a straight drive from ``base_xy``
+            clear of every footprint (False: only by going round an obstacle, e.g. to the far
+            side of the table; see ``prefer_clear_path`` of :func:`whole_body_ik`).
     """
 
     success: bool
@@ -115,6 +118,7 @@ class IKResult:
     angle_error_rad: float = float("inf")
     detail: str = ""
     restarts: int = 0
+    path_clear: bool = True
 
 
 _PALM_CHAIN = chain_to(PALM_LINK)
@@ -202,9 +206,8 @@ def base_path_blocked(
 ) -> bool:
     """Whether driving the base in a straight line from ``start_xy`` to ``goal_xy`` runs through a footprint.
 
-    The HSR drives to a grasp's base pose in a straight line, so a solution on the far side
-    of a table is no solution. Penetration at the two ends themselves (within ``slack_m`` of
-    the deeper of them) is not counted: the solve's penalty is smooth and leaves a trace.
+    Penetration at the two ends themselves (within ``slack_m`` of the deeper of them) is not
+    counted: the solve's penalty is smooth and leaves a trace.
     """
     if not boxes:
         return False
@@ -343,17 +346,23 @@ def whole_body_ik(
     footprints: Sequence[Footprint] = (),
     collisions: Callable[[dict[str, float]], list[str]] | None = None,
     config: IKConfig = IKConfig(),
+    prefer_clear_path: bool = False,
 ) -> IKResult:
     """Base and arm joints that put ``hand_palm_link`` at a target pose, clear of obstacles.
 
     Args:
         T_world_palm_target: 4x4 target pose of hand_palm_link in the world.
         base_xy: where the base is now (the solver drives it as little as it can).
-        footprints: x-y boxes of obstacles the base must stay out of, at the solution and on the
-            straight drive from ``base_xy`` to it (:func:`base_path_blocked`).
+        footprints: x-y boxes of obstacles the base must stay out of.
         collisions: ``q -> ["what touches what", ...]`` for a candidate solution (empty when
             clear); None accepts every solution within tolerance.
         config: tolerances and weights.
+        prefer_clear_path: a solution whose base the robot reaches only by going round a
+            footprint (:func:`base_path_blocked`: the seeds put the base on the far side of a
+            table for a palm facing back at the robot) is kept only when no restart finds
+            one reached by a straight drive. Either way such a solution has ``path_clear``
+            False (the simulator moves through free space as a navigation would: it accepts
+            them; the grasper ranks them after the others).
 
     Returns:
         An :class:`IKResult`; failures carry reason "unreachable" or "in_collision" and a detail line.
@@ -373,6 +382,7 @@ def whole_body_ik(
     seeds.sort(key=start_cost)
     best: IKResult | None = None
     collided: IKResult | None = None
+    round_about: IKResult | None = None  # reached only round a footprint (prefer_clear_path)
     tried = 0
     for x0 in seeds[: config.max_restarts]:
         tried += 1
@@ -388,12 +398,19 @@ def whole_body_ik(
                 break  # far out of reach from every posture so far: more restarts will not help
             continue
         hits = collisions(q) if collisions is not None else []
-        if base_path_blocked(base_xy, x[:2], boxes, config.base_clearance_m):
-            hits = ["the base's straight drive there crosses an obstacle footprint", *hits]
-        if not hits:
+        if hits:
+            if collided is None:
+                collided = IKResult(False, "in_collision", q, dpos, dang, "collides: " + "; ".join(hits), tried)
+            continue
+        if not base_path_blocked(base_xy, x[:2], boxes, config.base_clearance_m):
             return IKResult(True, "ok", q, dpos, dang, "", tried)
-        if collided is None:
-            collided = IKResult(False, "in_collision", q, dpos, dang, "collides: " + "; ".join(hits), tried)
+        if not prefer_clear_path:
+            return IKResult(True, "ok", q, dpos, dang, "reached round an obstacle", tried, False)
+        if round_about is None:
+            round_about = IKResult(True, "ok", q, dpos, dang, "reached round an obstacle", tried, False)
+    if round_about is not None:
+        round_about.restarts = tried
+        return round_about
     if collided is not None:
         collided.restarts = tried
         return collided

@@ -1,4 +1,4 @@
-"""The whole-body IK's base: it drives there in a straight line, so a base pose past the table is no solution."""
+"""The whole-body IK's base: whether it gets to a solution by a straight drive or only round the table."""
 
 from __future__ import annotations
 
@@ -16,9 +16,8 @@ def test_a_drive_through_a_table_is_blocked_and_one_beside_it_is_not():
     assert not base_path_blocked((0.0, 0.0), (1.45, 0.0), [], 0.025)
 
 
-def test_a_grasp_facing_back_at_the_robot_is_not_solved_from_the_far_side_of_the_table():
-    """A palm over the table whose approach points back at the robot: the seeds put the base
-    beyond the table (where a palm facing -x comes from), which the robot cannot drive to."""
+def _facing_back() -> np.ndarray:
+    """A palm over the table whose approach points back at the robot (and a little sideways)."""
     z = np.array([-0.84, 0.54, 0.08])
     z /= np.linalg.norm(z)
     x = np.cross(z, [0.0, 0.0, 1.0])
@@ -26,16 +25,27 @@ def test_a_grasp_facing_back_at_the_robot_is_not_solved_from_the_far_side_of_the
     T = np.eye(4)
     T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
     T[:3, 3] = [0.92, 0.19, 0.56]
-    result = whole_body_ik(T, footprints=[TABLE])
-    if result.success:  # a solution from the robot's side of the table is fine
-        assert result.q["odom_x"] < TABLE[0]
-    else:
-        assert "crosses an obstacle footprint" in result.detail
+    return T
 
 
-def test_a_pose_reached_from_the_robots_side_is_still_solved():
+def test_a_palm_facing_back_at_the_robot_is_reached_from_the_far_side_and_says_so():
+    """The seeds put the base where such a palm comes from: beyond the table. The simulator
+    accepts that (it moves through free space as a navigation would); the result says the base
+    gets there only round the table, and asked to prefer a straight drive the IK looks on."""
+    result = whole_body_ik(_facing_back(), footprints=[TABLE])
+    assert result.success and result.q["odom_x"] > TABLE[1]
+    assert not result.path_clear and "round an obstacle" in result.detail
+    preferred = whole_body_ik(_facing_back(), footprints=[TABLE], prefer_clear_path=True)
+    assert preferred.success
+    if preferred.path_clear:  # a straight-drive solution was found: from the robot's side
+        assert preferred.q["odom_x"] < TABLE[0]
+    else:  # none: every restart was tried first
+        assert preferred.restarts > result.restarts
+
+
+def test_a_pose_reached_from_the_robots_side_has_a_clear_path():
     q = {"odom_x": 0.2, "odom_y": 0.1, "odom_t": 0.1, "arm_lift_joint": 0.2, "arm_flex_joint": -1.2}
     q |= {"arm_roll_joint": 0.0, "wrist_flex_joint": -0.37, "wrist_roll_joint": 0.0}
-    result = whole_body_ik(palm_pose(q), footprints=[TABLE])
-    assert result.success, result.detail
-    assert not base_path_blocked((0.0, 0.0), (result.q["odom_x"], result.q["odom_y"]), [TABLE], 0.025)
+    for prefer in (False, True):
+        result = whole_body_ik(palm_pose(q), footprints=[TABLE], prefer_clear_path=prefer)
+        assert result.success and result.path_clear, result.detail
