@@ -111,6 +111,7 @@ def _teach_step(out: Path, objects: list[str], frames: int, quiet: bool, say) ->
     """
     import shutil
 
+    from demograsp.errors import InputError
     from sim.evaluation.teaching import teach_objects
 
     library = out / "library"
@@ -134,9 +135,14 @@ def _teach_step(out: Path, objects: list[str], frames: int, quiet: bool, say) ->
         show=not quiet,
         debug_dir=out / "teach_debug",
         announce=announce,
+        keep_going=True,
     )
     for name, entry in taught["objects"].items():
         _contact_sheet(Path(entry["demo"]), out / f"demo_{name}_contact_sheet.png")
+        if "error" in entry:
+            say(f"demo: 2/3 {name} was not taught ({entry['error']}); the trials go on without it")
+    if all("error" in entry for entry in taught["objects"].values()):
+        raise InputError("no object could be taught from its demonstration; see the lines above")
     return taught
 
 
@@ -177,10 +183,16 @@ def _html(report: dict) -> str:
 
     rows = []
     for name, entry in report["taught"]["objects"].items():
-        t = entry["teacher"]
+        t = entry.get("teacher", {})
+        if "error" in entry:
+            cells = f'<td colspan="3">not taught: {html.escape(entry["error"])}</td>'
+        else:
+            cells = (
+                f"<td>{t.get('frames_used')}</td><td>{html.escape(str(t.get('mask_source')))}</td>"
+                f"<td>{html.escape(str(t.get('grasp_kind')))}</td>"
+            )
         rows.append(
-            f"<tr><td>{html.escape(name)}</td><td>{t.get('frames_used')}</td><td>{html.escape(str(t.get('mask_source')))}"
-            f"</td><td>{html.escape(str(t.get('grasp_kind')))}</td><td>{entry['record_s']:.0f} + {entry['teach_s']:.0f}"
+            f"<tr><td>{html.escape(name)}</td>{cells}<td>{entry['record_s']:.0f} + {entry['teach_s']:.0f}"
             f'</td><td><a href="teach_debug/{html.escape(name)}/index.html">debug page</a></td></tr>'
         )
         rows.append(f'<tr><td colspan="6"><img src="demo_{html.escape(name)}_contact_sheet.png" width="60%"></td></tr>')
@@ -260,11 +272,12 @@ def _run(args: argparse.Namespace) -> int:
     say(f"demo: 1/3 scene with {', '.join(scene_objects)} seen by the HSR head camera")
     scene = _scene_step(out, scene_objects, args.seed)
     taught = _teach_step(out, objects, args.frames, args.json, say)
+    graspable = [n for n in objects if "error" not in taught["objects"][n]]
     say(
-        f"demo: 3/3 grasp trials with {', '.join(objects)} on the table together, through the library and "
+        f"demo: 3/3 grasp trials with {', '.join(graspable)} on the table together, through the library and "
         f"grasper services, {args.trials} per object and method"
     )
-    trials = _trials_step(Path(taught["library"]), objects, args.trials, args.workers, out, args.json)
+    trials = _trials_step(Path(taught["library"]), graspable, args.trials, args.workers, out, args.json)
     from library.store import Library
 
     with Library(Path(taught["library"]), create=False) as library:
@@ -273,7 +286,8 @@ def _run(args: argparse.Namespace) -> int:
         "note": "The teacher saw only the demonstration folders; the grasper only head-camera frames over zenoh "
         "and the library; success is decided by the physics. Each record holds the fused surface plus what "
         "shape completion (a 3D U-Net trained only on training shapes) added.",
-        "objects": objects,
+        "objects": graspable,
+        "not_taught": sorted(set(objects) - set(graspable)),
         "scene": scene,
         "taught": taught,
         "library_version": version,

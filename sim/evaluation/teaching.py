@@ -41,12 +41,15 @@ def teach_objects(
     config: Path | None = None,
     debug_dir: Path | None = None,
     announce=None,
+    keep_going: bool = False,
 ) -> dict:
     """Record and teach every object into ``library`` (a fresh one: an existing folder is refused).
 
     ``config``: a config overrides file the teacher is run with (``--config``).
     ``debug_dir``: the teacher writes its debug page for each object to ``debug_dir/<name>``.
     ``announce(name, step)``: told before each step ("record" or "teach") starts.
+    ``keep_going``: an object whose teaching fails gets ``{"error": ...}`` and the next one is
+    taught (otherwise the InputError ends it all).
 
     Returns what was taught: per object the demonstration folder, seed and the teacher's summary.
     """
@@ -99,20 +102,19 @@ def teach_objects(
             bar.set_description(f"teaching {name}")
             if announce is not None:
                 announce(name, "teach")
-            summary = json.loads(
-                run_step(
-                    base + ["teach", str(demo), "--name", name, "--library", str(library), "--json", *flags],
-                    f"teaching {name}",
+            entry = {"demo": str(demo), "demo_seed": seed, "grasp": grasp, "fraction": fraction}
+            try:
+                entry["teacher"] = json.loads(
+                    run_step(
+                        base + ["teach", str(demo), "--name", name, "--library", str(library), "--json", *flags],
+                        f"teaching {name}",
+                    )
                 )
-            )
+            except InputError as exc:
+                if not keep_going:
+                    raise
+                entry["error"] = str(exc)
             bar.update(1)
-            taught[name] = {
-                "demo": str(demo),
-                "demo_seed": seed,
-                "grasp": grasp,
-                "fraction": fraction,
-                "record_s": round(t1 - t0, 2),
-                "teach_s": round(time.perf_counter() - t1, 2),
-                "teacher": summary,
-            }
+            entry |= {"record_s": round(t1 - t0, 2), "teach_s": round(time.perf_counter() - t1, 2)}
+            taught[name] = entry
     return {"library": str(library), "objects": taught}
