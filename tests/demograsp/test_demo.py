@@ -20,7 +20,7 @@ def test_demo_teaches_its_objects_and_grasps_them_on_one_table(tmp_path):
     out = tmp_path / "demo"
     run = subprocess.run(
         [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--objects", "mug,block"]
-        + ["--trials", "1", "--frames", "80"],
+        + ["--trials", "1", "--frames", "80", "--workers", "1"],
         capture_output=True,
         text=True,
         timeout=900,
