@@ -28,7 +28,7 @@ from pathlib import Path
 
 __all__ = ["register", "DEFAULT_OBJECTS"]
 
-# Three built-in objects the teacher learns well from a side grasp (README "Latest figures").
+# Three of the four built-ins: the duck's demonstration on its seed (2) could not be tracked (README).
 DEFAULT_OBJECTS = "mug,block,lego"
 
 
