@@ -14,6 +14,7 @@ from pathlib import Path
 from PIL import Image
 
 from library.store import Library
+from tests.processes import still_running
 
 
 def test_demo_teaches_its_objects_and_grasps_them_on_one_table(tmp_path):
@@ -92,10 +93,7 @@ def test_ctrl_c_while_teaching_stops_the_demo_and_everything_it_started(tmp_path
         reader.join(timeout=10)
         err = "".join(lines)
         assert "interrupted" in err and "Traceback" not in err, err[-2000:]
-        deadline = time.monotonic() + 15
-        while _group_alive(proc.pid) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not _group_alive(proc.pid), "a process the demo started still runs after Ctrl-C"
+        assert not still_running([proc.pid], group=True), "a process the demo started still runs after Ctrl-C"
         assert not (out / "report.json").exists()
         if (out / "library" / "library.json").exists():  # the teacher had opened it
             with Library(out / "library", create=False) as library:
@@ -104,11 +102,3 @@ def test_ctrl_c_while_teaching_stops_the_demo_and_everything_it_started(tmp_path
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    return True

@@ -7,13 +7,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from demograsp.errors import InputError, NotFoundError
 from sim.evaluation.harness import TrialResult, format_table, run_trials, summarize
+from tests.processes import still_running
 
 
 def _result(target, success, attempts, reason="success"):
@@ -171,25 +171,9 @@ def test_a_process_that_started_services_stops_them_when_killed_or_interrupted(t
         else:
             os.killpg(proc.pid, signal.SIGINT)
         proc.wait(timeout=60)
-        _assert_gone(pids, f"after {how} to the process that started them")
+        alive = still_running(pids)
+        assert not alive, f"processes {alive} still running after {how} to the process that started them"
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-
-
-def _assert_gone(pids: list[int], when: str, within_s: float = 15.0) -> None:
-    deadline = time.monotonic() + within_s
-    alive = pids
-    while alive and time.monotonic() < deadline:
-        alive = [p for p in alive if _running(p)]
-        time.sleep(0.2)
-    assert not alive, f"processes {alive} still running {when}"
-
-
-def _running(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
