@@ -23,9 +23,10 @@ A candidate is kept when
 
 - its approach climbs no more than ``max_approach_up_deg`` above the horizontal;
 - its opening is within the gripper's range (:data:`demograsp.hsr.gripper.MAX_OPENING_M`);
-- the palm and both fingers (boxes at the opening), at the grasp and at the pre-grasp,
-  stay above the support plane and clear of every other cluster, and do not cut into the
-  object itself;
+- the palm and both fingers (the robot's own link boxes at the opening, the ones the
+  simulator collides), at the grasp and at the pre-grasp, stay above the support plane
+  (the pads may touch it: flat objects) and clear of every other cluster, and do not cut
+  into the object itself;
 - the stored surface between its fingers is not surface the camera saw through (given the
   frame: :class:`SceneView`): a record can hold surface the object does not have, most
   often the demonstrator's hand the segmenter called object, and it lies where the person
@@ -51,7 +52,7 @@ from functools import lru_cache
 import numpy as np
 
 from demograsp.hsr.geometry import surface_points
-from demograsp.hsr.gripper import MAX_OPENING_M, fingertip_depth
+from demograsp.hsr.gripper import MAX_OPENING_M, PAD_LINKS, PAD_WIDTH_M, fingertip_depth, gripper_link_boxes
 from demograsp.hsr.ik import ARM_SEEDS, base_penetration, palm_pose_jacobian, whole_body_ik
 from demograsp.hsr.kinematics import JOINTS_BY_NAME, forward_kinematics
 from grasper.config import ChooseConfig
@@ -115,30 +116,85 @@ def posture_distance(T_base_palm: np.ndarray) -> float:
     return float(np.arccos(np.clip(cos, -1.0, 1.0)).min())
 
 
-def gripper_boxes(opening_m: float, config: ChooseConfig = ChooseConfig()) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The palm and the two fingers as (centre, half size) boxes in hand_palm_link at ``opening_m``."""
-    px, py, pz = config.palm_box_m
-    fx, thick = config.finger_box_m
-    reach = max(fingertip_depth(opening_m), 0.01)
-    half = np.array([fx / 2, thick / 2, reach / 2])
-    y = opening_m / 2 + thick / 2
-    return [
-        (np.array([0.0, 0.0, config.palm_box_z_m]), np.array([px / 2, py / 2, pz / 2])),
-        (np.array([0.0, y, reach / 2]), half),
-        (np.array([0.0, -y, reach / 2]), half),
-    ]
+def gripper_boxes(opening_m: float) -> tuple[tuple[str, np.ndarray, np.ndarray], ...]:
+    """The palm's and the fingers' collision boxes in hand_palm_link at ``opening_m``: ``(link, T_palm_box, half)``.
+
+    The robot's own shapes (:func:`demograsp.hsr.gripper.gripper_link_boxes`), the ones the
+    simulator collides.
+    """
+    return gripper_link_boxes(opening_m)
+
+
+_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
 
 
 def _corners(T: np.ndarray, boxes) -> np.ndarray:
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-    return np.concatenate([transform(T, c + signs * h) for c, h in boxes])
+    """(8 * len(boxes), 3) corners of ``boxes`` (in hand_palm_link) with the palm at ``T``."""
+    return np.concatenate([transform(T @ T_box, _SIGNS * half) for _, T_box, half in boxes])
+
+
+def _swept_hits(points_palm: np.ndarray, boxes, back_m: float, margin: float) -> int:
+    """How many palm-frame points some box (grown by ``margin``) passes through as the palm comes in from ``back_m`` along -z.
+
+    A point at ``p`` in the grasp's palm frame sits at ``p + s z`` in the palm's frame
+    ``s`` back along the approach; it is hit when that segment (s in [0, back_m]) meets a
+    box (the slab test, in each box's own axes).
+    """
+    hit = np.zeros(len(points_palm), dtype=bool)
+    for _, T_box, half in boxes:
+        R = T_box[:3, :3]
+        start = (points_palm - T_box[:3, 3]) @ R  # s = 0, in the box's axes
+        step = back_m * R[2]  # palm z in the box's axes, times the length
+        lim = half + margin
+        lo, hi = np.zeros(len(start)), np.ones(len(start))
+        for k in range(3):
+            if abs(step[k]) < 1e-12:
+                inside = np.abs(start[:, k]) <= lim[k]
+                lo = np.where(inside, lo, 1.0)
+                hi = np.where(inside, hi, 0.0)
+                continue
+            t0 = (-lim[k] - start[:, k]) / step[k]
+            t1 = (lim[k] - start[:, k]) / step[k]
+            lo = np.maximum(lo, np.minimum(t0, t1))
+            hi = np.minimum(hi, np.maximum(t0, t1))
+        hit |= lo <= hi
+    return int(hit.sum())
+
+
+_EDGES = np.array([(i, i | bit) for bit in (1, 2, 4) for i in range(8) if not i & bit])
+
+
+def _into_table(corners: np.ndarray, heights: np.ndarray, footprint) -> bool:
+    """Whether any box (8 corners each, ``heights`` above its allowed floor) goes below that floor over the table.
+
+    The part of a box below its floor is a convex piece; it is over the table when its
+    x-y extent (the low corners and the points where the box's edges cross the floor)
+    overlaps the table's footprint. A box straddling the table's edge counts even when all
+    its low corners lie beyond it.
+    """
+    x0, x1, y0, y1 = footprint
+    h = heights.reshape(-1, 8)
+    low = h < 0
+    some = low.any(axis=1)
+    if not some.any():
+        return False
+    c, h, low = corners.reshape(-1, 8, 3)[some, :, :2], h[some], low[some]
+    a, b = _EDGES[:, 0], _EDGES[:, 1]
+    cross = low[:, a] != low[:, b]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cross, h[:, a] / (h[:, a] - h[:, b]), np.nan)
+    on_edges = c[:, a] + t[..., None] * (c[:, b] - c[:, a])  # NaN where the edge does not cross
+    pts = np.concatenate([np.where(low[..., None], c, np.nan), on_edges], axis=1)
+    lo, hi = np.nanmin(pts, axis=1), np.nanmax(pts, axis=1)
+    return bool(np.any((lo[:, 0] < x1) & (hi[:, 0] > x0) & (lo[:, 1] < y1) & (hi[:, 1] > y0)))
 
 
 def _inside(points_palm: np.ndarray, boxes, margin: float) -> int:
     """How many palm-frame points lie inside any box grown by ``margin``."""
     hit = np.zeros(len(points_palm), dtype=bool)
-    for c, h in boxes:
-        hit |= np.all(np.abs(points_palm - c) <= h + margin, axis=1)
+    for _, T_box, half in boxes:
+        local = (points_palm - T_box[:3, 3]) @ T_box[:3, :3]
+        hit |= np.all(np.abs(local) <= half + margin, axis=1)
     return int(hit.sum())
 
 
@@ -196,24 +252,29 @@ class GraspChooser:
         self.cache = cache if cache is not None else IKCache(config.ik_cache, config.ik_cache_m, config.ik_cache_deg)
 
     def _clear(self, T: np.ndarray, opening: float, plane, others_tree, own_base: np.ndarray) -> bool:
+        """Whether the hand at ``opening`` is clear all the way from the pre-grasp to the grasp ``T``.
+
+        The palm moves straight along its approach (z), as the robot moves it: the table is
+        checked at ``path_step_m`` steps of that path (a box can cross the table's edge below
+        its top between two clear ends), the other clusters against the whole swept boxes.
+        """
         c = self.config
-        boxes = gripper_boxes(opening, c)
-        T_pre = T.copy()
-        T_pre[:3, 3] = T[:3, 3] - c.pregrasp_m * T[:3, 2]
-        x0, x1, y0, y1 = plane.footprint
-        for pose in (T, T_pre):
-            corners = _corners(pose, boxes)
-            over = (corners[:, 0] > x0) & (corners[:, 0] < x1) & (corners[:, 1] > y0) & (corners[:, 1] < y1)
-            if (plane.height(corners[over]) < c.table_clearance_m).any():
+        boxes = gripper_boxes(opening)
+        # The pads may run along the table top (flat objects); the palm and the proximal links keep clear.
+        floor = np.repeat([-c.pad_table_touch_m if link in PAD_LINKS else c.table_clearance_m for link, _, _ in boxes], 8)
+        steps = max(1, int(np.ceil(c.pregrasp_m / c.path_step_m)))
+        back = -np.linspace(0.0, c.pregrasp_m, steps + 1)
+        grasp_corners = _corners(T, boxes)
+        corners = grasp_corners[None] + back[:, None, None] * T[:3, 2]
+        corners = corners.reshape(-1, 3)
+        if _into_table(corners, plane.height(corners) - np.tile(floor, steps + 1), plane.footprint):
+            return False
+        if others_tree is not None:
+            reach = float(np.linalg.norm(grasp_corners - T[:3, 3], axis=1).max()) + c.other_clearance_m
+            ends = T[:3, 3] - np.array([0.0, c.pregrasp_m]).reshape(2, 1) * T[:3, 2]
+            near = sorted(set().union(*(others_tree.query_ball_point(e, r=reach + c.pregrasp_m / 2) for e in ends)))
+            if near and _swept_hits(transform(np.linalg.inv(T), others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m):
                 return False
-            if others_tree is not None:
-                reach = float(np.linalg.norm(corners - pose[:3, 3], axis=1).max()) + c.other_clearance_m
-                near = others_tree.query_ball_point(pose[:3, 3], r=reach)
-                if near:
-                    pts = others_tree.data[near]
-                    inv = np.linalg.inv(pose)
-                    if _inside(transform(inv, pts), boxes, c.other_clearance_m):
-                        return False
         inv = np.linalg.inv(T)
         return _inside(transform(inv, own_base), boxes, 0.0) <= c.own_penetration_points
 
@@ -433,7 +494,7 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     or ``(T, None)`` when the cross-section is wider than the gripper opens.
     """
     depth = max(fingertip_depth(opening_m), 0.01)
-    half_x = config.finger_box_m[0] / 2
+    half_x = PAD_WIDTH_M / 2
     for _ in range(2):  # a slide changes which points are in the band a little: once more settles it
         local = transform(np.linalg.inv(T), own_base)
         band = local[(np.abs(local[:, 0]) < half_x) & (local[:, 2] > 0.0) & (local[:, 2] < depth)]
@@ -486,7 +547,7 @@ def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) ->
     depth = max(fingertip_depth(opening_m), 0.01)
     local = transform(np.linalg.inv(T), own_base)
     keep = (
-        (np.abs(local[:, 0]) < config.finger_box_m[0] / 2)
+        (np.abs(local[:, 0]) < PAD_WIDTH_M / 2)
         & (np.abs(local[:, 1]) <= opening_m / 2)
         & (local[:, 2] > 0.0)
         & (local[:, 2] < depth + config.deepen_max_m)
@@ -527,7 +588,7 @@ def _seen_through(
     depth = max(fingertip_depth(opening_m), 0.01)
     local = transform(np.linalg.inv(T), own_base)
     band = (
-        (np.abs(local[:, 0]) < config.finger_box_m[0] / 2)
+        (np.abs(local[:, 0]) < PAD_WIDTH_M / 2)
         & (local[:, 2] > 0.0)
         & (local[:, 2] < depth)
         & (np.abs(local[:, 1]) <= opening_m / 2)
@@ -569,7 +630,7 @@ def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     keeps the taught grasp). Returns the palm pose and the turn taken (degrees, 0 for none).
     """
     depth = max(fingertip_depth(opening_m), 0.01)
-    half_x = config.finger_box_m[0] / 2
+    half_x = PAD_WIDTH_M / 2
     base = _section(T, depth, half_x, own_base)
     if base is None:
         return T, 0.0

@@ -286,11 +286,13 @@ class ChooseConfig(Section):
 
     Attributes:
         pregrasp_m: the pre-grasp is this far back along the palm's z (approach) axis.
-        palm_box_m: the palm's box (x, y, z) in hand_palm_link, centred ``palm_box_z_m`` along z.
-        palm_box_z_m: centre of the palm box along the palm z.
-        finger_box_m: one finger's box (x, thickness); it reaches from the palm to the fingertip
-            (:func:`demograsp.hsr.gripper.fingertip_depth` at the opening).
-        table_clearance_m: every gripper box corner stays this far above the support plane.
+        table_clearance_m: the palm's and the proximal finger links' boxes (the robot's own
+            shapes, :func:`demograsp.hsr.gripper.gripper_link_boxes`) stay this far above the
+            support plane.
+        pad_table_touch_m: the distal (pad) links' boxes may reach this far below the
+            support plane as the grasper sees it (the simulator lets the pads touch the table
+            3 mm deep; the rest is left for the plane's error).
+        path_step_m: the table is checked at this spacing along the way from pre-grasp to grasp.
         other_clearance_m: no point of another cluster comes closer than this to the gripper.
         own_penetration_points: at most this many of the object's own model points inside the palm or a finger.
         flip_palm: also offer each grasp turned half about the approach axis (the gripper is symmetric).
@@ -355,10 +357,9 @@ class ChooseConfig(Section):
     """
 
     pregrasp_m: float = Field(0.1, ge=0)
-    palm_box_m: tuple[float, float, float] = (0.05, 0.09, 0.025)
-    palm_box_z_m: float = -0.0175
-    finger_box_m: tuple[float, float] = (0.025, 0.012)
     table_clearance_m: float = Field(0.003, ge=0)
+    pad_table_touch_m: float = Field(0.001, ge=0)
+    path_step_m: float = Field(0.01, gt=0)
     other_clearance_m: float = Field(0.01, ge=0)
     own_penetration_points: int = Field(3, ge=0)
     flip_palm: bool = True

@@ -8,8 +8,11 @@ towards the fingertips), y the closing direction.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
+from demograsp.hsr.geometry import LINK_SHAPES
 from demograsp.hsr.kinematics import DISTAL_OFFSET_RAD, JOINTS_BY_NAME, MAX_OPENING_M, forward_kinematics
 
 __all__ = [
@@ -22,12 +25,21 @@ __all__ = [
     "fingertip_depth",
     "palm_to_pad_depth",
     "approach_opening",
+    "GRIPPER_LINKS",
+    "PAD_LINKS",
+    "PAD_WIDTH_M",
+    "gripper_link_boxes",
 ]
 
 # Approach this much wider than the object (1.5 cm each side).
 OPENING_MARGIN_M = 0.03
 # A pinch holds the object this far back from the fingertips (the middle of the pads).
 PAD_CONTACT_FROM_TIP_M = 0.012
+# The links of the hand, palm first; the distal links carry the pads.
+PAD_LINKS = ("hand_l_distal_link", "hand_r_distal_link")
+GRIPPER_LINKS = ("hand_palm_link", "hand_l_proximal_link", "hand_r_proximal_link", *PAD_LINKS)
+# How wide the pads are across the closing plane (palm x): the distal box's x size.
+PAD_WIDTH_M = float(LINK_SHAPES[PAD_LINKS[0]][0].size[0])
 
 
 def finger_joint_positions(motor_rad: float) -> dict[str, float]:
@@ -93,3 +105,36 @@ def approach_opening(width_m: float) -> float | None:
     if opening > MAX_OPENING_M:
         opening = MAX_OPENING_M if width_m + 0.01 <= MAX_OPENING_M else None
     return opening
+
+
+def gripper_link_boxes(opening_m: float) -> tuple[tuple[str, np.ndarray, np.ndarray], ...]:
+    """The hand's collision boxes (:data:`demograsp.hsr.geometry.LINK_SHAPES`) with the fingers at ``opening_m``.
+
+    Returns:
+        ``(link, T_palm_box, half_size_m)`` per box of :data:`GRIPPER_LINKS`: the box's pose
+        in hand_palm_link (4x4, the box centred on its origin, axes along its edges) and its
+        half extents. The same shapes the simulator collides, so a check on them is a check
+        on the body that will move (the distal boxes reach about 4 mm past the fingertip
+        frames and 2.5 cm outwards from the pads).
+    """
+    return _link_boxes(round(float(opening_m), 4))
+
+
+@lru_cache(maxsize=512)
+def _link_boxes(opening_m: float) -> tuple[tuple[str, np.ndarray, np.ndarray], ...]:
+    q = finger_joint_positions(opening_to_motor(opening_m))
+    T_palm_inv = np.linalg.inv(forward_kinematics("hand_palm_link", q))
+    out = []
+    for link in GRIPPER_LINKS:
+        T_palm_link = T_palm_inv @ forward_kinematics(link, q)
+        for shape in LINK_SHAPES[link]:
+            if not shape.collide or shape.kind != "box":
+                continue
+            offset = np.eye(4)
+            offset[:3, 3] = shape.xyz
+            box = T_palm_link @ offset
+            box.flags.writeable = False
+            half = np.asarray(shape.size, dtype=float) / 2
+            half.flags.writeable = False
+            out.append((link, box, half))
+    return tuple(out)

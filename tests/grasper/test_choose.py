@@ -300,3 +300,85 @@ def test_a_pinch_too_wide_for_the_gripper_is_turned_about_its_approach_onto_the_
     assert all("spin" in c.source for c in chooser.choose(detection, plane, None))
     fits, plane = _diagonal_pinch_detection(0.0)
     assert not any("spin" in c.source for c in chooser.choose(fits, plane, None))
+
+
+def _palm(origin, approach, closing=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """hand_palm_link with its z along ``approach`` and its y along ``closing`` (made square to it)."""
+    z = np.asarray(approach, dtype=float)
+    z /= np.linalg.norm(z)
+    y = np.asarray(closing, dtype=float) - np.dot(closing, z) * z
+    y /= np.linalg.norm(y)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = np.cross(y, z), y, z, origin
+    return T
+
+
+def test_the_hand_check_agrees_with_the_simulated_robots_hand(robot_and_table):
+    """Hand poses whose palm or fingers go into the table (the pads more than 3 mm) are refused; ones clear by 2 cm are kept.
+
+    Drawn near the table's top and its near edge, at openings over the gripper's range: a
+    finger's outer edge, tilted down, reaches below its fingertip frame, and a box that
+    straddles the edge below the top hits the table though none of its corners is over it.
+    """
+    from demograsp.hsr.gripper import GRIPPER_LINKS, PAD_LINKS, finger_joint_positions, opening_to_motor
+    from demograsp.hsr.kinematics import forward_kinematics
+    from sim.config import TableConfig
+    from sim.robot.collisions import robot_collisions
+
+    robot, table = robot_and_table
+    t = TableConfig()
+    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -t.top_z_m, (*t.x_m, *t.y_m), 1000)
+    chooser = GraspChooser(ChooseConfig(pregrasp_m=0.0))  # the pose itself
+    nothing = np.zeros((0, 3))
+    rng = np.random.default_rng(5)
+    refused = kept = 0
+    for _ in range(300):
+        opening = float(rng.uniform(0.02, MAX_OPENING_M))
+        q = {n: float(rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper)) for n in arm_joints()}
+        q.update(odom_x=0.0, odom_y=0.0, odom_t=0.0, arm_lift_joint=0.3)
+        palm = forward_kinematics("hand_palm_link", q)[:3, 3]
+        goal = np.array([rng.uniform(t.x_m[0] - 0.08, t.x_m[0] + 0.15), rng.uniform(-0.2, 0.2), t.top_z_m + rng.uniform(-0.02, 0.1)])
+        q.update(odom_x=goal[0] - palm[0], odom_y=goal[1] - palm[1], arm_lift_joint=0.3 + goal[2] - palm[2])
+        lift = JOINTS_BY_NAME["arm_lift_joint"]
+        if not lift.lower <= q["arm_lift_joint"] <= lift.upper:
+            continue
+        q.update(finger_joint_positions(opening_to_motor(opening)))
+        T = forward_kinematics("hand_palm_link", q)
+        hits = [h.split(" with")[0] for h in robot_collisions(robot, q, [table], 0.0, {table: (PAD_LINKS, 0.003)})]
+        deep = [h for h in hits if h in GRIPPER_LINKS]
+        far = not [h for h in robot_collisions(robot, q, [table], 0.02) if h.split(" with")[0] in GRIPPER_LINKS]
+        clear = chooser._clear(T, opening, plane, None, nothing)
+        if deep:
+            refused += 1
+            assert not clear, f"PyBullet: {deep} in the table; the grasper kept the hand at opening {opening:.3f}, q {q}"
+        elif far:
+            kept += 1
+            assert clear, f"clear by 2 cm in PyBullet, the grasper refused the hand at opening {opening:.3f}, q {q}"
+    assert refused > 20 and kept > 20  # both kinds of pose were drawn
+
+
+def test_a_hand_that_crosses_the_tables_edge_below_its_top_on_the_way_in_is_refused():
+    """Climbing in from beyond the near edge: clear at the pre-grasp (below the top, but off the table) and at the grasp."""
+    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -0.45, (0.7, 1.3, -0.5, 0.5), 1000)
+    a = np.radians(8.0)
+    T = _palm([0.74, 0.0, 0.483], [np.cos(a), 0.0, np.sin(a)])
+    nothing = np.zeros((0, 3))
+    ends_only = GraspChooser(ChooseConfig(path_step_m=0.1))
+    assert ends_only._clear(T, 0.08, plane, None, nothing)
+    assert not GraspChooser()._clear(T, 0.08, plane, None, nothing)
+
+
+def test_an_object_on_the_way_in_refuses_the_grasp():
+    """Another cluster between the pre-grasp and the grasp (clear of both ends) is hit by the hand coming in."""
+    from scipy.spatial import cKDTree
+
+    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -0.45, (0.7, 1.3, -0.5, 0.5), 1000)
+    T = _palm([0.9, 0.0, 0.55], [0.0, 0.0, -1.0], closing=(1.0, 0.0, 0.0))  # straight down
+    nothing = np.zeros((0, 3))
+    g = np.stack(np.meshgrid(*[np.linspace(-0.004, 0.004, 3)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    # A small cube 7 cm above the palm: the pre-grasp is 10 cm up, so the palm passes through it.
+    other = cKDTree(g + [0.9, 0.0, 0.62])
+    chooser = GraspChooser()
+    assert not chooser._clear(T, 0.08, plane, other, nothing)
+    assert GraspChooser(ChooseConfig(pregrasp_m=0.0))._clear(T, 0.08, plane, other, nothing)  # the grasp alone is clear
+    assert chooser._clear(T, 0.08, plane, cKDTree(g + [0.9, 0.3, 0.62]), nothing)  # beside the way: kept
