@@ -137,12 +137,16 @@ def _teach_step(out: Path, objects: list[str], frames: int, quiet: bool, say) ->
         announce=announce,
         keep_going=True,
     )
+    some = not all("error" in entry for entry in taught["objects"].values())
     for name, entry in taught["objects"].items():
         _contact_sheet(Path(entry["demo"]), out / f"demo_{name}_contact_sheet.png")
         if "error" in entry:
-            say(f"demo: 2/3 {name} was not taught ({entry['error']}); the trials go on without it")
-    if all("error" in entry for entry in taught["objects"].values()):
-        raise InputError("no object could be taught from its demonstration; see the lines above")
+            say(f"demo: 2/3 {name} was not taught ({entry['error']})" + ("; the trials go on without it" if some else ""))
+    if not some:
+        raise InputError(
+            "no object could be taught from its demonstration (see the lines above); "
+            f"the recordings and their contact sheets are in {out}"
+        )
     return taught
 
 

@@ -62,6 +62,31 @@ def test_demo_refuses_bad_counts_before_doing_anything(tmp_path):
         assert not (tmp_path / "d").exists()
 
 
+def test_an_object_that_cannot_be_taught_is_reported_and_the_next_one_is_still_tried(tmp_path):
+    """A teacher configured never to see the object (every object too small) fails each teaching:
+    the demo reports each object on its own line, goes on to the next, and ends with a clear error
+    and no report or library version when none was taught."""
+    config = tmp_path / "blind.toml"
+    config.write_text("[teacher.fusion]\nmin_object_pixels = 1000000000\n")
+    out = tmp_path / "demo"
+    run = subprocess.run(
+        [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--objects", "mug,block", "--frames", "6"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "DEMOGRASP_CONFIG": str(config)},
+    )
+    err = run.stderr
+    assert run.returncode == 2 and "Traceback" not in err, err[-2000:]
+    for name in ("mug", "block"):
+        assert f"demo: 2/3 {name} was not taught" in err and "never separated from the hand" in err
+    assert "no object could be taught" in err
+    assert not (out / "report.json").exists()
+    if (out / "library" / "library.json").exists():
+        with Library(out / "library", create=False) as library:
+            assert library.head_number() <= 0
+
+
 def test_ctrl_c_while_teaching_stops_the_demo_and_everything_it_started(tmp_path):
     """Ctrl-C in a terminal is SIGINT to the whole foreground process group: here the demo and the
     `demograsp teach` it runs. The demo says so in one line and exits 130; nothing it started
