@@ -11,9 +11,12 @@ planning attempts.
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
 from collections import Counter
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 
 __all__ = [
@@ -155,6 +158,25 @@ def _work(job: TrialJob) -> TrialResult:
     return _WORKER(job)
 
 
+@contextmanager
+def _ignoring_ctrl_c():
+    """SIGINT ignored while in the block (from the main thread; elsewhere nothing changes).
+
+    Ctrl-C in a terminal reaches every process of the foreground group: worker processes
+    started inside the block ignore it (an ignored signal stays ignored in a spawned
+    Python), so the parent alone stops, terminates them and says so in one line, instead
+    of each worker printing a KeyboardInterrupt traceback.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_trials(
     names: Sequence[str],
     trials: int,
@@ -215,7 +237,9 @@ def run_trials(
         source_options or {},
         None if images_dir is None else str(images_dir),
     )
-    with ctx.Pool(workers, initializer=_start_worker, initargs=args) as pool:
+    with _ignoring_ctrl_c():  # the workers inherit SIGINT ignored: a terminal's Ctrl-C is the parent's to handle
+        pool = ctx.Pool(workers, initializer=_start_worker, initargs=args)
+    with pool:  # leaving it, by the end or by an interrupt, terminates the workers
         for result in pool.imap(_work, jobs):
             results.append(result)
             if progress is not None:

@@ -7,6 +7,8 @@ import os
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -176,4 +178,36 @@ def test_a_process_that_started_services_stops_them_when_killed_or_interrupted(t
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.wait()
+
+
+@pytest.mark.parametrize("after_s", [0.5, 4.0])  # while the workers start (importing), and once they run trials
+def test_ctrl_c_while_trials_run_in_worker_processes_stops_everything_without_a_traceback(tmp_path, after_s):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "demograsp.cli", "sim", "evaluate", "--objects", "mug", "--trials", "4"]
+        + ["--workers", "2", "--method", "oracle", "--report", str(tmp_path / "report.json")],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a shell gives a job
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120
+        while not any("trials (oracle)" in line for line in lines) and time.monotonic() < deadline:
+            assert proc.poll() is None, "".join(lines)[-2000:]
+            time.sleep(0.05)
+        time.sleep(after_s)
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=60) == 130
+        reader.join(timeout=10)
+        err = "".join(lines)
+        assert "interrupted" in err and "Traceback" not in err, err[-3000:]
+        assert not still_running([proc.pid], group=True), "a trial worker still runs after Ctrl-C"
+        assert not (tmp_path / "report.json").exists()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
