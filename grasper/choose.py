@@ -134,7 +134,7 @@ def _corners(T: np.ndarray, boxes) -> np.ndarray:
 
 
 def _swept_hits(points_palm: np.ndarray, boxes, back_m: float, margin: float) -> int:
-    """How many palm-frame points some box (grown by ``margin``) passes through as the palm comes in from ``back_m`` along -z.
+    """How many palm-frame points a box (grown by ``margin``) sweeps as the palm comes in from ``back_m`` back.
 
     A point at ``p`` in the grasp's palm frame sits at ``p + s z`` in the palm's frame
     ``s`` back along the approach; it is hit when that segment (s in [0, back_m]) meets a
@@ -261,7 +261,9 @@ class GraspChooser:
         c = self.config
         boxes = gripper_boxes(opening)
         # The pads may run along the table top (flat objects); the palm and the proximal links keep clear.
-        floor = np.repeat([-c.pad_table_touch_m if link in PAD_LINKS else c.table_clearance_m for link, _, _ in boxes], 8)
+        floor = np.repeat(
+            [-c.pad_table_touch_m if link in PAD_LINKS else c.table_clearance_m for link, _, _ in boxes], 8
+        )
         steps = max(1, int(np.ceil(c.pregrasp_m / c.path_step_m)))
         back = -np.linspace(0.0, c.pregrasp_m, steps + 1)
         grasp_corners = _corners(T, boxes)
@@ -273,7 +275,9 @@ class GraspChooser:
             reach = float(np.linalg.norm(grasp_corners - T[:3, 3], axis=1).max()) + c.other_clearance_m
             ends = T[:3, 3] - np.array([0.0, c.pregrasp_m]).reshape(2, 1) * T[:3, 2]
             near = sorted(set().union(*(others_tree.query_ball_point(e, r=reach + c.pregrasp_m / 2) for e in ends)))
-            if near and _swept_hits(transform(np.linalg.inv(T), others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m):
+            if near and _swept_hits(
+                transform(np.linalg.inv(T), others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m
+            ):
                 return False
         inv = np.linalg.inv(T)
         return _inside(transform(inv, own_base), boxes, 0.0) <= c.own_penetration_points

@@ -141,7 +141,10 @@ def _teach_step(out: Path, objects: list[str], frames: int, quiet: bool, say) ->
     for name, entry in taught["objects"].items():
         _contact_sheet(Path(entry["demo"]), out / f"demo_{name}_contact_sheet.png")
         if "error" in entry:
-            say(f"demo: 2/3 {name} was not taught ({entry['error']})" + ("; the trials go on without it" if some else ""))
+            say(
+                f"demo: 2/3 {name} was not taught ({entry['error']})"
+                + ("; the trials go on without it" if some else "")
+            )
     if not some:
         raise InputError(
             "no object could be taught from its demonstration (see the lines above); "

@@ -314,7 +314,7 @@ def _palm(origin, approach, closing=(0.0, 1.0, 0.0)) -> np.ndarray:
 
 
 def test_the_hand_check_agrees_with_the_simulated_robots_hand(robot_and_table):
-    """Hand poses whose palm or fingers go into the table (the pads more than 3 mm) are refused; ones clear by 2 cm are kept.
+    """Hands whose palm or fingers go into the table (pads: more than 3 mm) are refused; ones clear by 2 cm kept.
 
     Drawn near the table's top and its near edge, at openings over the gripper's range: a
     finger's outer edge, tilted down, reaches below its fingertip frame, and a box that
@@ -337,7 +337,9 @@ def test_the_hand_check_agrees_with_the_simulated_robots_hand(robot_and_table):
         q = {n: float(rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper)) for n in arm_joints()}
         q.update(odom_x=0.0, odom_y=0.0, odom_t=0.0, arm_lift_joint=0.3)
         palm = forward_kinematics("hand_palm_link", q)[:3, 3]
-        goal = np.array([rng.uniform(t.x_m[0] - 0.08, t.x_m[0] + 0.15), rng.uniform(-0.2, 0.2), t.top_z_m + rng.uniform(-0.02, 0.1)])
+        goal = np.array(
+            [rng.uniform(t.x_m[0] - 0.08, t.x_m[0] + 0.15), rng.uniform(-0.2, 0.2), t.top_z_m + rng.uniform(-0.02, 0.1)]
+        )
         q.update(odom_x=goal[0] - palm[0], odom_y=goal[1] - palm[1], arm_lift_joint=0.3 + goal[2] - palm[2])
         lift = JOINTS_BY_NAME["arm_lift_joint"]
         if not lift.lower <= q["arm_lift_joint"] <= lift.upper:
@@ -350,7 +352,9 @@ def test_the_hand_check_agrees_with_the_simulated_robots_hand(robot_and_table):
         clear = chooser._clear(T, opening, plane, None, nothing)
         if deep:
             refused += 1
-            assert not clear, f"PyBullet: {deep} in the table; the grasper kept the hand at opening {opening:.3f}, q {q}"
+            assert not clear, (
+                f"PyBullet: {deep} in the table; the grasper kept the hand at opening {opening:.3f}, q {q}"
+            )
         elif far:
             kept += 1
             assert clear, f"clear by 2 cm in PyBullet, the grasper refused the hand at opening {opening:.3f}, q {q}"
@@ -358,7 +362,7 @@ def test_the_hand_check_agrees_with_the_simulated_robots_hand(robot_and_table):
 
 
 def test_a_hand_that_crosses_the_tables_edge_below_its_top_on_the_way_in_is_refused():
-    """Climbing in from beyond the near edge: clear at the pre-grasp (below the top, but off the table) and at the grasp."""
+    """Climbing in from beyond the near edge: clear at the pre-grasp (below the top, off the table) and the grasp."""
     plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -0.45, (0.7, 1.3, -0.5, 0.5), 1000)
     a = np.radians(8.0)
     T = _palm([0.74, 0.0, 0.483], [np.cos(a), 0.0, np.sin(a)])
