@@ -294,12 +294,6 @@ class ChooseConfig(Section):
             3 mm deep; the rest is left for the plane's error).
         path_step_m: the table is checked at this spacing along the way from pre-grasp to grasp.
         other_clearance_m: no point of another cluster comes closer than this to the gripper.
-        other_hidden_m: another cluster also fills this far behind its seen surface, away from
-            the camera (its hidden side, :func:`grasper.scene.with_hidden_side`); 0 checks the
-            seen points alone.
-        other_hidden_step_m: spacing of those hidden points.
-        other_hidden_spare_m: hidden points this close to the target's posed model are the
-            target's, not the neighbour's, and left out.
         own_penetration_points: at most this many of the object's own model points inside the palm or a finger.
         flip_palm: also offer each grasp turned half about the approach axis (the gripper is symmetric).
         posture_weight: score given up per radian the wrist must wind from the nearest usual posture.
@@ -367,9 +361,6 @@ class ChooseConfig(Section):
     pad_table_touch_m: float = Field(0.001, ge=0)
     path_step_m: float = Field(0.01, gt=0)
     other_clearance_m: float = Field(0.01, ge=0)
-    other_hidden_m: float = Field(0.03, ge=0)
-    other_hidden_step_m: float = Field(0.01, gt=0)
-    other_hidden_spare_m: float = Field(0.015, ge=0)
     own_penetration_points: int = Field(3, ge=0)
     flip_palm: bool = True
     posture_weight: float = Field(0.05, ge=0)

@@ -28,8 +28,7 @@ from grasper.config import GrasperConfig
 from grasper.localize import localize
 from grasper.matching import make_matcher
 from grasper.models import ModelCache, load_models
-from grasper.scene import segment_scene, with_hidden_side
-from grasper.transforms import transform
+from grasper.scene import segment_scene
 
 __all__ = ["GraspPlanner"]
 
@@ -172,23 +171,8 @@ class GraspPlanner:
         T_camera_base = np.linalg.inv(scene.T_base_camera)
         view = SceneView(scene.depth_m, frame.intrinsics, T_camera_base)
         with_grasps, blocked = [], []
-        cfg = self.config.choose
-        camera_base = scene.T_base_camera[:3, 3]
         for det in sorted(detections, key=lambda d: -d.score):
-            spare = cKDTree(np.concatenate([transform(p.T_base_object, det.model.dense) for p in det.poses]))
-            others = [
-                with_hidden_side(
-                    cl.points,
-                    camera_base,
-                    scene.plane,
-                    cfg.other_hidden_m,
-                    cfg.other_hidden_step_m,
-                    spare,
-                    cfg.other_hidden_spare_m,
-                )
-                for k, cl in enumerate(scene.clusters)
-                if k != det.cluster_index
-            ]
+            others = [c.points for k, c in enumerate(scene.clusters) if k != det.cluster_index]
             tree = cKDTree(np.concatenate(others)) if others else None
             chosen = self.chooser.choose(det, scene.plane, tree, view)
             if chosen:

@@ -17,7 +17,7 @@ from demograsp.errors import FormatError, InputError
 from grasper.config import SceneConfig
 from grasper.transforms import transform
 
-__all__ = ["SupportPlane", "Cluster", "Scene", "check_depth", "segment_scene", "with_hidden_side"]
+__all__ = ["SupportPlane", "Cluster", "Scene", "check_depth", "segment_scene"]
 
 
 @dataclass(frozen=True)
@@ -178,36 +178,3 @@ def segment_scene(frame, config: SceneConfig = SceneConfig()) -> Scene:
         idx = np.flatnonzero(labels == k)
         scene.clusters.append(Cluster(points[idx], pixels[idx]))
     return scene
-
-
-def with_hidden_side(
-    points: np.ndarray,
-    camera_base: np.ndarray,
-    plane: SupportPlane,
-    depth_m: float,
-    step_m: float,
-    spare=None,
-    spare_m: float = 0.0,
-) -> np.ndarray:
-    """``points`` (base frame) and the space a solid object would fill behind them, seen from ``camera_base``.
-
-    The camera sees only an object's near side; a finger that reaches behind a neighbour's
-    seen surface meets its hidden side. Each point (thinned to one per ``step_m`` voxel) is
-    extended away from the camera along its ray, every ``step_m`` out to ``depth_m``,
-    keeping what stays above the table. ``spare``: a KD-tree of points that are known to be
-    something else (the target's posed model): hidden points closer to it than ``spare_m``
-    are left out, so a neighbour's shadow never fills the target itself.
-    """
-    if depth_m <= 0 or len(points) == 0:
-        return points
-    cells = np.floor(points / step_m).astype(np.int64)
-    _, first = np.unique(cells, axis=0, return_index=True)
-    seen = points[first]
-    rays = seen - np.asarray(camera_base, dtype=np.float64)
-    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-    steps = np.arange(1, int(np.floor(depth_m / step_m + 1e-9)) + 1) * step_m
-    hidden = (seen[None] + steps[:, None, None] * rays[None]).reshape(-1, 3)
-    hidden = hidden[plane.height(hidden) > 0.0]
-    if spare is not None and spare_m > 0 and len(hidden):
-        hidden = hidden[spare.query(hidden, distance_upper_bound=spare_m)[0] > spare_m]
-    return np.concatenate([points, hidden])

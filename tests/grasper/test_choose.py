@@ -386,37 +386,3 @@ def test_an_object_on_the_way_in_refuses_the_grasp():
     assert not chooser._clear(T, 0.08, plane, other, nothing)
     assert GraspChooser(ChooseConfig(pregrasp_m=0.0))._clear(T, 0.08, plane, other, nothing)  # the grasp alone is clear
     assert chooser._clear(T, 0.08, plane, cKDTree(g + [0.9, 0.3, 0.62]), nothing)  # beside the way: kept
-
-
-def _face(x: float, bottom: float = 0.47) -> np.ndarray:
-    """A vertical patch 4 cm wide at ``x``, from ``bottom`` up to 10 cm above a table at z = 0.45."""
-    y, z = np.meshgrid(np.arange(-0.02, 0.0201, 0.005), np.arange(bottom, 0.5501, 0.005), indexing="ij")
-    return np.stack([np.full(y.size, x), y.ravel(), z.ravel()], axis=1)
-
-
-def test_a_finger_in_a_neighbours_hidden_side_refuses_the_grasp():
-    """The camera sees a neighbour's near face only; a finger 2 cm behind it meets the rest of it.
-
-    A straight-down grasp whose outer finger ends 2.2 cm short of a face the camera (beyond the
-    face) sees: clear of the seen points, refused once the face is extended 3 cm away from the
-    camera; kept when the camera is on the other side (the hidden side then lies away from the
-    hand) and when the hidden points are the target's own (near its posed model).
-    """
-    from scipy.spatial import cKDTree
-
-    from grasper.scene import with_hidden_side
-
-    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -0.45, (0.7, 1.3, -0.5, 0.5), 1000)
-    T = _palm([0.9, 0.0, 0.55], [0.0, 0.0, -1.0], closing=(1.0, 0.0, 0.0))
-    nothing = np.zeros((0, 3))
-    chooser = GraspChooser()
-    face = _face(0.99)
-    assert chooser._clear(T, 0.08, plane, cKDTree(face), nothing)  # the seen face alone: 2.2 cm away
-    beyond = np.array([2.0, 0.0, 1.0])
-    hidden = with_hidden_side(face, beyond, plane, 0.03, 0.01)
-    assert not chooser._clear(T, 0.08, plane, cKDTree(hidden), nothing)
-    behind = with_hidden_side(face, np.array([0.0, 0.0, 1.0]), plane, 0.03, 0.01)
-    assert chooser._clear(T, 0.08, plane, cKDTree(behind), nothing)
-    target = cKDTree(_face(0.97, bottom=0.45))  # the target's posed model surface where the shadow falls
-    spared = with_hidden_side(face, beyond, plane, 0.03, 0.01, target, 0.015)
-    assert chooser._clear(T, 0.08, plane, cKDTree(spared), nothing)

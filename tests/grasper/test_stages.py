@@ -185,24 +185,3 @@ def test_batched_icp_gives_the_poses_of_one_by_one_icp(records):
         assert a.fitness == pytest.approx(b.fitness) and (a.rmse_m == pytest.approx(b.rmse_m) or a.rmse_m == b.rmse_m)
     assert many[-1].fitness == 0.0 and many[-1].rmse_m == float("inf")
     assert refine_many(scene, model, []) == []
-
-
-def test_a_clusters_hidden_side_lies_behind_it_along_the_cameras_rays_above_the_table():
-    from grasper.scene import SupportPlane, with_hidden_side
-
-    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -0.45, (0.7, 1.3, -0.5, 0.5), 1000)
-    camera = np.array([0.0, 0.0, 1.45])
-    y, z = np.meshgrid(np.arange(-0.03, 0.031, 0.005), np.arange(0.452, 0.52, 0.005), indexing="ij")
-    face = np.stack([np.full(y.size, 1.0), y.ravel(), z.ravel()], axis=1)  # seen from the robot's side
-    out = with_hidden_side(face, camera, plane, 0.03, 0.01)
-    assert np.array_equal(out[: len(face)], face)  # the seen points first, unchanged
-    hidden = out[len(face) :]
-    assert len(hidden) > len(face) // 4
-    assert np.all(plane.height(hidden) > 0.0)  # nothing under the table
-    assert np.all(hidden[:, 0] > 1.0) and hidden[:, 0].max() < 1.0 + 0.03  # behind the face, at most 3 cm
-    rays = face - camera
-    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-    # every hidden point lies on the ray through some seen point, farther from the camera
-    cos = ((hidden - camera) / np.linalg.norm(hidden - camera, axis=1, keepdims=True)) @ rays.T
-    assert np.all(cos.max(axis=1) > 1 - 1e-9)
-    assert np.array_equal(with_hidden_side(face, camera, plane, 0.0, 0.01), face)  # switched off
