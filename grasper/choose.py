@@ -58,7 +58,7 @@ from demograsp.hsr.kinematics import JOINTS_BY_NAME, forward_kinematics
 from grasper.config import ChooseConfig
 from grasper.transforms import rotate, transform
 
-__all__ = ["Candidate", "IKCache", "GraspChooser", "SceneView", "gripper_boxes", "posture_distance"]
+__all__ = ["Candidate", "IKCache", "GraspChooser", "SceneView", "posture_distance"]
 
 _HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0, 1.0])
 # The arm's links from the shoulder to the wrist (the hand itself is checked as boxes at the grasp).
@@ -114,15 +114,6 @@ def posture_distance(T_base_palm: np.ndarray) -> float:
     R = np.ascontiguousarray(T_base_palm[:3, :3])
     cos = (np.einsum("kij,ij->k", np.einsum("ab,kbc->kac", Rz, _SEEDS), R) - 1.0) / 2.0
     return float(np.arccos(np.clip(cos, -1.0, 1.0)).min())
-
-
-def gripper_boxes(opening_m: float) -> tuple[tuple[str, np.ndarray, np.ndarray], ...]:
-    """The palm's and the fingers' collision boxes in hand_palm_link at ``opening_m``: ``(link, T_palm_box, half)``.
-
-    The robot's own shapes (:func:`demograsp.hsr.gripper.gripper_link_boxes`), the ones the
-    simulator collides.
-    """
-    return gripper_link_boxes(opening_m)
 
 
 _SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
@@ -259,7 +250,7 @@ class GraspChooser:
         its top between two clear ends), the other clusters against the whole swept boxes.
         """
         c = self.config
-        boxes = gripper_boxes(opening)
+        boxes = gripper_link_boxes(opening)  # the robot's own shapes, the ones the simulator collides
         # The pads may run along the table top (flat objects); the palm and the proximal links keep clear.
         floor = np.repeat(
             [-c.pad_table_touch_m if link in PAD_LINKS else c.table_clearance_m for link, _, _ in boxes], 8
