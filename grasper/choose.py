@@ -394,9 +394,6 @@ class GraspChooser:
                 T, turn = _squared(T, opening, own, c)
                 if T[2, 2] > max_up:
                     continue
-            level = 0.0
-            if not spin:  # a spin is a deliberate turn about the approach: kept
-                T, level = _levelled(T, plane.normal, c.level_closing_deg)
             if c.centre_fingers:
                 T, opening = _centred(T, opening, own, c)
                 if opening is None:
@@ -429,7 +426,6 @@ class GraspChooser:
                     k,
                     f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}"
                     f"{f' square{turn:+.1f}'.rstrip('0').rstrip('.') if turn else ''}"
-                    f"{f' level{level:+.0f}' if level else ''}"
                     f"{f' deeper{slide * 1000:.0f}mm' if slide else ''}"
                     f"{f' along{along * 1000:+.0f}mm' if along else ''}",
                     pose.T_base_object,
@@ -648,35 +644,6 @@ def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
 
 
 _AXES = {"approach": 2, "fingers": 0}
-
-
-def _levelled(T: np.ndarray, up: np.ndarray, max_deg: float) -> tuple[np.ndarray, float]:
-    """``T`` turned about its approach axis until its closing line (y) is parallel to the table.
-
-    An object on a table is held by faces the table does not tilt: a can's side, a box's
-    upright faces. A closing line tilted off the table's plane squeezes them at that angle
-    and the object slips out unless friction carries it (a person's pinch is often tilted; a
-    can taken 28 degrees off level slipped where the level grasp held). The turn is about
-    the palm's z through the palm, so the pinch point stays. Returns the palm pose and the
-    turn (degrees, 0 for none): none when the line is already level, when the approach is
-    square to the table (every closing line is level then), or when the turn would exceed
-    ``max_deg`` (0: never).
-    """
-    z, y = T[:3, 2], T[:3, 1]
-    level = np.cross(z, up)
-    norm = float(np.linalg.norm(level))
-    if max_deg <= 0 or norm < 1e-6:
-        return T, 0.0
-    level /= norm
-    if level @ y < 0:
-        level = -level
-    deg = float(np.degrees(np.arctan2(np.cross(y, level) @ z, y @ level)))
-    if abs(deg) < 0.5 or abs(deg) > max_deg:
-        return T, 0.0
-    out = T.copy()
-    out[:3, 1] = level
-    out[:3, 0] = np.cross(level, z)
-    return out, deg
 
 
 def _about(axis: int, deg: float, depth_m: float) -> np.ndarray:

@@ -322,10 +322,6 @@ class ChooseConfig(Section):
             them (the soup can's), turning about the approach made the grasps worse.
         square_slack_m: a turn is taken only when it narrows the section by more than this per
             10 degrees (a round section is as wide every way: the person's grasp stays).
-        level_closing_deg: after squaring, a grasp whose closing line is tilted off the
-            table's plane by at most this much is turned about its approach until it is
-            level (:func:`grasper.choose._levelled`: the faces a table holds an object by are
-            upright); 0 keeps the taught tilt. Grasps spun for reach keep their spin.
         engage_m: the fingertips reach at least this far past the nearest depth at which the
             stored section between the fingers is (nearly: ``engage_width``) at its widest; a
             grasp whose tips stop short is slid forward along its approach, up to
@@ -379,7 +375,6 @@ class ChooseConfig(Section):
     square_step_deg: float = Field(7.5, gt=0)
     square_slack_m: float = Field(0.001, ge=0)
     square_axes: tuple[Literal["approach", "fingers"], ...] = ("fingers",)
-    level_closing_deg: float = Field(45.0, ge=0, le=90)
     engage_m: float | None = Field(0.015, ge=0)
     engage_width: float = Field(0.95, gt=0, le=1)
     deepen_max_m: float = Field(0.04, ge=0)

@@ -386,24 +386,3 @@ def test_an_object_on_the_way_in_refuses_the_grasp():
     assert not chooser._clear(T, 0.08, plane, other, nothing)
     assert GraspChooser(ChooseConfig(pregrasp_m=0.0))._clear(T, 0.08, plane, other, nothing)  # the grasp alone is clear
     assert chooser._clear(T, 0.08, plane, cKDTree(g + [0.9, 0.3, 0.62]), nothing)  # beside the way: kept
-
-
-def test_a_tilted_closing_line_is_turned_level_about_the_approach():
-    """A steep grasp whose fingers close 24 degrees off the table's plane: turned level, pinch and approach kept."""
-    from grasper.choose import _levelled
-
-    up = np.array([0.0, 0.0, 1.0])
-    z = np.array([0.27, 0.76, -0.6]) / np.linalg.norm([0.27, 0.76, -0.6])  # 37 degrees down
-    level = np.cross(z, up) / np.linalg.norm(np.cross(z, up))
-    a = np.radians(30.0)
-    T = _palm([0.85, 0.35, 0.56], z, closing=np.cos(a) * level + np.sin(a) * np.cross(z, level))
-    assert 20 < abs(np.degrees(np.arcsin(T[:3, 1] @ up))) < 25  # 30 degrees about the approach: 24 off the plane
-    out, deg = _levelled(T, up, 45.0)
-    assert abs(out[:3, 1] @ up) < 1e-9  # level
-    assert np.allclose(out[:3, 2], T[:3, 2]) and np.allclose(out[:3, 3], T[:3, 3])  # same approach, same palm
-    assert np.allclose(out[:3, :3].T @ out[:3, :3], np.eye(3)) and np.linalg.det(out[:3, :3]) > 0.999
-    assert out[:3, 1] @ T[:3, 1] > 0.8 and 25 < abs(deg) < 35  # the small turn, not the half turn
-    assert _levelled(T, up, 20.0)[1] == 0.0  # more than allowed: kept as taught
-    assert _levelled(T, up, 0.0)[1] == 0.0  # switched off
-    down = _palm([0.9, 0.0, 0.6], [0.0, 0.0, -1.0], closing=(1.0, 0.0, 0.0))
-    assert _levelled(down, up, 45.0)[1] == 0.0  # straight down: every closing line is level already

@@ -81,12 +81,6 @@ def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records
         pinch = T_object_palm[:3, 3] + depth * T_object_palm[:3, 2]
         slide = pinch - (stored.T_object_palm[:3, 3] + depth * stored.T_object_palm[:3, 2])
         closing_now = T_object_palm[:3, 1]
-        # "... level+24": then turned about the approach until the closing line is level (whole degrees)
-        level = re.search(r" level([+-][0-9]+)", o.grasp_source)
-        closing_turned = closing_now
-        if level:
-            z, a = T_object_palm[:3, 2], -np.radians(float(level.group(1)))
-            closing_turned = np.cos(a) * closing_now + np.sin(a) * np.cross(z, closing_now)
         # "... deeper12mm" (slid along the approach), "... along-17mm" (across the fingers): labels in mm
         deeper = re.search(r" deeper([0-9]+)mm", o.grasp_source)
         along = re.search(r" along([+-][0-9]+)mm", o.grasp_source)
@@ -96,9 +90,9 @@ def test_grasps_are_stored_grasps_carried_into_the_scene(planner, shots, records
         atol = 1e-3 if deeper or along else 1e-6  # the labels' rounding
         assert np.allclose(slide, (slide @ closing_now) * closing_now, atol=atol)
         assert abs(slide @ closing_now) < MAX_OPENING_M / 2
-        assert abs(abs(closing_turned @ closing) - np.cos(turn)) < (0.01 if level else 1e-6)
+        assert abs(abs(closing_now @ closing) - np.cos(turn)) < 1e-6
         assert o.opening_m >= stored.opening_m - 1e-9
-        if not tilt and not square and not level and not deeper and not along:
+        if not tilt and not square and not deeper and not along:
             assert np.allclose(np.cross(T_object_palm[:3, 3] - stored.T_object_palm[:3, 3], closing), 0, atol=1e-6)
     assert result.objects, "the mug has at least one grasp"
 
