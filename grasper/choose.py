@@ -358,6 +358,7 @@ class GraspChooser:
         flips = (False, True) if c.flip_palm else (False,)
         max_up = np.sin(np.radians(c.max_approach_up_deg))
         turns = [(f, t, s) for f in flips for t in c.tilts_deg for s in spins_deg]
+        centre_h = np.r_[model.dense.mean(axis=0), 1.0]
         raw = []
         for k, pose in enumerate(detection.poses):
             for grasp in model.grasps:
@@ -370,7 +371,7 @@ class GraspChooser:
                     if flip:
                         T = T @ _HALF_TURN_Z
                     if tilt:
-                        T = T @ _tilt(tilt, fingertip_depth(grasp.opening_m))
+                        T = T @ _tilt(tilt, _pivot_depth(T, pose.T_base_object @ centre_h, grasp.opening_m, c))
                     if T[2, 2] > max_up:
                         continue
                     cost = c.tilt_weight * np.radians(abs(tilt)) + c.spin_weight * np.radians(abs(spin))
@@ -671,6 +672,25 @@ def _spin(deg: float) -> np.ndarray:
     R = np.eye(4)
     R[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
     return R
+
+
+def _pivot_depth(T: np.ndarray, centre_base_h: np.ndarray, opening_m: float, config: ChooseConfig) -> float:
+    """Where along the approach of ``T`` a tilt of it turns (m in front of the palm).
+
+    At the fingertips, unless the grasp encloses the object's centre (it lies within
+    ``tilt_about_centre_m`` of the approach axis across the fingers, between them and in front
+    of the palm: a hand round a can's body): then at the centre, so that the tilted closing
+    line still passes through it. A tilt about the fingertips swings a centre that sits deep
+    in the hand across the fingers (a can 40 mm behind them moves 40 mm at 90 degrees) and the
+    fingers close on a glancing chord, which a round body squeezes out of.
+    """
+    tip = fingertip_depth(opening_m)
+    if config.tilt_about_centre_m <= 0:
+        return tip
+    c = np.linalg.inv(T) @ centre_base_h
+    if abs(c[0]) <= config.tilt_about_centre_m and abs(c[1]) <= opening_m / 2 and c[2] > 0.0:
+        return float(np.clip(c[2], 0.01, tip))
+    return tip
 
 
 def _tilt(deg: float, depth_m: float) -> np.ndarray:

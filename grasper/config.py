@@ -302,6 +302,9 @@ class ChooseConfig(Section):
         tilts_deg: each grasp is also offered turned by these angles about its closing axis
             through the pinch point (the fingers keep their contacts; the approach tilts).
         tilt_weight: score given up per radian of such a turn.
+        tilt_about_centre_m: a grasp that encloses the object's centre (within this of its
+            approach axis across the fingers) is tilted about that centre, others about the
+            fingertips (0: always the fingertips).
         spins_deg: when no candidate is reachable, each grasp is also offered turned this much
             about its approach axis (the closing direction turns; the centring then finds
             the opening); empty: never.
@@ -367,6 +370,7 @@ class ChooseConfig(Section):
     max_approach_up_deg: float = Field(10.0, ge=-90, le=90)
     tilts_deg: tuple[float, ...] = (0.0,) + tuple(s * a for a in range(15, 121, 15) for s in (-1.0, 1.0))
     tilt_weight: float = Field(0.3, ge=0)
+    tilt_about_centre_m: float = Field(0.02, ge=0)
     spins_deg: tuple[float, ...] = tuple(s * a for a in (15.0, 30.0, 45.0, 60.0, 90.0) for s in (-1.0, 1.0))
     spin_weight: float = Field(0.3, ge=0)
     centre_fingers: bool = True
