@@ -300,7 +300,8 @@ class ChooseConfig(Section):
         max_approach_up_deg: a grasp whose approach climbs more than this above the horizontal
             is not offered (the arm would come from under the object, through the table).
         tilts_deg: each grasp is also offered turned by these angles about its closing axis
-            through the pinch point (the fingers keep their contacts; the approach tilts).
+            (through the fingertips or the object's centre: ``tilt_about_centre_m``; the
+            approach tilts).
         tilt_weight: score given up per radian of such a turn.
         tilt_about_centre_m: a grasp that encloses the object's centre (within this of its
             approach axis across the fingers) is tilted about that centre, others about the
