@@ -358,9 +358,10 @@ class GraspChooser:
         flips = (False, True) if c.flip_palm else (False,)
         max_up = np.sin(np.radians(c.max_approach_up_deg))
         turns = [(f, t, s) for f in flips for t in c.tilts_deg for s in spins_deg]
-        centre_h = np.r_[model.dense.mean(axis=0), 1.0]
+        centroid = model.dense.mean(axis=0)
         raw = []
         for k, pose in enumerate(detection.poses):
+            centre = pose.T_base_object[:3, :3] @ centroid + pose.T_base_object[:3, 3]
             for grasp in model.grasps:
                 if not 0.0 < grasp.opening_m <= MAX_OPENING_M:
                     continue
@@ -371,7 +372,7 @@ class GraspChooser:
                     if flip:
                         T = T @ _HALF_TURN_Z
                     if tilt:
-                        T = T @ _tilt(tilt, _pivot_depth(T, pose.T_base_object @ centre_h, grasp.opening_m, c))
+                        T = T @ _tilt(tilt, _pivot_depth(T, centre, grasp.opening_m, c))
                     if T[2, 2] > max_up:
                         continue
                     cost = c.tilt_weight * np.radians(abs(tilt)) + c.spin_weight * np.radians(abs(spin))
@@ -674,7 +675,7 @@ def _spin(deg: float) -> np.ndarray:
     return R
 
 
-def _pivot_depth(T: np.ndarray, centre_base_h: np.ndarray, opening_m: float, config: ChooseConfig) -> float:
+def _pivot_depth(T: np.ndarray, centre_base: np.ndarray, opening_m: float, config: ChooseConfig) -> float:
     """Where along the approach of ``T`` a tilt of it turns (m in front of the palm).
 
     At the fingertips, unless the grasp encloses the object's centre (it lies within
@@ -687,7 +688,7 @@ def _pivot_depth(T: np.ndarray, centre_base_h: np.ndarray, opening_m: float, con
     tip = fingertip_depth(opening_m)
     if config.tilt_about_centre_m <= 0:
         return tip
-    c = np.linalg.inv(T) @ centre_base_h
+    c = T[:3, :3].T @ (np.asarray(centre_base) - T[:3, 3])  # the centre in the palm's frame
     if abs(c[0]) <= config.tilt_about_centre_m and abs(c[1]) <= opening_m / 2 and c[2] > 0.0:
         return float(np.clip(c[2], 0.01, tip))
     return tip

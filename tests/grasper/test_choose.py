@@ -198,24 +198,24 @@ def test_a_grasp_round_a_cans_body_is_tilted_about_the_can_and_a_pinch_of_an_edg
     opening = 0.07
     tip = fingertip_depth(opening)
     # a hand round a can: its centre on the approach axis, 4.5 cm in front of the palm (the fingertips reach further)
-    can = np.array([0.005, -0.004, 0.045, 1.0])
+    can = np.array([0.005, -0.004, 0.045])
     assert tip > 0.06
     depth = _pivot_depth(np.eye(4), can, opening, config)
     assert depth == pytest.approx(0.045)
     tilted = _tilt(90.0, depth)
     # tilted a quarter turn, the closing line still runs through the can's centre: its offset across
     # the fingers stays what it was (5 mm), where a turn about the fingertips swings it by their distance
-    local = np.linalg.inv(tilted) @ can
+    local = (np.linalg.inv(tilted) @ np.r_[can, 1.0])[:3]
     assert abs(local[0]) < 0.006 and abs(local[1] + 0.004) < 1e-9 and local[2] == pytest.approx(0.045 + 0.005, abs=1e-3)
-    swung = np.linalg.inv(_tilt(90.0, tip)) @ can
+    swung = (np.linalg.inv(_tilt(90.0, tip)) @ np.r_[can, 1.0])[:3]
     assert abs(swung[0]) > tip - 0.045 - 0.006
     # a box pinched at its edge (its centre 6 cm across the fingers), a centre behind the palm, or the
     # option off: about the fingertips, as before
-    assert _pivot_depth(np.eye(4), np.array([0.06, 0.0, 0.04, 1.0]), opening, config) == tip
-    assert _pivot_depth(np.eye(4), np.array([0.0, 0.0, -0.01, 1.0]), opening, config) == tip
+    assert _pivot_depth(np.eye(4), np.array([0.06, 0.0, 0.04]), opening, config) == tip
+    assert _pivot_depth(np.eye(4), np.array([0.0, 0.0, -0.01]), opening, config) == tip
     assert _pivot_depth(np.eye(4), can, opening, ChooseConfig(tilt_about_centre_m=0.0)) == tip
     # a centre beyond the fingertips: the tilt turns at the fingertips
-    assert _pivot_depth(np.eye(4), np.array([0.0, 0.0, 0.2, 1.0]), opening, config) == pytest.approx(tip)
+    assert _pivot_depth(np.eye(4), np.array([0.0, 0.0, 0.2]), opening, config) == pytest.approx(tip)
 
 
 def test_a_pregrasp_that_pushes_the_base_into_the_table_is_refused():
