@@ -184,8 +184,20 @@ def _trials_step(library: Path, objects: list[str], trials: int, workers: int, o
     return results
 
 
-def _html(report: dict) -> str:
+def _grasp_figure(trial: dict, out: Path) -> str:
+    """One trial's picture (taken as the fingers close: a trial with no grasp executed has none) and caption."""
     from sim.evaluation.harness import TrialJob, trial_image_name
+
+    name = trial_image_name(TrialJob(trial["target"], trial["seed"], None, ()))
+    shown = f'<img src="grasps/{html.escape(name)}">' if (out / "grasps" / name).is_file() else "(no grasp executed)"
+    outcome = "held" if trial["success"] else trial["reason"]
+    caption = f"{html.escape(trial['target'])} (seed {trial['seed']}): {html.escape(outcome)}"
+    return (
+        f'<figure style="display:inline-block;width:31%;margin:4px">{shown}<figcaption>{caption}</figcaption></figure>'
+    )
+
+
+def _html(report: dict, out: Path) -> str:
     from sim.evaluation.report import summary_table_html
 
     rows = []
@@ -203,13 +215,7 @@ def _html(report: dict) -> str:
             f'</td><td><a href="teach_debug/{html.escape(name)}/index.html">debug page</a></td></tr>'
         )
         rows.append(f'<tr><td colspan="6"><img src="demo_{html.escape(name)}_contact_sheet.png" width="60%"></td></tr>')
-    images = "".join(
-        f'<figure style="display:inline-block;width:31%;margin:4px">'
-        f'<img src="grasps/{html.escape(trial_image_name(TrialJob(t["target"], t["seed"], None, ())))}">'
-        f"<figcaption>{html.escape(t['target'])} (seed {t['seed']}): {'held' if t['success'] else t['reason']}"
-        "</figcaption></figure>"
-        for t in report["trials"]["demograsp"]["trials"]
-    )
+    images = "".join(_grasp_figure(t, out) for t in report["trials"]["demograsp"]["trials"])
     objects = ", ".join(report["objects"])
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>DemoGrasp demo</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto}}img{{max-width:100%}}
@@ -303,7 +309,7 @@ def _run(args: argparse.Namespace) -> int:
         "elapsed_s": time.perf_counter() - t0,
     }
     (out / "report.json").write_text(json.dumps(report, indent=2, default=str))
-    (out / "report.html").write_text(_html(report))
+    (out / "report.html").write_text(_html(report, out))
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:

@@ -45,9 +45,19 @@ def test_demo_teaches_its_objects_and_grasps_them_on_one_table(tmp_path):
         assert rows[-1]["object"] == "mean" and rows[0]["trials"] == 1
     for png in ("scene_rgb.png", "scene_depth.png", "scene_overlay.png"):
         assert Image.open(out / png).size[0] > 100
-    assert len(list((out / "grasps").glob("*.png"))) == 2
+    # a picture of each grasp as the fingers close: every held object has one, a trial with no
+    # grasp executed none (whether the grasper finds one depends on the teaching), the page shows them
     page = (out / "report.html").read_text()
-    assert "<table>" in page and "grasps/mug_seed0.png" in page
+    assert "<table>" in page
+    pictures = {p.name for p in (out / "grasps").glob("*.png")}
+    for t in report["trials"]["demograsp"]["trials"]:
+        name = f"{t['target']}_seed{t['seed']}.png"
+        if t["success"]:
+            assert name in pictures and f"grasps/{name}" in page
+        if t["planning_attempts"] == 0:
+            assert name not in pictures and f"grasps/{name}" not in page
+    assert pictures <= {f"{t['target']}_seed{t['seed']}.png" for t in report["trials"]["demograsp"]["trials"]}
+    assert any(t["success"] for t in report["trials"]["demograsp"]["trials"])  # the demo grasps something
 
 
 def test_demo_refuses_bad_counts_before_doing_anything(tmp_path):
