@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 from PIL import Image
 
 from library.store import Library
-from tests.processes import still_running
+from tests.processes import ctrl_c_after, still_running
 
 
 def test_demo_teaches_its_objects_and_grasps_them_on_one_table(tmp_path):
@@ -103,37 +100,16 @@ def test_ctrl_c_while_teaching_stops_the_demo_and_everything_it_started(tmp_path
     runs on, and no report or library version is left half-made. (Ctrl-C once the services run
     is tested on the services themselves: tests/sim/test_evaluation.py.)"""
     out = tmp_path / "demo"
-    proc = subprocess.Popen(
+    code, err, group = ctrl_c_after(
         [sys.executable, "-m", "demograsp.cli", "demo", "--out", str(out), "--objects", "mug", "--frames", "80"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,  # its own process group, as a shell gives a job
+        "mug: teaching",
+        3.0,  # `demograsp teach` is under way
+        timeout_s=300,
     )
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
-    reader.start()
-    try:
-        deadline = time.monotonic() + 300
-
-        def teaching() -> bool:
-            return any("mug: teaching" in line for line in lines)
-
-        while not teaching() and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)
-        assert teaching(), "".join(lines)[-2000:]
-        time.sleep(3.0)  # `demograsp teach` is under way
-        os.killpg(proc.pid, signal.SIGINT)
-        assert proc.wait(timeout=60) == 130
-        reader.join(timeout=10)
-        err = "".join(lines)
-        assert "interrupted" in err and "Traceback" not in err, err[-2000:]
-        assert not still_running([proc.pid], group=True), "a process the demo started still runs after Ctrl-C"
-        assert not (out / "report.json").exists()
-        if (out / "library" / "library.json").exists():  # the teacher had opened it
-            with Library(out / "library", create=False) as library:
-                assert library.head_number() <= 0, "an interrupted teaching left a version"
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    assert code == 130
+    assert "interrupted" in err and "Traceback" not in err, err[-2000:]
+    assert not still_running([group], group=True), "a process the demo started still runs after Ctrl-C"
+    assert not (out / "report.json").exists()
+    if (out / "library" / "library.json").exists():  # the teacher had opened it
+        with Library(out / "library", create=False) as library:
+            assert library.head_number() <= 0, "an interrupted teaching left a version"

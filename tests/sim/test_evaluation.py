@@ -7,15 +7,13 @@ import os
 import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
 
 from demograsp.errors import InputError, NotFoundError
 from sim.evaluation.harness import TrialResult, format_table, run_trials, summarize
-from tests.processes import still_running
+from tests.processes import ctrl_c_after, still_running
 
 
 def _result(target, success, attempts, reason="success"):
@@ -183,31 +181,13 @@ def test_a_process_that_started_services_stops_them_when_killed_or_interrupted(t
 
 @pytest.mark.parametrize("after_s", [0.5, 4.0])  # while the workers start (importing), and once they run trials
 def test_ctrl_c_while_trials_run_in_worker_processes_stops_everything_without_a_traceback(tmp_path, after_s):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "demograsp.cli", "sim", "evaluate", "--objects", "mug", "--trials", "4"]
+    code, err, group = ctrl_c_after(  # 60 trials: far more than a fast machine runs in 4 s
+        [sys.executable, "-m", "demograsp.cli", "sim", "evaluate", "--objects", "mug", "--trials", "60"]
         + ["--workers", "2", "--method", "oracle", "--report", str(tmp_path / "report.json")],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,  # its own process group, as a shell gives a job
+        "trials (oracle)",
+        after_s,
     )
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
-    reader.start()
-    try:
-        deadline = time.monotonic() + 120
-        while not any("trials (oracle)" in line for line in lines) and time.monotonic() < deadline:
-            assert proc.poll() is None, "".join(lines)[-2000:]
-            time.sleep(0.05)
-        time.sleep(after_s)
-        os.killpg(proc.pid, signal.SIGINT)
-        assert proc.wait(timeout=60) == 130
-        reader.join(timeout=10)
-        err = "".join(lines)
-        assert "interrupted" in err and "Traceback" not in err, err[-3000:]
-        assert not still_running([proc.pid], group=True), "a trial worker still runs after Ctrl-C"
-        assert not (tmp_path / "report.json").exists()
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    assert code == 130
+    assert "interrupted" in err and "Traceback" not in err, err[-3000:]
+    assert not still_running([group], group=True), "a trial worker still runs after Ctrl-C"
+    assert not (tmp_path / "report.json").exists()
