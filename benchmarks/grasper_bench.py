@@ -19,7 +19,7 @@ a development figure and must never be reported as a result.
    of the distance to the closest point of the record posed by the truth; a taught record's
    frame is tied to the true object by its demonstration's ground truth, ``alignment.json``).
    A wrong identity is an entry whose name is not the object at its place. Scenes of objects
-   outside a half library must give empty lists.
+   outside a half library must give empty lists (each half against the other's scenes).
 2. Latency. Libraries of 1, 10 and 100 records (the 100 are the records plus scaled copies,
    renamed), each planning ``--latency-frames`` single-object frames: wall time of
    ``plan()`` p50/p95 cold (IK cache emptied per frame, every frame a new scene) and warm
@@ -240,16 +240,32 @@ def accuracy(planner, scenes, records, alignment) -> dict:
 
 
 def empty_scenes(records, scenes, config) -> dict:
-    """A library of half the objects against the single-object scenes of the other half: nothing found."""
+    """Each half of the library against the single-object scenes of the other half: nothing found.
+
+    Returns the totals and, per half, the library, the scenes, and what was found where
+    nothing should have been (``{"object", "seed", "found"}``).
+    """
     from demograsp.protocol import SceneFrame
     from grasper.planner import GraspPlanner
 
     names = sorted(records)
-    kept = names[::2]
-    planner = GraspPlanner([records[n] for n in kept], config)
-    others = [s for s in scenes if s["kind"] == "single" and not set(s["truth"]) & set(kept)]
-    found = [len(planner.plan(SceneFrame.from_bytes(s["frame"])).objects) for s in others]
-    return {"library": kept, "scenes": len(others), "scenes_with_entries": int(sum(f > 0 for f in found))}
+    halves = []
+    for kept in (names[::2], names[1::2]):
+        if not kept:
+            continue
+        planner = GraspPlanner([records[n] for n in kept], config)
+        others = [s for s in scenes if s["kind"] == "single" and not set(s["truth"]) & set(kept)]
+        wrong = []
+        for s in others:
+            found = sorted({o.name for o in planner.plan(SceneFrame.from_bytes(s["frame"])).objects})
+            if found:
+                wrong.append({"object": next(iter(s["truth"])), "seed": s["seed"], "found": found})
+        halves.append({"library": kept, "scenes": len(others), "scenes_with_entries": len(wrong), "entries": wrong})
+    return {
+        "scenes": sum(h["scenes"] for h in halves),
+        "scenes_with_entries": sum(h["scenes_with_entries"] for h in halves),
+        "halves": halves,
+    }
 
 
 # Latency ---------------------------------------------------------------------------------
@@ -442,6 +458,9 @@ def main() -> int:
         f"scenes without a taught object: {empty['scenes_with_entries']}/{empty['scenes']} gave entries",
         flush=True,
     )
+    for half in empty["halves"]:
+        for e in half["entries"]:
+            print(f"  {e['object']} seed {e['seed']} taken for {', '.join(e['found'])}", flush=True)
     lat = latency(records, scenes, config, args.latency_frames)
     trials = None
     if args.execute:

@@ -122,12 +122,14 @@ class MatchingConfig(Section):
         upright_rescore: the hypotheses with most correspondence inliers (per resting orientation)
             re-scored by how much of the scene lands on the model.
         upright_probe_points: scene points of that re-scoring.
-        sweep_deg: when no shortlisted model verifies, the first one is also stood on the plane at
+        sweep_deg: when no shortlisted model verifies, the first ``sweep_models`` are also stood on the plane at
             the cluster in each resting orientation, turned about the plane's normal in steps of
             this many degrees, and refined from each (0: off). Features of a flat face are all
             alike, so a box seen mostly from one side can give no right correspondence at all.
         sweep_points: scene points of the coarse ICP that ranks those hypotheses.
         sweep_checks: of those, the ones the coarse ICP fitted best are refined and render-checked, this many.
+        sweep_models: that many of the shortlist are swept, likeliest first, until one verifies
+            (a lego brick's cluster can look more like the duck's descriptor than its own).
         full_fallback: when no shortlisted model verifies standing upright, try the first one in any
             orientation (six-degree-of-freedom RANSAC).
         seed: random seed (Open3D's before each run, and the upright draws): reproducible poses.
@@ -152,7 +154,8 @@ class MatchingConfig(Section):
     upright_probe_points: int = Field(150, ge=10)
     sweep_deg: float = Field(20.0, ge=0, lt=360)
     sweep_points: int = Field(60, ge=10)
-    sweep_checks: int = Field(4, ge=1)
+    sweep_checks: int = Field(8, ge=1)
+    sweep_models: int = Field(2, ge=1)
     full_fallback: bool = True
     seed: int = 1
 
@@ -183,8 +186,13 @@ class VerifyConfig(Section):
     them a second can): right poses of records taught from a third of a turn scored
     0.45-0.6 (their completed sides poke a little into seen free space) and often explained
     only 75-90% of the cluster, while no hypothesis of a wrong object scored above 0.26.
-    Full records keep coverage 0.9: it is what tells a yellow brick from a yellow duck of
-    its size (fit 0.97, colour 0.98, coverage 0.83).
+    A record taken from an exact mesh needs coverage 0.9: it is what tells a yellow brick
+    from a yellow duck of its size (fit 0.97, colour 0.98, coverage 0.83). A record fused
+    from a demonstration needs 0.8: right poses of taught full records explained 80-88% of
+    the cluster where the record has a hole or a side off by 1-2 cm (the banana's top, a
+    cracker box's face where the fingers were), and 0.9 lost 18 of 130 cases of the grasper
+    benchmark; what told a yellow duck from a taught banana there at 0.9 is told by the
+    table now (``max_below_support``: the banana posed on the duck stood 8-25% in it).
 
     Attributes:
         stride: pixel step of the rendered check.
@@ -207,8 +215,9 @@ class VerifyConfig(Section):
             has a hole, so part of the real object is left unexplained).
         min_coverage_short: the same for a record taught from a short demonstration (one that
             turned the object less than ``short_turn_deg``: most of its shape is completed, and
-            the completion is a guess); a full record keeps ``min_coverage``, which is what
-            tells a yellow brick from a yellow duck of its size (coverage 0.83).
+            the completion is a guess).
+        min_coverage_fused: the same for any other record whose shape was fused from a
+            demonstration (``ObjectModel.fused``); a record from a mesh keeps ``min_coverage``.
         short_turn_deg: a demonstration that turned the object less than this is short.
         chroma_tolerance: a seen and a stored colour agree when their chromaticities (r, g over
             r+g+b) are this close.
@@ -220,6 +229,8 @@ class VerifyConfig(Section):
         confident_score: a model explaining a cluster this well ends the search down its shortlist.
         symmetric_margin: a symmetric pose scoring this much below the best before its ICP is dropped.
         distinct_m, distinct_deg: poses closer than this (position and turn) are one pose.
+        support_tolerance_m: a model point this far below the table top is in the table.
+        max_below_support: at most this fraction of the posed model may be in the table.
     """
 
     stride: int = Field(2, ge=1, le=16)
@@ -229,6 +240,7 @@ class VerifyConfig(Section):
     probe_points: int = Field(400, ge=10)
     min_fit: float = Field(0.6, ge=0, le=1)
     min_coverage: float = Field(0.9, ge=0, le=1)
+    min_coverage_fused: float = Field(0.8, ge=0, le=1)
     min_coverage_all: float = Field(0.6, ge=0, le=1)
     completed_weight: float = Field(0.5, ge=0, le=1)
     unseen_deg: float = Field(35.0, ge=0, le=180)
@@ -245,6 +257,8 @@ class VerifyConfig(Section):
     symmetric_margin: float = Field(0.2, ge=0, le=1)
     distinct_m: float = Field(0.01, ge=0)
     distinct_deg: float = Field(10.0, ge=0)
+    support_tolerance_m: float = Field(0.01, ge=0)
+    max_below_support: float = Field(0.05, ge=0, le=1)
 
 
 class ModelConfig(Section):

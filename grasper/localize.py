@@ -75,6 +75,10 @@ def _probe(frame, cluster, scene_cloud, count: int) -> _Probe:
 def _check(frame, scene, probe: _Probe, model, T_model_scene, config: GrasperConfig) -> Pose:
     T_base_object = np.linalg.inv(T_model_scene)
     T_camera_object = np.linalg.inv(scene.T_base_camera) @ T_base_object
+    support = None
+    if scene.plane is not None:  # the table in the camera frame
+        R, t = scene.T_base_camera[:3, :3], scene.T_base_camera[:3, 3]
+        support = (R.T @ scene.plane.normal, float(scene.plane.normal @ t + scene.plane.offset))
     verdict = verify(
         scene.depth_m,
         frame.intrinsics,
@@ -84,6 +88,7 @@ def _check(frame, scene, probe: _Probe, model, T_model_scene, config: GrasperCon
         config.verify,
         probe.colours,
         rotate(T_model_scene, probe.normals),
+        support,
     )
     return Pose(T_base_object, verdict)
 
@@ -155,12 +160,23 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
         consider(model, matcher.register(scene_cloud, model.match, up, model.up_axes))
         if best is not None and best[0].verdict.score >= config.verify.confident_score:
             break  # explained this well: the rest of the shortlist cannot do much better
-    if best is None and candidates and config.matching.sweep_deg > 0:
-        # no correspondence was right (a flat face's features are alike): stand the likeliest model
+    m = config.matching
+    for i in list(candidates)[: m.sweep_models] if m.sweep_deg > 0 else []:
+        if best is not None:
+            break
+        # no correspondence was right (a flat face's features are alike): stand the likeliest models
         # under the cluster in every resting orientation and turn, and let ICP and the check decide
-        model = models.models[candidates[0]]
-        m = config.matching
-        sweep = upright_sweep(scene_cloud.points, model.dense, model.up_axes, up, scene.plane.offset, m.sweep_deg)
+        model = models.models[i]
+        sweep = upright_sweep(
+            scene_cloud.points,
+            model.dense,
+            model.up_axes,
+            up,
+            scene.plane.offset,
+            m.sweep_deg,
+            model.dense_normals,
+            viewpoint,
+        )
         # a quick coarse ICP ranks them; the best few get the full refinement and the render check
         quick = config.refine.model_copy(
             update={"distances_m": config.refine.distances_m[:1], "iterations": 5, "max_points": m.sweep_points}

@@ -269,7 +269,16 @@ class FpfhUpright(FpfhRansac):
         return hypotheses
 
 
-def upright_sweep(scene_points: np.ndarray, model_points: np.ndarray, model_up, up, table_height, step_deg: float):
+def upright_sweep(
+    scene_points: np.ndarray,
+    model_points: np.ndarray,
+    model_up,
+    up,
+    table_height,
+    step_deg: float,
+    model_normals: np.ndarray | None = None,
+    viewpoint=None,
+):
     """Hypotheses standing the model on the plane under the cluster, in every resting orientation and turn.
 
     Args:
@@ -279,21 +288,34 @@ def upright_sweep(scene_points: np.ndarray, model_points: np.ndarray, model_up, 
         up: the plane's unit normal (scene frame).
         table_height: ``height(p) = up @ p + table_height`` is 0 on the plane.
         step_deg: the turn about ``up`` between hypotheses.
+        model_normals: (M, 3) the model's outward normals, with ``viewpoint`` (the camera's
+            position, scene frame): then the model's side facing the camera is put on the
+            cluster (the camera sees only the near side: a box centred on it would stand half
+            in front of what was seen), else its centre.
+        viewpoint: see ``model_normals``.
 
     Returns:
         :class:`Hypothesis` values, ``T_model_scene``, fitness 0 (not scored: ICP and the render check judge them).
     """
     n = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
     centre = scene_points.mean(axis=0)
+    facing = model_normals is not None and viewpoint is not None
+    if facing:
+        view = centre - np.asarray(viewpoint, dtype=np.float64)
+        view /= max(np.linalg.norm(view), 1e-9)
     out = []
     for u in model_up:
         R0 = _align(np.asarray(u, dtype=np.float64), n)
         for R in _about(n, np.radians(np.arange(0.0, 360.0, step_deg))):
             Rm = R @ R0
             moved = model_points @ Rm.T
-            t = centre - moved.mean(axis=0)
+            # facing the camera, not at a grazing angle (beyond about 78 degrees it sees little)
+            near = (np.asarray(model_normals) @ Rm.T) @ view < -0.2 if facing else None
+            t = centre - (moved[near] if near is not None and near.any() else moved).mean(axis=0)
             t -= (t @ n) * n
-            t += (-table_height - float((moved @ n).min())) * n  # the lowest point on the plane
+            # the bottom on the plane: a low percentile, not the lowest point (a record's few stray
+            # points would lift the whole model off the table)
+            t += (-table_height - float(np.percentile(moved @ n, 1.0))) * n
             T = np.eye(4)
             T[:3, :3], T[:3, 3] = Rm, t
             out.append(Hypothesis(np.linalg.inv(T), 0.0))

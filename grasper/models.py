@@ -59,6 +59,9 @@ class ObjectModel:
         short: the record was taught from a demonstration that turned the object less than
             ``verify.short_turn_deg`` (provenance ``turn_deg``): most of its shape is completed,
             a guess, and the render check expects less of a cluster explained.
+        fused: the record's shape was fused from a demonstration's frames (provenance
+            ``frames_fused``), not taken from a mesh: it is off by a centimetre in places (where
+            the fingers were), and the render check expects less of a cluster explained.
         seen_directions: (K, 3) unit outward normals of the surface the demonstration saw
             (the record's observed points, thinned on the unit sphere; every point when the
             record marks none): the render check does not hold a record to explain scene
@@ -81,6 +84,7 @@ class ObjectModel:
     grasps: list[ModelGrasp]
     partial: bool = False
     short: bool = False
+    fused: bool = False
     seen_directions: np.ndarray | None = None
     dense_observed: np.ndarray | None = None
     _tree: object = field(default=None, repr=False)
@@ -135,6 +139,12 @@ def _partial(record) -> bool:
     """A taught record whose shape was not completed: the fused surface only."""
     completion = (record.provenance or {}).get("completion")
     return isinstance(completion, dict) and not completion.get("ran", False)
+
+
+def _fused(record) -> bool:
+    """A record whose shape was fused from a demonstration (not taken from a mesh)."""
+    frames = (record.provenance or {}).get("frames_fused")
+    return isinstance(frames, int) and not isinstance(frames, bool) and frames > 0
 
 
 def _short(record, config: GrasperConfig) -> bool:
@@ -238,6 +248,7 @@ def build_model(record, record_id: str, config: GrasperConfig = GrasperConfig(),
         grasps,
         partial=_partial(record),
         short=_short(record, config),
+        fused=_fused(record),
         seen_directions=_seen_directions(g, config),
         dense_observed=_dense_observed(g, dense),
     )

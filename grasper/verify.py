@@ -17,9 +17,18 @@ Two numbers, both in 0..1:
 - ``colour``: of the explained points bright enough to have a hue, the fraction whose
   chromaticity agrees with the model's nearest point (1 when the record has no colours).
 
+- ``below``: the fraction of the model's points more than ``support_tolerance_m`` below the
+  table top. An object stands on the table; a model pushed into it hides the part below
+  from the camera (the table is in front of it there), so ``fit`` cannot see it: a
+  banana-sized record posed half into the table explains a duck's cluster about as well
+  as its own banana (coverage 0.83-0.9, fit 0.65-0.79, colour 0.75-0.8), with 8-25% of its
+  points under the top; right poses leave at most a few per cent there (the records'
+  stray points and completed wobble).
+
 A wrong object (or none of the library's) leaves part of the cluster unexplained, pokes
-into seen free space or has the wrong colours where it lies; the pose is accepted when
-each clears its minimum and their product, the score, clears ``min_score``.
+into seen free space or into the table, or has the wrong colours where it lies; the pose
+is accepted when each clears its limit and the product of fit, coverage and colour, the
+score, clears ``min_score``.
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ class Verdict:
     compared: int
     accepted: bool
     coverage_all: float = 0.0
+    below: float = 0.0
 
 
 def _fit(depth_m: np.ndarray, intrinsics, T_camera_model: np.ndarray, model, config: VerifyConfig) -> tuple:
@@ -121,6 +131,7 @@ def verify(
     config: VerifyConfig = VerifyConfig(),
     cluster_colours: np.ndarray | None = None,
     cluster_normals: np.ndarray | None = None,
+    support_camera: tuple[np.ndarray, float] | None = None,
 ) -> Verdict:
     """Check a posed model against the depth image and its cluster.
 
@@ -134,6 +145,8 @@ def verify(
         cluster_colours: (N, 3) RGB of those points, or None.
         cluster_normals: (N, 3) their unit normals in the model frame (facing the camera), or
             None: then every unexplained point counts against ``coverage``.
+        support_camera: the table as (unit normal, offset) in the camera frame (the height of
+            p above it is ``normal @ p + offset``), or None: then ``below`` is not judged.
     """
     fit, compared = _fit(depth_m, intrinsics, T_camera_model, model, config)
     dist, idx = model.tree.query(cluster_model, distance_upper_bound=config.explained_m)
@@ -144,10 +157,17 @@ def verify(
     coverage = float(explained.sum() / counted.sum()) if counted.any() else 0.0
     colour = _colour(cluster_colours, model, idx, explained, config)
     score = fit * coverage * colour
+    below = 0.0
+    if support_camera is not None and len(model.dense):
+        normal, offset = support_camera
+        heights = transform(T_camera_model, model.dense) @ np.asarray(normal, dtype=np.float64) + float(offset)
+        below = float(np.mean(heights < -config.support_tolerance_m))
     if getattr(model, "partial", False):
         min_coverage = config.min_coverage_partial
     elif getattr(model, "short", False):
         min_coverage = config.min_coverage_short
+    elif getattr(model, "fused", False):
+        min_coverage = config.min_coverage_fused
     else:
         min_coverage = config.min_coverage
     accepted = (
@@ -156,5 +176,6 @@ def verify(
         and coverage_all >= config.min_coverage_all
         and colour >= config.min_colour
         and score >= config.min_score
+        and below <= config.max_below_support
     )
-    return Verdict(fit, coverage, colour, score, compared, bool(accepted), coverage_all)
+    return Verdict(fit, coverage, colour, score, compared, bool(accepted), coverage_all, below)

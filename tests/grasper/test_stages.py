@@ -152,7 +152,7 @@ def test_the_upright_sweep_stands_the_model_under_the_cluster_in_every_turn():
     assert len(sweep) == 18 * len(model.up_axes)
     for h in sweep:  # every hypothesis stands the model on the plane with its up axis up
         T = np.linalg.inv(h.T_model_scene)
-        assert (model.dense @ T[:3, :3].T + T[:3, 3])[:, 2].min() == pytest.approx(0.45, abs=1e-9)
+        assert np.percentile((model.dense @ T[:3, :3].T + T[:3, 3])[:, 2], 1.0) == pytest.approx(0.45, abs=1e-9)
     from scipy.spatial import cKDTree
 
     truth = cKDTree(points @ T_true[:3, :3].T + T_true[:3, 3])
@@ -161,6 +161,39 @@ def test_the_upright_sweep_stands_the_model_under_the_cluster_in_every_turn():
         T = np.linalg.inv(refine(scene_points, model, h.T_model_scene, config.refine).T_model_scene)
         errors.append(truth.query(points @ T[:3, :3].T + T[:3, 3])[0].mean())
     assert min(errors) < 0.005  # one of the turns refines onto the true pose (ADD-S under 5 mm)
+
+
+def test_the_upright_sweep_puts_the_models_near_side_on_what_the_camera_saw():
+    """The camera sees a box's near face: the box stands behind it, not centred on it, and a
+    record's stray point below it does not lift it off the table."""
+    from grasper.matching import upright_sweep
+
+    points, normals = _box_cloud((0.16, 0.07, 0.2))
+    points, normals = np.vstack([points, [[0.0, 0.0, -0.1]]]), np.vstack([normals, [[0.0, 0.0, -1.0]]])
+    config = GrasperConfig()
+    model = _box_model(points, normals, config)
+    assert model.dense[:, 2].min() < -0.05  # the stray point is in the model
+    T_true = yaw_pose(0.9, 0.1, 0.45, 2.2)
+    viewpoint = T_true[:3, :3] @ np.array([0.0, -1.0, 0.5]) + T_true[:3, 3]  # on the box's -y side
+    seen = points[(normals[:, 1] < 0) | (normals[:, 2] > 0)][:-1]  # the near face and the top, as seen from there
+    scene_points = seen @ T_true[:3, :3].T + T_true[:3, 3]
+    up = np.array([0.0, 0.0, 1.0])
+    centre_true = T_true[:3, :3] @ points[:-1].mean(axis=0) + T_true[:3, 3]
+
+    def nearest_turn(sweep):  # the hypothesis turned most like the truth: how far its centre is
+        def turn_error(h):
+            R = np.linalg.inv(h.T_model_scene)[:3, :3] @ T_true[:3, :3].T
+            return np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+
+        T = np.linalg.inv(min(sweep, key=turn_error).T_model_scene)
+        return np.linalg.norm((T[:3, :3] @ points[:-1].mean(axis=0) + T[:3, 3] - centre_true)[:2])
+
+    facing = upright_sweep(scene_points, model.dense, model.up_axes, up, -0.45, 20.0, model.dense_normals, viewpoint)
+    centred = upright_sweep(scene_points, model.dense, model.up_axes, up, -0.45, 20.0)
+    assert nearest_turn(facing) < 0.008 and nearest_turn(centred) > 0.015  # the box is 7 cm deep
+    for h in facing:
+        T = np.linalg.inv(h.T_model_scene)
+        assert np.percentile((model.dense @ T[:3, :3].T + T[:3, 3])[:, 2], 1.0) == pytest.approx(0.45, abs=1e-9)
 
 
 def test_batched_icp_gives_the_poses_of_one_by_one_icp(records):

@@ -116,7 +116,7 @@ def test_completed_surface_in_seen_free_space_costs_less_than_seen_surface():
 
 
 def test_a_record_from_a_short_demonstration_is_held_to_less_coverage():
-    """Taught from less than ``short_turn_deg`` of turn, most of a record is a guess: 80% explained passes."""
+    """Taught from less than ``short_turn_deg`` of turn, most of a record is a guess: 78% explained passes."""
     parts = [_part(*f) for f in SEEN_FOUR]
     full, short = _model(parts, {"turn_deg": 360.0}), _model(parts, {"turn_deg": 100.0})
     assert short.short and not full.short and not _model(parts).short  # no turn recorded: a full record
@@ -126,9 +126,48 @@ def test_a_record_from_a_short_demonstration_is_held_to_less_coverage():
     T = np.diag([1.0, -1.0, -1.0, 1.0])  # turned half about x: its top faces the camera
     T[2, 3] = 1.0 + HALF
     face, _ = _face(2, 1.0)
-    stray = face[: len(face) // 4] + (0.0, 0.0, 0.2)  # 20 cm in front of the cube: nothing of the record
-    cluster = np.concatenate([face, stray])  # 80% of it explained
+    stray = face[: len(face) * 2 // 7] + (0.0, 0.0, 0.2)  # 20 cm in front of the cube: nothing of the record
+    cluster = np.concatenate([face, stray])  # 78% of it explained
     config = VerifyConfig(stride=1)
+    assert config.min_coverage_short < 0.78 < config.min_coverage
     verdicts = [verify(depth, k, T, model, cluster, config) for model in (full, short)]
-    assert [v.coverage for v in verdicts] == [pytest.approx(0.8, abs=0.01)] * 2 and verdicts[0].fit > 0.9
+    assert [v.coverage for v in verdicts] == [pytest.approx(0.778, abs=0.01)] * 2 and verdicts[0].fit > 0.9
     assert [v.accepted for v in verdicts] == [False, True]
+
+
+def test_a_record_fused_from_a_demonstration_is_held_to_less_coverage_than_one_from_a_mesh():
+    """A fused shape is off by a centimetre where the fingers were: 85% explained passes it, not a mesh's."""
+    parts = [_part(*f) for f in SEEN_FOUR]
+    mesh, fused = _model(parts, {"turn_deg": 360.0}), _model(parts, {"turn_deg": 360.0, "frames_fused": 200})
+    assert fused.fused and not mesh.fused and not (fused.short or fused.partial)
+    assert not any(_model(parts, {"frames_fused": bad}).fused for bad in (0, True, "200", 2.5))
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    depth = np.full((48, 64), 1.0, np.float32)
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[2, 3] = 1.0 + HALF
+    face, _ = _face(2, 1.0)
+    cluster = np.concatenate([face, face[: len(face) * 3 // 17] + (0.0, 0.0, 0.2)])  # 85% explained
+    config = VerifyConfig(stride=1)
+    assert config.min_coverage_fused < 0.85 < config.min_coverage
+    verdicts = [verify(depth, k, T, model, cluster, config) for model in (mesh, fused)]
+    assert [v.coverage for v in verdicts] == [pytest.approx(0.851, abs=0.01)] * 2
+    assert [v.accepted for v in verdicts] == [False, True]
+
+
+def test_a_pose_standing_in_the_table_is_refused():
+    """A model pushed into the table hides its lower part behind the table top, where the
+    depth check sees nothing wrong: the table itself refuses it."""
+    model = _model([_part(*f) for f in SEEN_FOUR])
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    depth = np.full((48, 64), 1.0, np.float32)  # the camera looks down on the cube's top at 1 m
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[2, 3] = 1.0 + HALF
+    face, _ = _face(2, 1.0)
+    config = VerifyConfig(stride=1)
+    table_under_it = (np.array([0.0, 0.0, -1.0]), 1.0 + 2 * HALF)  # height = 1.1 m - z: the bottom at 0
+    table_higher = (np.array([0.0, 0.0, -1.0]), 1.0 + 2 * HALF - 0.03)  # the cube's lower 3 cm in it
+    resting, sunk = (verify(depth, k, T, model, face, config, support_camera=t) for t in (table_under_it, table_higher))
+    assert resting.accepted and resting.below == 0.0
+    assert sunk.below == pytest.approx(0.15, abs=0.03)  # the three sides' lower fifth, below the 1 cm tolerance
+    assert not sunk.accepted and (sunk.fit, sunk.coverage, sunk.score) == (resting.fit, resting.coverage, resting.score)
+    assert verify(depth, k, T, model, face, config).accepted  # no table known: not judged
