@@ -127,39 +127,45 @@ _LOWER = np.array([JOINTS_BY_NAME[n].lower for n in WHOLE_BODY_JOINTS])
 _UPPER = np.array([JOINTS_BY_NAME[n].upper for n in WHOLE_BODY_JOINTS])
 
 
-# The palm chain, unpacked once: (origin 4x4, kind, axis, [axis]x, [axis]x^2, joint name) per joint.
-_CHAIN = [
-    (
-        joint_origin(joint),
-        joint.kind,
-        np.asarray(joint.axis, dtype=float),
-        skew(joint.axis) if joint.kind == "revolute" else None,
-        skew(joint.axis) @ skew(joint.axis) if joint.kind == "revolute" else None,
-        joint.name,
-    )
-    for joint in _PALM_CHAIN
-]
+# The palm chain, unpacked once: per moving joint, the fixed transform before it (its own
+# origin with those of the fixed joints before it folded in), its kind, axis, [axis]x and
+# [axis]x^2, and its index in ``WHOLE_BODY_JOINTS``; then the fixed transform after the last.
+def _unpack_chain():
+    moving, pending = [], np.eye(4)
+    for joint in _PALM_CHAIN:
+        pending = pending @ joint_origin(joint)
+        if joint.kind == "fixed":
+            continue
+        axis = np.asarray(joint.axis, dtype=float)
+        K = skew(axis) if joint.kind == "revolute" else None
+        moving.append((pending, joint.kind, axis, K, None if K is None else K @ K, WHOLE_BODY_JOINTS.index(joint.name)))
+        pending = np.eye(4)
+    return moving, pending
+
+
+_CHAIN, _CHAIN_END = _unpack_chain()
+_I3 = np.eye(3)
 
 
 def _walk(x: np.ndarray, keep: bool):
-    """Forward kinematics along the palm chain; with ``keep`` the world axis and origin of each moving joint."""
-    q = dict(zip(WHOLE_BODY_JOINTS, x))
+    """Forward kinematics along the palm chain; with ``keep`` the world axis and origin of each moving joint.
+
+    (Hot: the IK calls it tens of thousands of times per frame, so each joint's motion is
+    applied to the running transform in place instead of as a 4x4 product.)
+    """
     T = np.eye(4)
     frames = []
-    for origin, kind, axis, K, K2, name in _CHAIN:
+    for origin, kind, axis, K, K2, index in _CHAIN:
         T = T @ origin  # the joint frame, before its own motion
-        if kind == "fixed":
-            continue
+        R = T[:3, :3]
         if keep:
-            frames.append((T[:3, :3] @ axis, T[:3, 3].copy(), kind))
-        M = np.eye(4)
-        value = float(q[name])
+            frames.append((R @ axis, T[:3, 3].copy(), kind))
+        value = float(x[index])
         if kind == "prismatic":
-            M[:3, 3] = axis * value
+            T[:3, 3] += R @ (axis * value)
         else:  # Rodrigues, with the axis' cross-product matrices computed once
-            M[:3, :3] += np.sin(value) * K + (1.0 - np.cos(value)) * K2
-        T = T @ M
-    return T, frames
+            T[:3, :3] = R @ (_I3 + np.sin(value) * K + (1.0 - np.cos(value)) * K2)
+    return T @ _CHAIN_END, frames
 
 
 def _palm_pose_x(x: np.ndarray) -> np.ndarray:

@@ -49,3 +49,25 @@ def test_a_pose_reached_from_the_robots_side_has_a_clear_path():
     for prefer in (False, True):
         result = whole_body_ik(palm_pose(q), footprints=[TABLE], prefer_clear_path=prefer)
         assert result.success and result.path_clear, result.detail
+
+
+def test_the_ik_forward_kinematics_and_its_jacobian_agree_with_the_robot_model():
+    """The IK's own fast walk down the palm chain gives the model's palm pose, and its
+    derivatives match finite differences of it."""
+    from demograsp.hsr.ik import palm_pose_jacobian
+    from demograsp.hsr.kinematics import JOINTS_BY_NAME, WHOLE_BODY_JOINTS
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = np.array(
+            [rng.uniform(-1, 1) for _ in WHOLE_BODY_JOINTS[:3]]
+            + [rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper) for n in WHOLE_BODY_JOINTS[3:]]
+        )
+        T, dp, dR = palm_pose_jacobian(x)
+        assert np.allclose(T, palm_pose(dict(zip(WHOLE_BODY_JOINTS, x))), atol=1e-12)
+        for i in range(len(x)):
+            step = np.zeros(len(x))
+            step[i] = 1e-6
+            ahead, back = (palm_pose(dict(zip(WHOLE_BODY_JOINTS, x + s))) for s in (step, -step))
+            assert np.allclose(dp[:, i], (ahead[:3, 3] - back[:3, 3]) / 2e-6, atol=1e-6)
+            assert np.allclose(dR[:, :, i], (ahead[:3, :3] - back[:3, :3]) / 2e-6, atol=1e-6)
