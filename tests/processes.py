@@ -38,6 +38,13 @@ def still_running(pids: list[int], within_s: float = 15.0, group: bool = False) 
     return alive
 
 
+def as_a_terminal_job() -> None:
+    """``preexec_fn`` of a child that Ctrl-C must reach: SIGINT handled by default, as in a
+    terminal's foreground job (a suite started in the background, ``make test &``, inherits
+    SIGINT ignored, and an ignored signal stays ignored across exec)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def ctrl_c_after(argv: list[str], ready: str, after_s: float, timeout_s: float = 120.0) -> tuple[int, str, int]:
     """Run ``argv`` in its own process group (as a shell runs a job) and press Ctrl-C in it.
 
@@ -46,7 +53,14 @@ def ctrl_c_after(argv: list[str], ready: str, after_s: float, timeout_s: float =
     when ``ready`` does not appear within ``timeout_s`` or the command ends before it. A command
     still running afterwards is killed with its group.
     """
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        argv,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=as_a_terminal_job,
+    )
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True)
     reader.start()

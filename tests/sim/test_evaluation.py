@@ -13,7 +13,7 @@ import pytest
 
 from demograsp.errors import InputError, NotFoundError
 from sim.evaluation.harness import TrialResult, format_table, run_trials, summarize
-from tests.processes import ctrl_c_after, still_running
+from tests.processes import as_a_terminal_job, ctrl_c_after, still_running
 
 
 def _result(target, success, attempts, reason="success"):
@@ -158,6 +158,7 @@ def test_a_process_that_started_services_stops_them_when_killed_or_interrupted(t
         text=True,
         cwd=Path(__file__).resolve().parents[2],
         start_new_session=True,  # its own process group, as a shell gives a job
+        preexec_fn=as_a_terminal_job,
     )
     try:
         line = ""
