@@ -57,8 +57,8 @@ class Verdict:
     below: float = 0.0
 
 
-def _fit(depth_m: np.ndarray, intrinsics, T_camera_model: np.ndarray, model, config: VerifyConfig) -> tuple:
-    p = transform(T_camera_model, model.dense)
+def _fit(depth_m: np.ndarray, intrinsics, T_camera_model, p: np.ndarray, model, config: VerifyConfig) -> tuple:
+    """``p``: the model's dense points posed in the camera frame."""
     n = rotate(T_camera_model, model.dense_normals)
     front = (np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)
     observed = getattr(model, "dense_observed", None)
@@ -148,7 +148,8 @@ def verify(
         support_camera: the table as (unit normal, offset) in the camera frame (the height of
             p above it is ``normal @ p + offset``), or None: then ``below`` is not judged.
     """
-    fit, compared = _fit(depth_m, intrinsics, T_camera_model, model, config)
+    posed = transform(T_camera_model, model.dense)
+    fit, compared = _fit(depth_m, intrinsics, T_camera_model, posed, model, config)
     dist, idx = model.tree.query(cluster_model, distance_upper_bound=config.explained_m)
     explained = np.isfinite(dist)
     coverage_all = float(np.mean(explained)) if len(cluster_model) else 0.0
@@ -158,9 +159,9 @@ def verify(
     colour = _colour(cluster_colours, model, idx, explained, config)
     score = fit * coverage * colour
     below = 0.0
-    if support_camera is not None and len(model.dense):
+    if support_camera is not None and len(posed):
         normal, offset = support_camera
-        heights = transform(T_camera_model, model.dense) @ np.asarray(normal, dtype=np.float64) + float(offset)
+        heights = posed @ np.asarray(normal, dtype=np.float64) + float(offset)
         below = float(np.mean(heights < -config.support_tolerance_m))
     if getattr(model, "partial", False):
         min_coverage = config.min_coverage_partial
