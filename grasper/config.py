@@ -129,7 +129,8 @@ class MatchingConfig(Section):
         sweep_points: scene points of the coarse ICP that ranks those hypotheses.
         sweep_checks: of those, the ones the coarse ICP fitted best are refined and render-checked, this many.
         sweep_models: that many of the shortlist are swept, likeliest first, until one verifies
-            (a lego brick's cluster can look more like the duck's descriptor than its own).
+            (the right record is not always the likeliest: a banana among three other objects
+            came second, and was found only when the second was swept too).
         full_fallback: when no shortlisted model verifies standing upright, try the first one in any
             orientation (six-degree-of-freedom RANSAC).
         seed: random seed (Open3D's before each run, and the upright draws): reproducible poses.
