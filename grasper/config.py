@@ -232,6 +232,13 @@ class VerifyConfig(Section):
         distinct_m, distinct_deg: poses closer than this (position and turn) are one pose.
         support_tolerance_m: a model point this far below the table top is in the table.
         max_below_support: at most this fraction of the posed model may be in the table.
+        unseen_max_m: an unexplained point facing an unseen way is left out of ``coverage``
+            only within this distance of the posed model (0: at any distance), unless the
+            record is partial (no completion: its unseen sides are not there at all). Shape
+            completion put a guess of the sides the demonstration missed; a point
+            farther off is not this object's (a lego brick's surface beyond a taught duck
+            posed in its place was left out as "unseen" and the duck accepted: 5 of the
+            grasper benchmark's 100 scenes without a taught object, 1 with 2 cm).
     """
 
     stride: int = Field(2, ge=1, le=16)
@@ -260,6 +267,7 @@ class VerifyConfig(Section):
     distinct_deg: float = Field(10.0, ge=0)
     support_tolerance_m: float = Field(0.01, ge=0)
     max_below_support: float = Field(0.05, ge=0, le=1)
+    unseen_max_m: float = Field(0.02, ge=0)
 
 
 class ModelConfig(Section):

@@ -12,7 +12,9 @@ Two numbers, both in 0..1:
 - ``coverage``: the fraction of the cluster's points within ``explained_m`` of the posed model,
   of those it could explain: an unexplained point whose surface normal (turned into the
   model frame) is more than ``unseen_deg`` from every direction the record's demonstration
-  saw faces a side the record holds no observation of, and is left out. ``coverage_all``
+  saw faces a side the record holds no observation of, and is left out; for a completed
+  record only within ``unseen_max_m`` of the model (completion put a guess of that side
+  there: farther off, it is not a side the record missed). ``coverage_all``
   counts every point; it must clear ``min_coverage_all``.
 - ``colour``: of the explained points bright enough to have a hue, the fraction whose
   chromaticity agrees with the model's nearest point (1 when the record has no colours).
@@ -154,6 +156,10 @@ def verify(
     explained = np.isfinite(dist)
     coverage_all = float(np.mean(explained)) if len(cluster_model) else 0.0
     unseen = _unseen(model, cluster_normals, config) if cluster_normals is not None else None
+    if unseen is not None and config.unseen_max_m > 0 and not getattr(model, "partial", False):
+        # a completed record puts a guess of its unseen sides where they are; a partial one has none
+        near, _ = model.tree.query(cluster_model, distance_upper_bound=config.unseen_max_m)
+        unseen &= np.isfinite(near)
     counted = ~unseen | explained if unseen is not None else np.ones(len(explained), dtype=bool)
     coverage = float(explained.sum() / counted.sum()) if counted.any() else 0.0
     colour = _colour(cluster_colours, model, idx, explained, config)

@@ -71,12 +71,36 @@ def _coverage(model, cluster_faces, with_normals=True):
 
 
 def test_scene_surface_facing_a_side_the_demonstration_never_saw_is_not_held_against_the_pose():
-    # the record saw the cube's top and three sides; the camera sees the top and the fourth side
-    model = _model([_part(*f) for f in SEEN_FOUR])
+    # the record saw the cube's top and three sides (taught without completion: nothing else is
+    # in it); the camera sees the top and the fourth side
+    model = _model([_part(*f) for f in SEEN_FOUR], {"completion": {"ran": False}})
+    assert model.partial
     coverage, coverage_all = _coverage(model, [(2, 1.0), (0, 1.0)])
     assert coverage_all == pytest.approx(0.5, abs=0.02)  # the +x face is not in the record
     assert coverage == pytest.approx(1.0)  # and it faces a way the record never saw
     assert _coverage(model, [(2, 1.0), (0, 1.0)], with_normals=False)[0] == pytest.approx(coverage_all)
+
+
+def test_surface_facing_an_unseen_way_is_left_out_only_near_a_completed_record():
+    """Completion put a guess of the side the demonstration missed where that side is; surface
+    facing the same unseen way 5 cm beyond it is some other object's and counts against the
+    pose. A partial record (no completion) has no guess there and leaves it out anywhere."""
+    completed = _model([_part(*f) for f in SEEN_FOUR] + [_part(0, 1.0, seen=False)])
+    partial = _model([_part(*f) for f in SEEN_FOUR], {"completion": {"ran": False}})
+    top, out = _face(2, 1.0), _face(0, 1.0)
+    points = np.concatenate([top[0], out[0] + (0.05, 0.0, 0.0)])  # the top, and the +x face 5 cm out
+    normals = np.concatenate([top[1], out[1]])
+    depth = np.zeros((48, 64), np.float32)  # no readings: coverage is under test
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    T = np.eye(4)
+    T[2, 3] = 1.0
+
+    def coverage(model, config=VerifyConfig()):
+        return verify(depth, k, T, model, points, config, None, normals).coverage
+
+    assert coverage(completed) == pytest.approx(0.5, abs=0.02)
+    assert coverage(completed, VerifyConfig(unseen_max_m=0.0)) == pytest.approx(1.0)  # no limit: left out
+    assert coverage(partial) == pytest.approx(1.0)
 
 
 def test_what_the_demonstration_saw_must_still_be_explained():
