@@ -152,14 +152,14 @@ def verify(
     """
     posed = transform(T_camera_model, model.dense)
     fit, compared = _fit(depth_m, intrinsics, T_camera_model, posed, model, config)
-    dist, idx = model.tree.query(cluster_model, distance_upper_bound=config.explained_m)
-    explained = np.isfinite(dist)
+    # one search serves both distances: explained (explained_m) and near enough to excuse (unseen_max_m)
+    dist, idx = model.tree.query(cluster_model, distance_upper_bound=max(config.explained_m, config.unseen_max_m))
+    explained = dist < config.explained_m
     coverage_all = float(np.mean(explained)) if len(cluster_model) else 0.0
     unseen = _unseen(model, cluster_normals, config) if cluster_normals is not None else None
     if unseen is not None and config.unseen_max_m > 0 and not getattr(model, "partial", False):
         # a completed record puts a guess of its unseen sides where they are; a partial one has none
-        near, _ = model.tree.query(cluster_model, distance_upper_bound=config.unseen_max_m)
-        unseen &= np.isfinite(near)
+        unseen &= dist < config.unseen_max_m
     counted = ~unseen | explained if unseen is not None else np.ones(len(explained), dtype=bool)
     coverage = float(explained.sum() / counted.sum()) if counted.any() else 0.0
     colour = _colour(cluster_colours, model, idx, explained, config)
