@@ -54,9 +54,9 @@ import numpy as np
 from demograsp.hsr.geometry import surface_points
 from demograsp.hsr.gripper import MAX_OPENING_M, PAD_LINKS, PAD_WIDTH_M, fingertip_depth, gripper_link_boxes
 from demograsp.hsr.ik import ARM_SEEDS, base_penetration, palm_pose_jacobian, whole_body_ik
-from demograsp.hsr.kinematics import JOINTS_BY_NAME, forward_kinematics
+from demograsp.hsr.kinematics import JOINTS_BY_NAME, forward_kinematics_many
 from grasper.config import ChooseConfig
-from grasper.transforms import rotate, transform
+from grasper.transforms import rotate, to_frame, transform
 
 __all__ = ["Candidate", "IKCache", "GraspChooser", "SceneView", "posture_distance"]
 
@@ -152,6 +152,29 @@ def _swept_hits(points_palm: np.ndarray, boxes, back_m: float, margin: float) ->
     return int(hit.sum())
 
 
+@lru_cache(maxsize=512)
+def _hand_corners(opening_m: float, pad_touch_m: float, clearance_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The corners of the hand's boxes at ``opening_m`` in hand_palm_link, and each corner's floor.
+
+    The floor is how high above the table top a corner must stay: the pads may run along it
+    (``-pad_touch_m``: flat objects), the palm and the proximal links keep ``clearance_m``.
+    """
+    boxes = gripper_link_boxes(opening_m)
+    corners = _corners(np.eye(4), boxes)
+    floor = np.repeat([-pad_touch_m if link in PAD_LINKS else clearance_m for link, _, _ in boxes], 8)
+    corners.flags.writeable = floor.flags.writeable = False
+    return corners, floor
+
+
+@lru_cache(maxsize=8)
+def _path_steps(pregrasp_m: float, step_m: float) -> np.ndarray:
+    """Offsets (m, 0 and negative) along the approach from the grasp back to the pre-grasp."""
+    steps = max(1, int(np.ceil(pregrasp_m / step_m)))
+    back = -np.linspace(0.0, pregrasp_m, steps + 1)
+    back.flags.writeable = False
+    return back
+
+
 _EDGES = np.array([(i, i | bit) for bit in (1, 2, 4) for i in range(8) if not i & bit])
 
 
@@ -169,6 +192,9 @@ def _into_table(corners: np.ndarray, heights: np.ndarray, footprint) -> bool:
     some = low.any(axis=1)
     if not some.any():
         return False
+    below = corners[low.ravel()]
+    if np.any((below[:, 0] > x0) & (below[:, 0] < x1) & (below[:, 1] > y0) & (below[:, 1] < y1)):
+        return True  # a corner under the floor lies over the table: that piece overlaps it
     c, h, low = corners.reshape(-1, 8, 3)[some, :, :2], h[some], low[some]
     a, b = _EDGES[:, 0], _EDGES[:, 1]
     cross = low[:, a] != low[:, b]
@@ -251,27 +277,22 @@ class GraspChooser:
         """
         c = self.config
         boxes = gripper_link_boxes(opening)  # the robot's own shapes, the ones the simulator collides
-        # The pads may run along the table top (flat objects); the palm and the proximal links keep clear.
-        floor = np.repeat(
-            [-c.pad_table_touch_m if link in PAD_LINKS else c.table_clearance_m for link, _, _ in boxes], 8
-        )
-        steps = max(1, int(np.ceil(c.pregrasp_m / c.path_step_m)))
-        back = -np.linspace(0.0, c.pregrasp_m, steps + 1)
-        grasp_corners = _corners(T, boxes)
+        local_corners, floor = _hand_corners(opening, c.pad_table_touch_m, c.table_clearance_m)
+        back = _path_steps(c.pregrasp_m, c.path_step_m)
+        grasp_corners = transform(T, local_corners)
         corners = grasp_corners[None] + back[:, None, None] * T[:3, 2]
         corners = corners.reshape(-1, 3)
-        if _into_table(corners, plane.height(corners) - np.tile(floor, steps + 1), plane.footprint):
+        if _into_table(corners, plane.height(corners) - np.tile(floor, len(back)), plane.footprint):
             return False
         if others_tree is not None:
             reach = float(np.linalg.norm(grasp_corners - T[:3, 3], axis=1).max()) + c.other_clearance_m
             ends = T[:3, 3] - np.array([0.0, c.pregrasp_m]).reshape(2, 1) * T[:3, 2]
             near = sorted(set().union(*(others_tree.query_ball_point(e, r=reach + c.pregrasp_m / 2) for e in ends)))
             if near and _swept_hits(
-                transform(np.linalg.inv(T), others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m
+                to_frame(T, others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m
             ):
                 return False
-        inv = np.linalg.inv(T)
-        return _inside(transform(inv, own_base), boxes, 0.0) <= c.own_penetration_points
+        return _inside(to_frame(T, own_base), boxes, 0.0) <= c.own_penetration_points
 
     def _arm_collisions(self, plane, others_tree):
         c = self.config
@@ -280,8 +301,9 @@ class GraspChooser:
 
         def collisions(q) -> list[str]:
             hits = []
-            for link, local in shapes:
-                pts = transform(forward_kinematics(link, dict(q)), local)
+            poses = forward_kinematics_many([link for link, _ in shapes], q)
+            for (link, local), T_world_link in zip(shapes, poses):
+                pts = transform(T_world_link, local)
                 over = (pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0) & (pts[:, 1] < y1)
                 if (plane.height(pts[over]) < c.arm_clearance_m).any():
                     hits.append(f"{link} with the table")
@@ -303,16 +325,19 @@ class GraspChooser:
         if known is not None:
             return known
         collisions = self._arm_collisions(plane, others_tree)
+
+        def blocked(q) -> list[str]:  # at the grasp, then at the pre-grasp: a solution must clear both
+            return collisions(q) or ([] if self._pregrasp_clear(q, T_base_palm, plane, collisions) else ["pre-grasp"])
+
         result = whole_body_ik(
             T_base_palm,
             base_xy=(0.0, 0.0),
             footprints=[plane.footprint],
-            collisions=collisions,
+            collisions=blocked,
             config=self.config.ik,
             prefer_clear_path=True,
         )
-        ok = bool(result.success) and self._pregrasp_clear(result.q, T_base_palm, plane, collisions)
-        verdict = (2 if result.path_clear else 1) if ok else 0
+        verdict = (2 if result.path_clear else 1) if result.success else 0
         self.cache.put(key, verdict)
         return verdict
 
@@ -492,14 +517,14 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     """
     depth = max(fingertip_depth(opening_m), 0.01)
     half_x = PAD_WIDTH_M / 2
-    for _ in range(2):  # a slide changes which points are in the band a little: once more settles it
-        local = transform(np.linalg.inv(T), own_base)
-        band = local[(np.abs(local[:, 0]) < half_x) & (local[:, 2] > 0.0) & (local[:, 2] < depth)]
-        if len(band) == 0:
-            return T, opening_m
-        lo, hi = float(band[:, 1].min()), float(band[:, 1].max())
-        T = T.copy()
-        T[:3, 3] = T[:3, 3] + (lo + hi) / 2 * T[:3, 1]
+    local = to_frame(T, own_base)
+    # The band is set by x and z alone, which a slide along y keeps: one slide centres it.
+    band = local[(np.abs(local[:, 0]) < half_x) & (local[:, 2] > 0.0) & (local[:, 2] < depth)]
+    if len(band) == 0:
+        return T, opening_m
+    lo, hi = float(band[:, 1].min()), float(band[:, 1].max())
+    T = T.copy()
+    T[:3, 3] = T[:3, 3] + (lo + hi) / 2 * T[:3, 1]
     need = hi - lo + config.centre_margin_m
     if need > MAX_OPENING_M:
         return T, None
@@ -542,7 +567,7 @@ def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) ->
     if config.engage_m is None or config.deepen_max_m <= 0:
         return 0.0
     depth = max(fingertip_depth(opening_m), 0.01)
-    local = transform(np.linalg.inv(T), own_base)
+    local = to_frame(T, own_base)
     keep = (
         (np.abs(local[:, 0]) < PAD_WIDTH_M / 2)
         & (np.abs(local[:, 1]) <= opening_m / 2)
@@ -583,7 +608,7 @@ def _seen_through(
     if config.seen_through_fraction is None:
         return False
     depth = max(fingertip_depth(opening_m), 0.01)
-    local = transform(np.linalg.inv(T), own_base)
+    local = to_frame(T, own_base)
     band = (
         (np.abs(local[:, 0]) < PAD_WIDTH_M / 2)
         & (local[:, 2] > 0.0)
@@ -609,40 +634,36 @@ def _seen_through(
     return compared >= config.seen_through_min_points and through.sum() >= config.seen_through_fraction * compared
 
 
-def _section(T: np.ndarray, depth_m: float, half_x: float, own_base: np.ndarray) -> tuple[float, float] | None:
-    """(lo, hi) along the palm's closing (y) axis of the object's points between the fingers, or None."""
-    local = transform(np.linalg.inv(T), own_base)
-    band = local[(np.abs(local[:, 0]) < half_x) & (local[:, 2] > 0.0) & (local[:, 2] < depth_m)]
-    if len(band) == 0:
-        return None
-    return float(band[:, 1].min()), float(band[:, 1].max())
-
-
 def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig) -> tuple[np.ndarray, float]:
     """``T`` turned through the pinch point to where the object's section between the fingers is narrowest.
 
     Turns of up to ``square_deg`` either way in ``square_step_deg`` steps are tried about each
     axis of ``square_axes`` alone (the finger axis x, the approach axis z); one is taken when the
     section narrows by more than ``square_slack_m`` per 10 degrees of it (so a round section
-    keeps the taught grasp). Returns the palm pose and the turn taken (degrees, 0 for none).
+    keeps the taught grasp; of equal ones, the first in that order). Returns the palm pose and
+    the turn taken (degrees, 0 for none).
     """
     depth = max(fingertip_depth(opening_m), 0.01)
     half_x = PAD_WIDTH_M / 2
-    base = _section(T, depth, half_x, own_base)
-    if base is None:
-        return T, 0.0
     steps = np.arange(config.square_step_deg, config.square_deg + 1e-9, config.square_step_deg)
-    best, best_cost, turn = T, base[1] - base[0], 0.0
-    for axis in (_AXES[name] for name in config.square_axes):
-        for deg in np.concatenate([steps, -steps]):
-            turned = T @ _about(axis, float(deg), depth)
-            section = _section(turned, depth, half_x, own_base)
-            if section is None:
-                continue
-            cost = section[1] - section[0] + config.square_slack_m * abs(deg) / 10.0
-            if cost < best_cost:
-                best, best_cost, turn = turned, cost, float(deg)
-    return best, turn
+    degs = np.concatenate([steps, -steps])
+    turns = [(axis, float(deg)) for axis in (_AXES[name] for name in config.square_axes) for deg in degs]
+    poses = np.stack([T] + [T @ _about(axis, deg, depth) for axis, deg in turns])
+    points = np.asarray(own_base, dtype=np.float64)
+    if all(axis == 0 for axis, _ in turns):  # turns about x keep every point's x: the band's x test is shared
+        points = points[np.abs((points - T[:3, 3]) @ T[:3, 0]) < half_x]
+    R = poses[:, :3, :3]
+    local = np.matmul(points[None], R) - np.einsum("kj,kji->ki", poses[:, :3, 3], R)[:, None]
+    band = (np.abs(local[..., 0]) < half_x) & (local[..., 2] > 0.0) & (local[..., 2] < depth)
+    found = band.any(axis=1)
+    if not found[0]:
+        return T, 0.0
+    lo = np.where(band, local[..., 1], np.inf).min(axis=1)
+    hi = np.where(band, local[..., 1], -np.inf).max(axis=1)
+    cost = hi - lo + config.square_slack_m * np.abs(np.array([0.0] + [deg for _, deg in turns])) / 10.0
+    cost[~found] = np.inf
+    best = int(np.argmin(cost))  # the first of equal ones; the taught pose (0) unless a turn is better
+    return (T, 0.0) if best == 0 else (poses[best], turns[best - 1][1])
 
 
 _AXES = {"approach": 2, "fingers": 0}

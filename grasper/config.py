@@ -300,8 +300,9 @@ class ModelConfig(Section):
 
 
 def grasper_ik_defaults() -> IKConfig:
-    """The whole-body IK the grasper ranks with: the robot's solver, fewer restarts (a ranking, not a plan)."""
-    return IKConfig(max_restarts=8, hopeless_after=3, max_evaluations=60)
+    """The whole-body IK the grasper ranks with: the robot's own kinematics solved in closed form (a ranking,
+    not a plan), at most 8 distinct solutions tried against the scene."""
+    return IKConfig(method="closed_form", max_restarts=8)
 
 
 class ChooseConfig(Section):

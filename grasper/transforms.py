@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["transform", "rotate"]
+__all__ = ["transform", "rotate", "to_frame"]
 
 
 def transform(T: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -22,3 +22,9 @@ def rotate(T: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """The rotation of ``T`` (4x4 or 3x3) applied to (N, 3) directions."""
     R = np.asarray(T, dtype=np.float64)[:3, :3]
     return np.asarray(vectors, dtype=np.float64) @ np.ascontiguousarray(R.T)
+
+
+def to_frame(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N, 3) points expressed in the frame ``T`` (4x4, rigid) stands for: ``inv(T)`` applied, without the inverse."""
+    T = np.asarray(T, dtype=np.float64)
+    return (np.asarray(points, dtype=np.float64) - T[:3, 3]) @ np.ascontiguousarray(T[:3, :3])

@@ -2,10 +2,21 @@
 
 Like the HSR's own whole-body planner, the base (``odom_x``, ``odom_y``, ``odom_t``) and
 the five arm joints are solved together: eight joints for a six-dimensional pose, so the
-two spare degrees of freedom are spent on a preferred posture. The solver is bounded
-nonlinear least squares (:func:`scipy.optimize.least_squares`, trust region reflective,
-so joint limits hold exactly) over the forward kinematics of :mod:`demograsp.hsr.kinematics`
-with its analytic Jacobian, restarted from several arm postures.
+two spare degrees of freedom are spent on a preferred posture. Two solvers (``IKConfig.method``):
+
+- ``least_squares`` (the robot's planner in the simulator): bounded nonlinear least squares
+  (:func:`scipy.optimize.least_squares`, trust region reflective, so joint limits hold
+  exactly) over the forward kinematics of :mod:`demograsp.hsr.kinematics` with its analytic
+  Jacobian, restarted from several arm postures.
+- ``closed_form`` (the grasper's reachability ranking): the HSR's chain solves exactly. Its
+  rotations are base yaw (z), arm flex (y), arm roll (z), wrist flex (y), wrist roll (z) and
+  its translations base x, base y and arm lift (world x, y, z), so for every base heading and
+  arm flex (the two spare degrees of freedom, sampled on a grid) the palm's orientation fixes
+  roll, wrist flex and wrist roll as z-y-z Euler angles (two branches) and its position then
+  fixes base x, y and lift linearly. Every sample within the joint limits and with the base
+  clear of the footprints is an exact solution; the cheapest few (travel, distance from the
+  seed postures), spread apart, go to the collision callback. A few milliseconds per target,
+  where the least squares takes tens to hundreds.
 
 Obstacles enter twice: as x-y footprint boxes the base must keep out of (a smooth penalty
 inside the solve), and through a ``collisions(q)`` callback that says what the whole robot
@@ -17,8 +28,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
 from demograsp.config import Section
 from demograsp.geometry import pose_error, skew
@@ -40,6 +53,7 @@ __all__ = [
     "base_penetration",
     "base_path_blocked",
     "whole_body_ik",
+    "closed_form_solutions",
     "palm_pose_jacobian",
     "palm_pose",
     "posture_distance",
@@ -79,6 +93,13 @@ class IKConfig(Section):
             solution so far missed by more than this.
         max_restarts: starting postures tried (each seed with and without facing the target).
         max_evaluations: residual evaluations per least-squares solve.
+        method: ``least_squares`` or ``closed_form`` (see the module's docstring).
+        closed_form_fallback: when the least squares finds no solution, the closed form is
+            asked too (its samples cover postures no seed leads to).
+        yaw_step_deg, flex_step_rad: the closed form's grid over base heading and arm flex.
+        distinct_rad: closed-form solutions handed to ``collisions`` differ from each other
+            by at least this much in some joint (heading, flex, roll or a wrist joint);
+            ``max_restarts`` of them at most.
     """
 
     position_tolerance_m: float = 0.002
@@ -92,6 +113,11 @@ class IKConfig(Section):
     hopeless_m: float = 0.05
     max_restarts: int = 2 * len(ARM_SEEDS)
     max_evaluations: int = 100
+    method: Literal["least_squares", "closed_form"] = "least_squares"
+    closed_form_fallback: bool = True
+    yaw_step_deg: float = Field(10.0, gt=0, le=90)
+    flex_step_rad: float = Field(0.1, gt=0, le=1)
+    distinct_rad: float = Field(0.3, ge=0)
 
 
 @dataclass
@@ -345,6 +371,161 @@ def posture_distance(T_world_palm: np.ndarray, base_xy=(0.0, 0.0)) -> float:
     return float(best)
 
 
+# The closed form ----------------------------------------------------------------------------
+
+
+def _closed_form_chain():
+    """The chain's constants the closed form needs, checked against its assumptions.
+
+    Returns (a0, a1, a2, B): the arm flex joint's origin from the base at lift 0, the arm roll
+    joint's from the flex joint, the palm's from the wrist roll joint (in its frame) and the
+    palm's rotation there. Raises when the model is not the HSR's z / y-z-y-z / z layout.
+    """
+    kinds = [(kind, tuple(np.round(axis, 6))) for _, kind, axis, _, _, _ in _CHAIN]
+    layout = [
+        ("prismatic", (1.0, 0.0, 0.0)),
+        ("prismatic", (0.0, 1.0, 0.0)),
+        ("revolute", (0.0, 0.0, 1.0)),
+        ("prismatic", (0.0, 0.0, 1.0)),
+        ("revolute", (0.0, -1.0, 0.0)),
+        ("revolute", (0.0, 0.0, 1.0)),
+        ("revolute", (0.0, -1.0, 0.0)),
+        ("revolute", (0.0, 0.0, 1.0)),
+    ]
+    origins = [origin for origin, *_ in _CHAIN]
+    plain = all(np.allclose(o[:3, :3], _I3) for o in origins)
+    if kinds != layout or not plain or np.abs(origins[6][:3, 3]).max() + np.abs(origins[7][:3, 3]).max() > 1e-9:
+        raise RuntimeError("the palm chain is not the HSR's layout the closed-form IK assumes")
+    if np.abs(np.concatenate([o[:3, 3] for o in origins[:3]])).max() > 1e-9:
+        raise RuntimeError("the palm chain's base joints have offsets the closed-form IK does not model")
+    a0 = origins[3][:3, 3] + origins[4][:3, 3]
+    return a0, origins[5][:3, 3].copy(), _CHAIN_END[:3, 3].copy(), _CHAIN_END[:3, :3].copy()
+
+
+_CF_A0, _CF_A1, _CF_A2, _CF_B = _closed_form_chain()
+_TWO_PI = 2.0 * np.pi
+
+
+def _rot_y(angle: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations about y by ``angle``."""
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros(np.shape(angle) + (3, 3))
+    R[..., 0, 0], R[..., 0, 2], R[..., 1, 1], R[..., 2, 0], R[..., 2, 2] = c, s, 1.0, -s, c
+    return R
+
+
+def _rot_z(angle: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros(np.shape(angle) + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def _into_limits(angle: np.ndarray, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """``angle`` moved by whole turns to the joint's range: (angle, whether it fits)."""
+    lo, hi = _LOWER[index], _UPPER[index]
+    wrapped = lo + np.mod(angle - lo, _TWO_PI)
+    return wrapped, wrapped <= hi
+
+
+def closed_form_solutions(
+    T_world_palm_target: np.ndarray,
+    *,
+    base_xy=(0.0, 0.0),
+    footprints: Sequence[Footprint] = (),
+    config: IKConfig = IKConfig(),
+) -> np.ndarray:
+    """Every grid sample of the exact whole-body solutions for a palm pose, cheapest first.
+
+    The grid runs over the two spare degrees of freedom, base heading (``yaw_step_deg``)
+    and arm flex (``flex_step_rad``); each sample gives two wrist branches. Kept: those
+    within every joint limit whose base circle (plus ``base_clearance_m``) stays out of
+    ``footprints``. Cost: base travel from ``base_xy`` plus 0.4 times the arm's distance (rad)
+    from the nearest seed posture (the least squares' weights, 0.05 and 0.02).
+
+    Returns:
+        (K, 8) joint vectors (order ``WHOLE_BODY_JOINTS``), cheapest first; K may be 0.
+    """
+    T = np.asarray(T_world_palm_target, dtype=float)
+    c = config
+    yaws = np.radians(np.arange(-180.0, 180.0, c.yaw_step_deg))
+    flexes = np.arange(_UPPER[4], _LOWER[4] - 1e-9, -c.flex_step_rad)
+    # N = Rz(roll) Ry(-wflex) Rz(wroll) = Ry(flex) Rz(-yaw) R B^T (the flex axis is -y).
+    G = np.einsum("yab,bc->yac", _rot_z(-yaws), T[:3, :3] @ _CF_B.T)
+    N = np.einsum("fab,ybc->fyac", _rot_y(flexes), G).reshape(-1, 3, 3)
+    yaw = np.tile(yaws, len(flexes))
+    flex = np.repeat(flexes, len(yaws))
+    b = np.arccos(np.clip(N[:, 2, 2], -1.0, 1.0))
+    regular = np.sin(b) > 1e-9
+    roll = np.where(regular, np.arctan2(N[:, 1, 2], N[:, 0, 2]), 0.0)
+    # With roll known, Rz(wroll) = Ry(b)^T Rz(roll)^T N (also where the wrist is straight).
+    M = np.einsum("nba,ncb,ncd->nad", _rot_y(b), _rot_z(roll), N)
+    wroll = np.arctan2(M[:, 1, 0], M[:, 0, 0])
+    # Two branches: (roll, b, wroll) and (roll + pi, -b, wroll + pi); wrist flex is -b.
+    roll = np.concatenate([roll, roll + np.pi])
+    wflex = np.concatenate([-b, b])
+    wroll = np.concatenate([wroll, wroll + np.pi])
+    yaw, flex, N = np.tile(yaw, 2), np.tile(flex, 2), np.concatenate([N, N])
+    roll, ok_roll = _into_limits(roll, 5)
+    wroll, ok_wroll = _into_limits(wroll, 7)
+    ok = ok_roll & ok_wroll & (wflex >= _LOWER[6]) & (wflex <= _UPPER[6])
+    # Position: p = (x, y, lift) + Rz(yaw) (a0 + Ry(-flex) (a1 + N a2)).
+    arm = _CF_A1 + N @ _CF_A2
+    local = _CF_A0 + np.einsum("nab,nb->na", _rot_y(-flex), arm)
+    offset = np.einsum("nab,nb->na", _rot_z(yaw), local)
+    x = T[0, 3] - offset[:, 0]
+    y = T[1, 3] - offset[:, 1]
+    lift = T[2, 3] - offset[:, 2]
+    ok &= (lift >= _LOWER[3]) & (lift <= _UPPER[3])
+    xs = np.stack([x, y, yaw, lift, flex, roll, wflex, wroll], axis=1)[ok]
+    if len(xs) == 0:
+        return xs
+    r = BASE_RADIUS_M + c.base_clearance_m
+    for x0, x1, y0, y1 in footprints:
+        dx = np.maximum(np.maximum(x0 - xs[:, 0], xs[:, 0] - x1), 0.0)
+        dy = np.maximum(np.maximum(y0 - xs[:, 1], xs[:, 1] - y1), 0.0)
+        xs = xs[np.hypot(dx, dy) >= r]
+    base = np.asarray(base_xy, dtype=float)[:2]
+    travel = np.linalg.norm(xs[:, :2] - base, axis=1)
+    posture = np.linalg.norm(xs[:, None, 4:] - np.asarray(ARM_SEEDS)[None], axis=2).min(axis=1)
+    return xs[np.argsort(travel + 0.4 * posture, kind="stable")]
+
+
+def _closed_form_ik(T_target, base_xy, boxes, collisions, config: IKConfig, prefer_clear_path: bool) -> IKResult:
+    """:func:`whole_body_ik` by the closed form: the cheapest distinct samples through ``collisions``."""
+    xs = closed_form_solutions(T_target, base_xy=base_xy, footprints=boxes, config=config)
+    if len(xs) == 0:
+        return IKResult(
+            False,
+            "unreachable",
+            detail=f"no joint configuration within limits reaches the palm pose at "
+            f"{np.round(T_target[:3, 3], 3).tolist()} with the base clear of the obstacles",
+        )
+    tried, collided, round_about = [], None, None
+    for x in xs:
+        if len(tried) >= config.max_restarts:
+            break
+        if tried and np.abs(np.asarray(tried)[:, 2:] - x[2:]).max(axis=1).min() < config.distinct_rad:
+            continue  # too like a sample already checked
+        tried.append(x)
+        dpos, dang = pose_error(_palm_pose_x(x), T_target)
+        q = dict(zip(WHOLE_BODY_JOINTS, (float(v) for v in x)))
+        hits = collisions(q) if collisions is not None else []
+        if hits:
+            if collided is None:
+                collided = IKResult(False, "in_collision", q, dpos, dang, "collides: " + "; ".join(hits))
+            continue
+        if not base_path_blocked(base_xy, x[:2], boxes, config.base_clearance_m):
+            return IKResult(True, "ok", q, dpos, dang, "", len(tried))
+        if not prefer_clear_path:
+            return IKResult(True, "ok", q, dpos, dang, "reached round an obstacle", len(tried), False)
+        if round_about is None:
+            round_about = IKResult(True, "ok", q, dpos, dang, "reached round an obstacle", len(tried), False)
+    out = round_about or collided
+    out.restarts = len(tried)
+    return out
+
+
 def whole_body_ik(
     T_world_palm_target: np.ndarray,
     *,
@@ -376,6 +557,21 @@ def whole_body_ik(
     T_target = np.asarray(T_world_palm_target, dtype=float)
     boxes = list(footprints)
     base_xy = np.asarray(base_xy, dtype=float)
+    if config.method == "closed_form":
+        return _closed_form_ik(T_target, base_xy, boxes, collisions, config, prefer_clear_path)
+    result = _least_squares_ik(T_target, base_xy, boxes, collisions, config, prefer_clear_path)
+    if result.success or not config.closed_form_fallback:
+        return result
+    rescue = _closed_form_ik(T_target, base_xy, boxes, collisions, config, prefer_clear_path)
+    if not rescue.success:
+        return result
+    rescue.restarts += result.restarts
+    rescue.detail = "; ".join(d for d in (rescue.detail, "by the closed form (the least squares found none)") if d)
+    return rescue
+
+
+def _least_squares_ik(T_target, base_xy, boxes, collisions, config: IKConfig, prefer_clear_path: bool) -> IKResult:
+    """:func:`whole_body_ik` by least squares, restarted from the seed postures."""
     towards = T_target[:2, 3] - base_xy
     facing = float(np.arctan2(towards[1], towards[0]))  # heading straight at the target
     seeds = [_seed(s, T_target) for s in ARM_SEEDS] + [_seed(s, T_target, facing) for s in ARM_SEEDS]

@@ -42,6 +42,7 @@ __all__ = [
     "joint_origin",
     "joint_motion",
     "forward_kinematics",
+    "forward_kinematics_many",
 ]
 
 
@@ -407,3 +408,20 @@ def forward_kinematics(link: str, q: dict[str, float]) -> np.ndarray:
     for joint in chain_to(link):
         T = T @ joint_transform(joint, q.get(joint.name, 0.0))
     return T
+
+
+def forward_kinematics_many(links, q: dict[str, float]) -> list[np.ndarray]:
+    """T_world_link for each of ``links`` (missing joints are 0), the chains they share walked once."""
+    done: dict[str, np.ndarray] = {}
+
+    def pose(link: str) -> np.ndarray:
+        if link not in done:
+            chain = chain_to(link)
+            if not chain:
+                done[link] = np.eye(4)
+            else:
+                joint = chain[-1]
+                done[link] = pose(joint.parent) @ joint_transform(joint, q.get(joint.name, 0.0))
+        return done[link]
+
+    return [pose(link) for link in links]

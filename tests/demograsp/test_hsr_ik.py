@@ -71,3 +71,81 @@ def test_the_ik_forward_kinematics_and_its_jacobian_agree_with_the_robot_model()
             ahead, back = (palm_pose(dict(zip(WHOLE_BODY_JOINTS, x + s))) for s in (step, -step))
             assert np.allclose(dp[:, i], (ahead[:3, 3] - back[:3, 3]) / 2e-6, atol=1e-6)
             assert np.allclose(dR[:, :, i], (ahead[:3, :3] - back[:3, :3]) / 2e-6, atol=1e-6)
+
+
+def _random_whole_body(rng) -> np.ndarray:
+    from demograsp.hsr.kinematics import JOINTS_BY_NAME, WHOLE_BODY_JOINTS
+
+    x = np.array([rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper) for n in WHOLE_BODY_JOINTS])
+    x[:3] = rng.uniform(-1.0, 1.0, 2).tolist() + [rng.uniform(-3.0, 3.0)]
+    return x
+
+
+def test_every_closed_form_solution_puts_the_palm_exactly_on_its_target_within_the_joint_limits():
+    """Targets the robot model itself reaches (forward kinematics of random joint vectors):
+    the closed form finds solutions for each, and every one, through the model's own forward
+    kinematics, lands on the target with every joint within its limits."""
+    from demograsp.hsr.ik import closed_form_solutions
+    from demograsp.hsr.kinematics import JOINTS_BY_NAME, WHOLE_BODY_JOINTS, forward_kinematics
+
+    lower = np.array([JOINTS_BY_NAME[n].lower for n in WHOLE_BODY_JOINTS])
+    upper = np.array([JOINTS_BY_NAME[n].upper for n in WHOLE_BODY_JOINTS])
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        target = palm_pose(dict(zip(WHOLE_BODY_JOINTS, _random_whole_body(rng))))
+        xs = closed_form_solutions(target)
+        assert len(xs) > 0
+        arm = xs[:, 3:]
+        assert np.all(arm >= lower[3:] - 1e-9) and np.all(arm <= upper[3:] + 1e-9)
+        for x in xs[:: max(1, len(xs) // 15)]:
+            T = forward_kinematics("hand_palm_link", dict(zip(WHOLE_BODY_JOINTS, x)))
+            assert np.abs(T - target).max() < 1e-9
+
+
+def test_the_closed_form_keeps_the_base_out_of_a_footprint_and_finds_nothing_out_of_reach():
+    from demograsp.hsr.ik import IKConfig, closed_form_solutions
+    from demograsp.hsr.kinematics import BASE_RADIUS_M
+
+    config = IKConfig(method="closed_form")
+    q = {"odom_x": 0.2, "odom_y": 0.1, "odom_t": 0.1, "arm_lift_joint": 0.2, "arm_flex_joint": -1.2}
+    q |= {"arm_roll_joint": 0.0, "wrist_flex_joint": -0.37, "wrist_roll_joint": 0.0}
+    target = palm_pose(q)
+    xs = closed_form_solutions(target, footprints=[TABLE], config=config)
+    assert len(xs) > 0
+    x0, x1, y0, y1 = TABLE
+    dx = np.maximum(np.maximum(x0 - xs[:, 0], xs[:, 0] - x1), 0.0)
+    dy = np.maximum(np.maximum(y0 - xs[:, 1], xs[:, 1] - y1), 0.0)
+    assert np.hypot(dx, dy).min() >= BASE_RADIUS_M + config.base_clearance_m - 1e-9
+    high = target.copy()
+    high[2, 3] = 2.5  # above the arm's reach at full lift
+    assert len(closed_form_solutions(high, config=config)) == 0
+    result = whole_body_ik(high, config=config)
+    assert not result.success and result.reason == "unreachable" and "no joint configuration" in result.detail
+
+
+def test_the_closed_form_reaches_what_the_least_squares_reaches_and_asks_the_collision_callback():
+    """Table-top palm poses the robot's least-squares solver reaches are reached by the closed
+    form too; a callback that refuses every posture with the base turned left is obeyed, one that
+    refuses all makes the answer in_collision, tried with at most max_restarts distinct postures."""
+    from demograsp.hsr.ik import IKConfig
+
+    closed = IKConfig(method="closed_form")
+    rng = np.random.default_rng(11)
+    reached = 0
+    for _ in range(12):
+        q = {"odom_x": rng.uniform(-0.1, 0.3), "odom_y": rng.uniform(-0.3, 0.3), "odom_t": rng.uniform(-0.5, 0.5)}
+        q |= {"arm_lift_joint": rng.uniform(0.05, 0.5), "arm_flex_joint": rng.uniform(-2.2, -0.6)}
+        q |= {"arm_roll_joint": rng.uniform(-0.5, 0.5), "wrist_flex_joint": rng.uniform(-1.5, 0.5)}
+        q |= {"wrist_roll_joint": rng.uniform(-1.5, 1.5)}
+        target = palm_pose(q)
+        if not whole_body_ik(target, footprints=[TABLE]).success:
+            continue
+        reached += 1
+        result = whole_body_ik(target, footprints=[TABLE], config=closed)
+        assert result.success and result.position_error_m < 1e-9 and result.angle_error_rad < 1e-6
+        right = whole_body_ik(target, footprints=[TABLE], config=closed, collisions=lambda q: ["left"] * (q["odom_t"] > 0))
+        assert not right.success or right.q["odom_t"] <= 0
+        calls = []
+        refused = whole_body_ik(target, config=closed, collisions=lambda q: calls.append(q) or ["everything"])
+        assert refused.reason == "in_collision" and refused.restarts == len(calls) <= closed.max_restarts
+    assert reached >= 6
