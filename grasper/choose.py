@@ -34,7 +34,8 @@ A candidate is kept when
 
 then ranked by the pose's score less a posture penalty (how far the wrist must wind from
 the HSR's usual reaching postures, :func:`demograsp.hsr.ik.posture_distance`), and the best
-are checked with the robot's whole-body IK (:func:`demograsp.hsr.ik.whole_body_ik`: the
+are checked with the robot's whole-body IK (:func:`demograsp.hsr.ik.whole_body_ik`, in closed
+form: ``[grasper.choose.ik] method``; the
 table's footprint keeps the base out, and a collision callback of our own keeps points on
 the arm's shapes, the robot's own :mod:`demograsp.hsr.geometry`, clear of the table and of
 the other clusters). Reachable candidates come first, not yet
@@ -206,8 +207,16 @@ def _into_table(corners: np.ndarray, heights: np.ndarray, footprint) -> bool:
     return bool(np.any((lo[:, 0] < x1) & (hi[:, 0] > x0) & (lo[:, 1] < y1) & (hi[:, 1] > y0)))
 
 
+def _boxes_bounds(boxes, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The axis-aligned bounds (palm frame) of ``boxes`` grown by ``margin``."""
+    corners = np.concatenate([transform(T_box, _SIGNS * (half + margin)) for _, T_box, half in boxes])
+    return corners.min(axis=0), corners.max(axis=0)
+
+
 def _inside(points_palm: np.ndarray, boxes, margin: float) -> int:
     """How many palm-frame points lie inside any box grown by ``margin``."""
+    lo, hi = _boxes_bounds(boxes, margin)  # only points inside the boxes' common bounds can be in one
+    points_palm = points_palm[np.all((points_palm >= lo) & (points_palm <= hi), axis=1)]
     hit = np.zeros(len(points_palm), dtype=bool)
     for _, T_box, half in boxes:
         local = (points_palm - T_box[:3, 3]) @ T_box[:3, :3]
@@ -443,9 +452,9 @@ class GraspChooser:
             T, opening, along = _toward_centre(
                 T, opening, own, own_centre[k], lambda T_, o_, own=own: self._clear(T_, o_, plane, others_tree, own), c
             )
-            if _repeats(T, out, c) or not self._clear(T, opening, plane, others_tree, own):
+            moved = slide or along  # a slid pose was checked clear when it was taken
+            if _repeats(T, out, c) or (not moved and not self._clear(T, opening, plane, others_tree, own)):
                 continue
-            moved = slide or along
             if moved and view is not None and _seen_through(T, opening, own, own_normals, view, c):
                 continue
             out.append(
@@ -579,15 +588,14 @@ def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) ->
         return 0.0
     step = config.deepen_bin_m
     bins = np.floor(band[:, 2] / step).astype(np.int64)
-    widths = {}
-    for b in np.unique(bins):
-        y = band[bins == b, 1]
-        if len(y) >= 3:
-            widths[int(b)] = float(y.max() - y.min())
-    if not widths:
+    order = np.argsort(bins, kind="stable")
+    bins, y = bins[order], band[order, 1]
+    starts = np.flatnonzero(np.concatenate([[True], bins[1:] != bins[:-1]]))
+    full = np.diff(np.append(starts, len(bins))) >= 3  # a width needs 3 points in its bin
+    if not full.any():
         return 0.0
-    widest = max(widths.values())
-    nearest = min(b for b, w in widths.items() if w >= config.engage_width * widest)
+    widths = (np.maximum.reduceat(y, starts) - np.minimum.reduceat(y, starts))[full]
+    nearest = int(bins[starts][full][widths >= config.engage_width * widths.max()].min())
     need = (nearest + 0.5) * step + config.engage_m - depth
     return float(min(max(need, 0.0), config.deepen_max_m))
 
@@ -645,10 +653,8 @@ def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     """
     depth = max(fingertip_depth(opening_m), 0.01)
     half_x = PAD_WIDTH_M / 2
-    steps = np.arange(config.square_step_deg, config.square_deg + 1e-9, config.square_step_deg)
-    degs = np.concatenate([steps, -steps])
-    turns = [(axis, float(deg)) for axis in (_AXES[name] for name in config.square_axes) for deg in degs]
-    poses = np.stack([T] + [T @ _about(axis, deg, depth) for axis, deg in turns])
+    turns, motions = _square_turns(config.square_step_deg, config.square_deg, tuple(config.square_axes), depth)
+    poses = np.concatenate([T[None], np.matmul(T, motions)])
     points = np.asarray(own_base, dtype=np.float64)
     if all(axis == 0 for axis, _ in turns):  # turns about x keep every point's x: the band's x test is shared
         points = points[np.abs((points - T[:3, 3]) @ T[:3, 0]) < half_x]
@@ -667,6 +673,16 @@ def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
 
 
 _AXES = {"approach": 2, "fingers": 0}
+
+
+@lru_cache(maxsize=64)
+def _square_turns(step_deg: float, max_deg: float, axes: tuple[str, ...], depth_m: float):
+    """The squaring turns, ((axis, degrees), ...), and their (K, 4, 4) motions about the pinch point."""
+    steps = np.arange(step_deg, max_deg + 1e-9, step_deg)
+    turns = tuple((_AXES[name], float(deg)) for name in axes for deg in np.concatenate([steps, -steps]))
+    motions = np.stack([_about(axis, deg, depth_m) for axis, deg in turns]) if turns else np.zeros((0, 4, 4))
+    motions.flags.writeable = False
+    return turns, motions
 
 
 def _about(axis: int, deg: float, depth_m: float) -> np.ndarray:

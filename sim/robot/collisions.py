@@ -7,7 +7,7 @@ PyBullet for collisions of the whole robot with the obstacles and with itself.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -103,6 +103,7 @@ def solve_whole_body_ik(
     clearance_m: float = 0.0,
     config: IKConfig = IKConfig(),
     touch_ok: Mapping[int, tuple[tuple[str, ...], float]] | None = None,
+    also: Callable[[dict[str, float]], list[str]] | None = None,
 ) -> IKResult:
     """Base and arm joints that put ``hand_palm_link`` at a target pose, clear of obstacles in the world.
 
@@ -114,11 +115,14 @@ def solve_whole_body_ik(
         clearance_m: minimum distance to obstacles.
         config: the solver's tolerances and weights.
         touch_ok: links allowed to touch an obstacle, and how deep (see :func:`robot_collisions`).
+        also: a further check of a collision-free solution (``q -> ["what is wrong", ...]``, e.g. its
+            pre-grasp posture); a solution it refuses is refused like a colliding one.
     """
     base = current_whole_body(robot)
 
     def collisions(q: dict[str, float]) -> list[str]:
-        return robot_collisions(robot, {**q, **(extra_joints or {})}, obstacles, clearance_m, touch_ok)
+        hits = robot_collisions(robot, {**q, **(extra_joints or {})}, obstacles, clearance_m, touch_ok)
+        return hits or (also(q) if also is not None else [])
 
     return whole_body_ik(
         T_world_palm_target,

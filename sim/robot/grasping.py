@@ -118,12 +118,20 @@ def plan_grasp(
     c = config
     # The pads may close along the table top (flat objects); palm, wrist and arm stay clear.
     touch = {scene.table_id: (FINGERTIP_LINKS, c.fingertip_table_touch_m)} if c.fingertip_table_touch_m > 0 else {}
+    approach = T[:3, 2]
+
+    def pre_grasp(q) -> list[str]:  # a posture whose pre-grasp collides is no solution: look on
+        q_pre = _shifted(q, -c.pre_grasp_distance_m * approach)
+        if q_pre is None:
+            return ["the pre-grasp pose needs the arm lift beyond its limits"]
+        hits = robot_collisions(robot, {**q_pre, **fingers}, others + [target], c.clearance_m, touch)
+        return ["pre-grasp pose collides: " + "; ".join(hits)] if hits else []
+
     ik = solve_whole_body_ik(
-        robot, T, others, extra_joints=fingers, clearance_m=c.clearance_m, config=ik, touch_ok=touch
+        robot, T, others, extra_joints=fingers, clearance_m=c.clearance_m, config=ik, touch_ok=touch, also=pre_grasp
     )
     if not ik.success:
         return ik
-    approach = T[:3, 2]
     q_pre = _shifted(ik.q, -c.pre_grasp_distance_m * approach)
     if q_pre is None:
         return IKResult(False, "unreachable", ik.q, detail="the pre-grasp pose needs the arm lift beyond its limits")

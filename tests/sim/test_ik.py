@@ -129,3 +129,24 @@ def test_base_keeps_clear_of_the_table_beyond_contact_distance(world):
             robot.reset_joints({k: saved[k] for k in result.q})
     assert len(gaps) >= 3
     assert min(gaps) > 0.02, gaps
+
+
+def test_a_solution_a_further_check_refuses_is_passed_over_for_another(world):
+    """The planner's pre-grasp check rides in the solve: a posture it refuses makes the solver
+    look on (other restarts, then the closed form), and a check refusing all says so."""
+    from sim.robot.collisions import solve_whole_body_ik
+
+    client, robot, table = world
+    rng = np.random.default_rng(5)
+    T = _reachable_poses(robot, table, 1, rng)[0]
+    free = solve_whole_body_ik(robot, T, [table], clearance_m=0.01)
+    assert free.success
+    side = np.sign(free.q["wrist_roll_joint"]) or 1.0
+
+    def refuse_that_side(q):
+        return ["that wrist side"] if np.sign(q["wrist_roll_joint"]) == side else []
+
+    other = solve_whole_body_ik(robot, T, [table], clearance_m=0.01, also=refuse_that_side)
+    assert other.success and np.sign(other.q["wrist_roll_joint"]) != side
+    none = solve_whole_body_ik(robot, T, [table], clearance_m=0.01, also=lambda q: ["never"])
+    assert not none.success and none.reason == "in_collision" and "never" in none.detail
