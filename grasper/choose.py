@@ -377,6 +377,7 @@ class GraspChooser:
         limit: int | None = None,
         square: bool = True,
         view: SceneView | None = None,
+        memo: dict | None = None,
     ) -> list[Candidate]:
         """Every grasp of every pose of ``detection`` that passes the opening and clearance checks, best first.
 
@@ -386,6 +387,8 @@ class GraspChooser:
         utility before centring, which centring changes only a little). ``square``: square each
         grasp up (:func:`_squared`; one whose squared pose climbs or is blocked is dropped).
         ``view``: the frame, for the seen-through check (:func:`_seen_through`); None skips it.
+        ``memo``: shared by the passes over one detection (:meth:`choose`): a pose that squaring
+        leaves as it is is settled once for all of them.
         """
         c = self.config
         model = detection.model
@@ -396,7 +399,7 @@ class GraspChooser:
         raw = []
         for k, pose in enumerate(detection.poses):
             centre = pose.T_base_object[:3, :3] @ centroid + pose.T_base_object[:3, 3]
-            for grasp in model.grasps:
+            for g, grasp in enumerate(model.grasps):
                 if not 0.0 < grasp.opening_m <= MAX_OPENING_M:
                     continue
                 for flip, tilt, spin in turns:
@@ -411,18 +414,19 @@ class GraspChooser:
                         continue
                     cost = c.tilt_weight * np.radians(abs(tilt)) + c.spin_weight * np.radians(abs(spin))
                     estimate = pose.verdict.score - cost - c.posture_weight * posture_distance(T)
-                    raw.append((estimate, cost, k, grasp, tilt, spin, T))
+                    raw.append((estimate, cost, k, g, grasp, flip, tilt, spin, T))
         raw.sort(key=lambda r: -r[0])
         own_by_pose: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         own_centre: dict[int, np.ndarray] = {}
         out: list[Candidate] = []
-        for _, cost, k, grasp, tilt, spin, T in raw:
+        for _, cost, k, g, grasp, flip, tilt, spin, T in raw:
             if limit is not None and len(out) >= limit:
                 break
             pose = detection.poses[k]
             if k not in own_by_pose:
                 T_bo = pose.T_base_object
                 own_by_pose[k] = (transform(T_bo, model.dense), rotate(T_bo, model.dense_normals))
+                own_centre[k] = own_by_pose[k][0].mean(axis=0)
             own, own_normals = own_by_pose[k]
             opening = grasp.opening_m
             turn = 0.0
@@ -430,32 +434,17 @@ class GraspChooser:
                 T, turn = _squared(T, opening, own, c)
                 if T[2, 2] > max_up:
                     continue
-            if c.centre_fingers:
-                T, opening = _centred(T, opening, own, c)
-                if opening is None:
-                    continue
-            if view is not None and _seen_through(T, opening, own, own_normals, view, c):
-                continue  # before the slides too: they may carry it off the surface that is not there
-            slide = _deepening(T, opening, own, c)
-            if slide > 0.0:
-                deep = T.copy()
-                deep[:3, 3] = T[:3, 3] + slide * T[:3, 2]
-                deep_opening = opening
-                if c.centre_fingers:
-                    deep, deep_opening = _centred(deep, opening, own, c)
-                if deep_opening is not None and self._clear(deep, deep_opening, plane, others_tree, own):
-                    T, opening = deep, deep_opening
-                else:
-                    slide = 0.0
-            if k not in own_centre:
-                own_centre[k] = own.mean(axis=0)
-            T, opening, along = _toward_centre(
-                T, opening, own, own_centre[k], lambda T_, o_, own=own: self._clear(T_, o_, plane, others_tree, own), c
-            )
-            moved = slide or along  # a slid pose was checked clear when it was taken
-            if _repeats(T, out, c) or (not moved and not self._clear(T, opening, plane, others_tree, own)):
+            key = (k, g, flip, tilt, spin)
+            if memo is not None and turn == 0.0 and key in memo:
+                settled = memo[key]  # the same pose settled by an earlier pass (squaring left it as it was)
+            else:
+                settled = self._settled(T, opening, own, own_normals, own_centre[k], plane, others_tree, view)
+                if memo is not None and turn == 0.0:
+                    memo[key] = settled
+            if settled is None:
                 continue
-            if moved and view is not None and _seen_through(T, opening, own, own_normals, view, c):
+            T, opening, slide, along, passes = settled
+            if _repeats(T, out, c) or not passes:
                 continue
             out.append(
                 Candidate(
@@ -474,6 +463,42 @@ class GraspChooser:
             )
         return sorted(out, key=lambda cand: -cand.utility)
 
+    def _settled(self, T, opening, own, own_normals, own_centre, plane, others_tree, view):
+        """A candidate pose centred, checked and slid: (T, opening, slide, along, passes), or None.
+
+        None: refused before the slides (its section is wider than the gripper opens, or the
+        camera saw through the stored surface between its fingers). ``passes``: the settled
+        pose is clear of the table, the other clusters and the object (a slid pose was
+        checked when it was taken) and, when slid, not seen through. Depends only on the pose
+        and the scene, so passes that meet the same pose share it.
+        """
+        c = self.config
+        if c.centre_fingers:
+            T, opening = _centred(T, opening, own, c)
+            if opening is None:
+                return None
+        if view is not None and _seen_through(T, opening, own, own_normals, view, c):
+            return None  # before the slides too: they may carry it off the surface that is not there
+        slide = _deepening(T, opening, own, c)
+        if slide > 0.0:
+            deep = T.copy()
+            deep[:3, 3] = T[:3, 3] + slide * T[:3, 2]
+            deep_opening = opening
+            if c.centre_fingers:
+                deep, deep_opening = _centred(deep, opening, own, c)
+            if deep_opening is not None and self._clear(deep, deep_opening, plane, others_tree, own):
+                T, opening = deep, deep_opening
+            else:
+                slide = 0.0
+        T, opening, along = _toward_centre(
+            T, opening, own, own_centre, lambda T_, o_: self._clear(T_, o_, plane, others_tree, own), c
+        )
+        if slide or along:  # checked clear when taken
+            passes = view is None or not _seen_through(T, opening, own, own_normals, view, c)
+        else:
+            passes = self._clear(T, opening, plane, others_tree, own)
+        return T, opening, slide, along, passes
+
     def choose(self, detection, plane, others_tree, view: SceneView | None = None) -> list[Candidate]:
         """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first.
 
@@ -488,9 +513,9 @@ class GraspChooser:
         squares = (True, False) if c.square_deg > 0 and c.square_axes else (False,)
         spins = tuple(s for s in c.spins_deg if s)
         passes = [((0.0,), sq) for sq in squares] + ([(spins, sq) for sq in squares] if spins else [])
-        reachable, unchecked = [], []
+        reachable, unchecked, memo = [], [], {}
         for spin, sq in passes:
-            ranked = self.candidates(detection, plane, others_tree, spin, limit=limit, square=sq, view=view)
+            ranked = self.candidates(detection, plane, others_tree, spin, limit=limit, square=sq, view=view, memo=memo)
             found, more = self._check(ranked, plane, others_tree)
             reachable, unchecked = found, unchecked + more
             if reachable or (c.ik_checks == 0 and unchecked):  # reached, or the IK was not asked and some passed

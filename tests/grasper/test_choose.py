@@ -413,3 +413,19 @@ def test_an_object_on_the_way_in_refuses_the_grasp():
     assert not chooser._clear(T, 0.08, plane, other, nothing)
     assert GraspChooser(ChooseConfig(pregrasp_m=0.0))._clear(T, 0.08, plane, other, nothing)  # the grasp alone is clear
     assert chooser._clear(T, 0.08, plane, cKDTree(g + [0.9, 0.3, 0.62]), nothing)  # beside the way: kept
+
+
+def test_passes_sharing_settled_poses_give_what_each_pass_gives_alone():
+    """choose() hands its passes one memo: a pose squaring leaves as it is is settled once. Each
+    pass with the memo filled by the passes before it gives exactly what it gives alone."""
+    for spin_deg in (60.0, 0.0, 20.0):
+        detection, plane = _diagonal_pinch_detection(spin_deg)
+        chooser = GraspChooser(ChooseConfig(ik_checks=0))
+        memo: dict = {}
+        for spins, square in (((0.0,), True), ((0.0,), False), ((-60.0, -30.0), True), ((-60.0, -30.0), False)):
+            shared = chooser.candidates(detection, plane, None, spins_deg=spins, square=square, memo=memo)
+            alone = chooser.candidates(detection, plane, None, spins_deg=spins, square=square)
+            assert [(c.source, c.T_base_palm.tolist(), c.opening_m) for c in shared] == [
+                (c.source, c.T_base_palm.tolist(), c.opening_m) for c in alone
+            ]
+        assert memo  # some poses were left as they were and shared
