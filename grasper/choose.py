@@ -297,9 +297,7 @@ class GraspChooser:
             reach = float(np.linalg.norm(grasp_corners - T[:3, 3], axis=1).max()) + c.other_clearance_m
             ends = T[:3, 3] - np.array([0.0, c.pregrasp_m]).reshape(2, 1) * T[:3, 2]
             near = sorted(set().union(*(others_tree.query_ball_point(e, r=reach + c.pregrasp_m / 2) for e in ends)))
-            if near and _swept_hits(
-                to_frame(T, others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m
-            ):
+            if near and _swept_hits(to_frame(T, others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m):
                 return False
         return _inside(to_frame(T, own_base), boxes, 0.0) <= c.own_penetration_points
 

@@ -300,8 +300,10 @@ class ModelConfig(Section):
 
 
 def grasper_ik_defaults() -> IKConfig:
-    """The whole-body IK the grasper ranks with: the robot's own kinematics solved in closed form (a ranking,
-    not a plan), at most 8 distinct solutions tried against the scene."""
+    """The whole-body IK the grasper ranks with: the robot's own kinematics in closed form (a ranking, not a plan).
+
+    At most 8 distinct solutions are tried against the scene.
+    """
     return IKConfig(method="closed_form", max_restarts=8)
 
 

@@ -123,6 +123,18 @@ def test_the_closed_form_keeps_the_base_out_of_a_footprint_and_finds_nothing_out
     assert not result.success and result.reason == "unreachable" and "no joint configuration" in result.detail
 
 
+def _refuse_turned_left(q) -> list[str]:
+    return ["turned left"] if q["odom_t"] > 0 else []
+
+
+def _refusing_all(calls: list):
+    def collisions(q) -> list[str]:
+        calls.append(q)
+        return ["everything"]
+
+    return collisions
+
+
 def test_the_closed_form_reaches_what_the_least_squares_reaches_and_asks_the_collision_callback():
     """Table-top palm poses the robot's least-squares solver reaches are reached by the closed
     form too; a callback that refuses every posture with the base turned left is obeyed, one that
@@ -143,9 +155,9 @@ def test_the_closed_form_reaches_what_the_least_squares_reaches_and_asks_the_col
         reached += 1
         result = whole_body_ik(target, footprints=[TABLE], config=closed)
         assert result.success and result.position_error_m < 1e-9 and result.angle_error_rad < 1e-6
-        right = whole_body_ik(target, footprints=[TABLE], config=closed, collisions=lambda q: ["left"] * (q["odom_t"] > 0))
+        right = whole_body_ik(target, footprints=[TABLE], config=closed, collisions=_refuse_turned_left)
         assert not right.success or right.q["odom_t"] <= 0
-        calls = []
-        refused = whole_body_ik(target, config=closed, collisions=lambda q: calls.append(q) or ["everything"])
+        calls: list = []
+        refused = whole_body_ik(target, config=closed, collisions=_refusing_all(calls))
         assert refused.reason == "in_collision" and refused.restarts == len(calls) <= closed.max_restarts
     assert reached >= 6
