@@ -88,6 +88,8 @@ def main() -> int:
     parser.add_argument("--work", type=Path, default=ROOT / "out" / "flat_bench", help="where the objects are built")
     parser.add_argument("--json", type=Path, default=ROOT / "out" / "flat_bench.json")
     args = parser.parse_args()
+    if args.trials < 1 or args.workers < 1:
+        parser.error(f"--trials {args.trials} and --workers {args.workers}: both must be at least 1")
 
     from tqdm import tqdm
 

@@ -522,6 +522,8 @@ def _closed_form_ik(T_target, base_xy, boxes, collisions, config: IKConfig, pref
         if round_about is None:
             round_about = IKResult(True, "ok", q, dpos, dang, "reached round an obstacle", len(tried), False)
     out = round_about or collided
+    if out is None:  # max_restarts 0: nothing was checked
+        return IKResult(False, "unreachable", detail="no solution was checked (max_restarts is 0)")
     out.restarts = len(tried)
     return out
 
