@@ -34,6 +34,30 @@ def test_summary_counts_rates_attempts_and_reasons():
     assert "missed 1" in format_table(rows)
 
 
+def test_the_paper_shaped_table_reads_reports_and_weighs_the_mean_by_trials(tmp_path):
+    """benchmarks/trial_tables.py: one row per labelled report, success % / attempts per object."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "trial_tables", Path(__file__).resolve().parents[2] / "benchmarks" / "trial_tables.py"
+    )
+    tables = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tables)
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps({"method": "demograsp", "summary": summarize([_result("mug", True, 1)] * 3)}))
+    runs = [_result("mug", True, 2), _result("mug", False, 4, "missed"), _result("duck", True, 1)]
+    b.write_text(json.dumps({"method": "baseline", "summary": summarize(runs)}))
+    rows = [tables._row("ours", a), tables._row("theirs", b)]
+    assert rows[1]["mean"] == {"successes": 2, "trials": 3, "mean_planning_attempts": pytest.approx(7 / 3)}
+    text = tables.markdown("T", rows)
+    assert "| ours | 100.0 / 1.00 | 100.0 / 1.00 |" in text  # the columns are the first report's objects
+    assert "| theirs | 50.0 / 3.00 | 66.7 / 2.33 |" in text
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(SystemExit, match="not a `demograsp sim evaluate` report"):
+        tables._row("x", bad)
+
+
 def test_trials_cycle_areas_and_seeds_and_name_the_target_in_multi_object_scenes():
     single = run_trials(["block"], 3, seed0=5)
     assert [(r.seed, r.area) for r in single] == [(5, 0), (6, 1), (7, 2)]
