@@ -416,6 +416,7 @@ class GraspChooser:
         raw.sort(key=lambda r: -r[0])
         own_by_pose: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         own_centre: dict[int, np.ndarray] = {}
+        own_flags: dict[int, tuple] = {}
         out: list[Candidate] = []
         for _, cost, k, g, grasp, flip, tilt, spin, T in raw:
             if limit is not None and len(out) >= limit:
@@ -425,6 +426,8 @@ class GraspChooser:
                 T_bo = pose.T_base_object
                 own_by_pose[k] = (transform(T_bo, model.dense), rotate(T_bo, model.dense_normals))
                 own_centre[k] = own_by_pose[k][0].mean(axis=0)
+                if view is not None:
+                    own_flags[k] = _view_flags(*own_by_pose[k], view, c)
             own, own_normals = own_by_pose[k]
             opening = grasp.opening_m
             turn = 0.0
@@ -436,7 +439,9 @@ class GraspChooser:
             if memo is not None and turn == 0.0 and key in memo:
                 settled = memo[key]  # the same pose settled by an earlier pass (squaring left it as it was)
             else:
-                settled = self._settled(T, opening, own, own_normals, own_centre[k], plane, others_tree, view)
+                settled = self._settled(
+                    T, opening, own, own_normals, own_centre[k], plane, others_tree, view, own_flags.get(k)
+                )
                 if memo is not None and turn == 0.0:
                     memo[key] = settled
             if settled is None:
@@ -461,7 +466,7 @@ class GraspChooser:
             )
         return sorted(out, key=lambda cand: -cand.utility)
 
-    def _settled(self, T, opening, own, own_normals, own_centre, plane, others_tree, view):
+    def _settled(self, T, opening, own, own_normals, own_centre, plane, others_tree, view, flags=None):
         """A candidate pose centred, checked and slid: (T, opening, slide, along, passes), or None.
 
         None: refused before the slides (its section is wider than the gripper opens, or the
@@ -475,7 +480,7 @@ class GraspChooser:
             T, opening = _centred(T, opening, own, c)
             if opening is None:
                 return None
-        if view is not None and _seen_through(T, opening, own, own_normals, view, c):
+        if view is not None and _seen_through(T, opening, own, own_normals, view, c, flags):
             return None  # before the slides too: they may carry it off the surface that is not there
         slide = _deepening(T, opening, own, c)
         if slide > 0.0:
@@ -492,7 +497,7 @@ class GraspChooser:
             T, opening, own, own_centre, lambda T_, o_: self._clear(T_, o_, plane, others_tree, own), c
         )
         if slide or along:  # checked clear when taken
-            passes = view is None or not _seen_through(T, opening, own, own_normals, view, c)
+            passes = view is None or not _seen_through(T, opening, own, own_normals, view, c, flags)
         else:
             passes = self._clear(T, opening, plane, others_tree, own)
         return T, opening, slide, along, passes
@@ -624,7 +629,13 @@ def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) ->
 
 
 def _seen_through(
-    T: np.ndarray, opening_m: float, own_base: np.ndarray, own_normals: np.ndarray, view: SceneView, config
+    T: np.ndarray,
+    opening_m: float,
+    own_base: np.ndarray,
+    own_normals: np.ndarray,
+    view: SceneView,
+    config,
+    flags: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> bool:
     """Whether the camera saw through the stored surface between the fingers of ``T``.
 
@@ -634,7 +645,8 @@ def _seen_through(
     read farther than the point (beyond the tolerance), agreeing where it read the point's
     depth; points hidden behind something nearer, outside the image or without a reading say
     nothing. True when at least ``seen_through_min_points`` were compared and the seen-through
-    share reaches ``seen_through_fraction``.
+    share reaches ``seen_through_fraction``. ``flags``: :func:`_view_flags` of these points
+    (they hold for every grasp of one pose; computed here when None).
     """
     if config.seen_through_fraction is None:
         return False
@@ -646,23 +658,35 @@ def _seen_through(
         & (local[:, 2] < depth)
         & (np.abs(local[:, 1]) <= opening_m / 2)
     )
-    p = transform(view.T_camera_base, own_base[band])
-    n = rotate(view.T_camera_base, own_normals[band])
-    p = p[(np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)]
-    if len(p) < config.seen_through_min_points:
+    facing, through, agree = flags if flags is not None else _view_flags(own_base, own_normals, view, config)
+    if int(np.count_nonzero(band & facing)) < config.seen_through_min_points:
         return False
+    seen_through = int(np.count_nonzero(band & through))
+    compared = seen_through + int(np.count_nonzero(band & agree))
+    return compared >= config.seen_through_min_points and seen_through >= config.seen_through_fraction * compared
+
+
+def _view_flags(own_base: np.ndarray, own_normals: np.ndarray, view: SceneView, config):
+    """Per model point (base frame, posed): (faces the camera, seen through, agrees with the depth).
+
+    What :func:`_seen_through` counts over the points between the fingers; it depends on the
+    pose and the frame only, not on the grasp.
+    """
+    p = transform(view.T_camera_base, own_base)
+    n = rotate(view.T_camera_base, own_normals)
+    facing = (np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)
     k = view.intrinsics
     h, w = view.depth_m.shape
-    u = np.rint(k.fx * p[:, 0] / p[:, 2] + k.cx).astype(np.int64)
-    v = np.rint(k.fy * p[:, 1] / p[:, 2] + k.cy).astype(np.int64)
-    inside = (u >= 0) & (v >= 0) & (u < w) & (v < h)
-    z = p[inside, 2]
-    measured = view.depth_m[v[inside], u[inside]].astype(np.float64)
+    z = np.where(facing, p[:, 2], 1.0)
+    u = np.rint(k.fx * p[:, 0] / z + k.cx).astype(np.int64)
+    v = np.rint(k.fy * p[:, 1] / z + k.cy).astype(np.int64)
+    inside = facing & (u >= 0) & (v >= 0) & (u < w) & (v < h)
+    measured = np.zeros(len(p))
+    measured[inside] = view.depth_m[v[inside], u[inside]].astype(np.float64)
     tol = config.seen_through_m + config.seen_through_rel * z
-    through = (measured > 0) & (measured > z + tol)
-    agree = (measured > 0) & (np.abs(measured - z) <= tol)
-    compared = int(through.sum() + agree.sum())
-    return compared >= config.seen_through_min_points and through.sum() >= config.seen_through_fraction * compared
+    through = inside & (measured > 0) & (measured > z + tol)
+    agree = inside & (measured > 0) & (np.abs(measured - z) <= tol)
+    return facing, through, agree
 
 
 def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig) -> tuple[np.ndarray, float]:
