@@ -207,16 +207,8 @@ def _into_table(corners: np.ndarray, heights: np.ndarray, footprint) -> bool:
     return bool(np.any((lo[:, 0] < x1) & (hi[:, 0] > x0) & (lo[:, 1] < y1) & (hi[:, 1] > y0)))
 
 
-def _boxes_bounds(boxes, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """The axis-aligned bounds (palm frame) of ``boxes`` grown by ``margin``."""
-    corners = np.concatenate([transform(T_box, _SIGNS * (half + margin)) for _, T_box, half in boxes])
-    return corners.min(axis=0), corners.max(axis=0)
-
-
 def _inside(points_palm: np.ndarray, boxes, margin: float) -> int:
     """How many palm-frame points lie inside any box grown by ``margin``."""
-    lo, hi = _boxes_bounds(boxes, margin)  # only points inside the boxes' common bounds can be in one
-    points_palm = points_palm[np.all((points_palm >= lo) & (points_palm <= hi), axis=1)]
     hit = np.zeros(len(points_palm), dtype=bool)
     for _, T_box, half in boxes:
         local = (points_palm - T_box[:3, 3]) @ T_box[:3, :3]
@@ -299,7 +291,9 @@ class GraspChooser:
             near = sorted(set().union(*(others_tree.query_ball_point(e, r=reach + c.pregrasp_m / 2) for e in ends)))
             if near and _swept_hits(to_frame(T, others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m):
                 return False
-        return _inside(to_frame(T, own_base), boxes, 0.0) <= c.own_penetration_points
+        own = to_frame(T, own_base)  # only points within the hand's corners' bounds can be in a box
+        own = own[np.all((own >= local_corners.min(axis=0)) & (own <= local_corners.max(axis=0)), axis=1)]
+        return _inside(own, boxes, 0.0) <= c.own_penetration_points
 
     def _arm_collisions(self, plane, others_tree):
         c = self.config
