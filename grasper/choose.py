@@ -109,12 +109,18 @@ def posture_distance(T_base_palm: np.ndarray) -> float:
     the base about z turns every seed's palm with it, so the eight forward-kinematics runs are
     done once at import instead of for every candidate.
     """
-    facing = float(np.arctan2(T_base_palm[1, 3], T_base_palm[0, 3]))
+    return float(_posture_distances(np.asarray(T_base_palm, dtype=np.float64)[None])[0])
+
+
+def _posture_distances(Ts: np.ndarray) -> np.ndarray:
+    """:func:`posture_distance` of (K, 4, 4) palm poses: (K,) radians."""
+    facing = np.arctan2(Ts[:, 1, 3], Ts[:, 0, 3])
     c, s = np.cos(facing), np.sin(facing)
-    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    R = np.ascontiguousarray(T_base_palm[:3, :3])
-    cos = (np.einsum("kij,ij->k", np.einsum("ab,kbc->kac", Rz, _SEEDS), R) - 1.0) / 2.0
-    return float(np.arccos(np.clip(cos, -1.0, 1.0)).min())
+    Rz = np.zeros((len(Ts), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    R = np.ascontiguousarray(Ts[:, :3, :3])
+    cos = (np.einsum("nkij,nij->nk", np.einsum("nab,kbc->nkac", Rz, _SEEDS), R) - 1.0) / 2.0
+    return np.arccos(np.clip(cos, -1.0, 1.0)).min(axis=1)
 
 
 _SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
@@ -269,31 +275,53 @@ class GraspChooser:
         self.config = config
         self.cache = cache if cache is not None else IKCache(config.ik_cache, config.ik_cache_m, config.ik_cache_deg)
 
-    def _clear(self, T: np.ndarray, opening: float, plane, others_tree, own_base: np.ndarray) -> bool:
-        """Whether the hand at ``opening`` is clear all the way from the pre-grasp to the grasp ``T``.
+    def _clear_many(self, Ts: np.ndarray, openings, plane, others_tree, own_base: np.ndarray) -> np.ndarray:
+        """Whether the hand is clear all the way from the pre-grasp to the grasp, for (K, 4, 4) palm poses: (K,) bool.
 
         The palm moves straight along its approach (z), as the robot moves it: the table is
         checked at ``path_step_m`` steps of that path (a box can cross the table's edge below
-        its top between two clear ends), the other clusters against the whole swept boxes.
+        its top between two clear ends), the other clusters against the whole swept boxes, and
+        the hand may not cut into the object itself (``own_base``, more than
+        ``own_penetration_points`` of its points inside a box).
         """
         c = self.config
-        boxes = gripper_link_boxes(opening)  # the robot's own shapes, the ones the simulator collides
-        local_corners, floor = _hand_corners(opening, c.pad_table_touch_m, c.table_clearance_m)
+        openings = [float(o) for o in openings]
+        clear = np.ones(len(Ts), dtype=bool)
+        if not len(Ts):
+            return clear
+        hands = [_hand_corners(o, c.pad_table_touch_m, c.table_clearance_m) for o in openings]
         back = _path_steps(c.pregrasp_m, c.path_step_m)
-        grasp_corners = transform(T, local_corners)
-        corners = grasp_corners[None] + back[:, None, None] * T[:3, 2]
-        corners = corners.reshape(-1, 3)
-        if _into_table(corners, plane.height(corners) - np.tile(floor, len(back)), plane.footprint):
-            return False
+        local = np.stack([corners for corners, _ in hands])  # (K, C, 3)
+        grasp_corners = np.matmul(local, np.ascontiguousarray(Ts[:, :3, :3].transpose(0, 2, 1))) + Ts[:, None, :3, 3]
+        corners = grasp_corners[:, None] + back[None, :, None, None] * Ts[:, None, None, :3, 2]  # (K, S, C, 3)
+        corners = corners.reshape(len(Ts), -1, 3)
+        floors = np.stack([np.tile(floor, len(back)) for _, floor in hands])
+        heights = plane.height(corners.reshape(-1, 3)).reshape(len(Ts), -1) - floors
+        low = heights < 0
+        x0, x1, y0, y1 = plane.footprint
+        over = (corners[..., 0] > x0) & (corners[..., 0] < x1) & (corners[..., 1] > y0) & (corners[..., 1] < y1)
+        clear[(low & over).any(axis=1)] = (
+            False  # a corner under its floor over the table (``_into_table``'s first test)
+        )
+        for k in np.flatnonzero(clear & low.any(axis=1)):  # the rest with a corner under its floor: the full test
+            clear[k] = not _into_table(corners[k], heights[k], plane.footprint)
         if others_tree is not None:
-            reach = float(np.linalg.norm(grasp_corners - T[:3, 3], axis=1).max()) + c.other_clearance_m
-            ends = T[:3, 3] - np.array([0.0, c.pregrasp_m]).reshape(2, 1) * T[:3, 2]
-            near = sorted(set().union(*(others_tree.query_ball_point(e, r=reach + c.pregrasp_m / 2) for e in ends)))
-            if near and _swept_hits(to_frame(T, others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m):
-                return False
-        own = to_frame(T, own_base)  # only points within the hand's corners' bounds can be in a box
-        own = own[np.all((own >= local_corners.min(axis=0)) & (own <= local_corners.max(axis=0)), axis=1)]
-        return _inside(own, boxes, 0.0) <= c.own_penetration_points
+            for k in np.flatnonzero(clear):
+                T = Ts[k]
+                reach = float(np.linalg.norm(grasp_corners[k] - T[:3, 3], axis=1).max()) + c.other_clearance_m
+                ends = T[:3, 3] - np.array([0.0, c.pregrasp_m]).reshape(2, 1) * T[:3, 2]
+                near = sorted(set().union(*(others_tree.query_ball_point(e, r=reach + c.pregrasp_m / 2) for e in ends)))
+                boxes = gripper_link_boxes(openings[k])
+                if near and _swept_hits(to_frame(T, others_tree.data[near]), boxes, c.pregrasp_m, c.other_clearance_m):
+                    clear[k] = False
+        todo = np.flatnonzero(clear)
+        if len(todo):
+            own = _local_many(Ts[todo], own_base)  # only points within the hand's corners' bounds can be in a box
+            for j, k in enumerate(todo):
+                lo, hi = local[k].min(axis=0), local[k].max(axis=0)
+                inside = own[j][np.all((own[j] >= lo) & (own[j] <= hi), axis=1)]
+                clear[k] = _inside(inside, gripper_link_boxes(openings[k]), 0.0) <= c.own_penetration_points
+        return clear
 
     def _arm_collisions(self, plane, others_tree):
         c = self.config
@@ -386,115 +414,177 @@ class GraspChooser:
         model = detection.model
         flips = (False, True) if c.flip_palm else (False,)
         max_up = np.sin(np.radians(c.max_approach_up_deg))
-        turns = [(f, t, s) for f in flips for t in c.tilts_deg for s in spins_deg]
         centroid = model.dense.mean(axis=0)
         raw = []
+        tilts = tuple(c.tilts_deg)
         for k, pose in enumerate(detection.poses):
             centre = pose.T_base_object[:3, :3] @ centroid + pose.T_base_object[:3, 3]
             for g, grasp in enumerate(model.grasps):
                 if not 0.0 < grasp.opening_m <= MAX_OPENING_M:
                     continue
-                for flip, tilt, spin in turns:
-                    T = pose.T_base_object @ grasp.T_object_palm
-                    if spin:
-                        T = T @ _spin(spin)
-                    if flip:
-                        T = T @ _HALF_TURN_Z
-                    if tilt:
-                        T = T @ _tilt(tilt, _pivot_depth(T, centre, grasp.opening_m, c))
+                T0 = pose.T_base_object @ grasp.T_object_palm
+                tilted = {}  # (flip, spin) -> the grasp at every tilt, (len(tilts), 4, 4)
+                for flip in flips:
+                    for spin in spins_deg:
+                        T = T0 @ _spin(spin) if spin else T0
+                        if flip:
+                            T = T @ _HALF_TURN_Z
+                        turned = np.matmul(T[None], _tilts(tilts, _pivot_depth(T, centre, grasp.opening_m, c)))
+                        turned[[i for i, tilt in enumerate(tilts) if not tilt]] = T
+                        tilted[flip, spin] = turned
+                order = [(flip, i, spin) for flip in flips for i in range(len(tilts)) for spin in spins_deg]
+                poses = np.stack([tilted[flip, spin][i] for flip, i, spin in order])
+                postures = _posture_distances(poses)
+                for (flip, i, spin), T, posture in zip(order, poses, postures):
                     if T[2, 2] > max_up:
                         continue
+                    tilt = tilts[i]
                     cost = c.tilt_weight * np.radians(abs(tilt)) + c.spin_weight * np.radians(abs(spin))
-                    estimate = pose.verdict.score - cost - c.posture_weight * posture_distance(T)
+                    estimate = pose.verdict.score - cost - c.posture_weight * posture
                     raw.append((estimate, cost, k, g, grasp, flip, tilt, spin, T))
         raw.sort(key=lambda r: -r[0])
-        own_by_pose: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        own_centre: dict[int, np.ndarray] = {}
-        own_flags: dict[int, tuple] = {}
+        own: dict[int, tuple] = {}  # pose -> its model points and normals in the base frame, centroid, view flags
         out: list[Candidate] = []
-        for _, cost, k, g, grasp, flip, tilt, spin, T in raw:
-            if limit is not None and len(out) >= limit:
-                break
-            pose = detection.poses[k]
-            if k not in own_by_pose:
-                T_bo = pose.T_base_object
-                own_by_pose[k] = (transform(T_bo, model.dense), rotate(T_bo, model.dense_normals))
-                own_centre[k] = own_by_pose[k][0].mean(axis=0)
-                if view is not None:
-                    own_flags[k] = _view_flags(*own_by_pose[k], view, c)
-            own, own_normals = own_by_pose[k]
-            opening = grasp.opening_m
-            turn = 0.0
-            if square:
-                T, turn = _squared(T, opening, own, c)
-                if T[2, 2] > max_up:
+        done, block = 0, 8
+        while done < len(raw) and (limit is None or len(out) < limit):
+            # settled a block at a time, in array passes; the blocks grow (most detections stop early)
+            items = raw[done : done + block]
+            done, block = done + len(items), min(2 * block, 64)
+            for (_, cost, k, _, grasp, _, tilt, spin, _), (turn, settled) in zip(
+                items, self._settle_block(items, detection, own, square, memo, plane, others_tree, view)
+            ):
+                if limit is not None and len(out) >= limit:
+                    break
+                if settled is None:
                     continue
-            key = (k, g, flip, tilt, spin)
-            if memo is not None and turn == 0.0 and key in memo:
-                settled = memo[key]  # the same pose settled by an earlier pass (squaring left it as it was)
-            else:
-                settled = self._settled(
-                    T, opening, own, own_normals, own_centre[k], plane, others_tree, view, own_flags.get(k)
+                T, opening, slide, along, passes = settled
+                if _repeats(T, out, c) or not passes:
+                    continue
+                pose = detection.poses[k]
+                out.append(
+                    Candidate(
+                        k,
+                        f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}"
+                        f"{f' square{turn:+.1f}'.rstrip('0').rstrip('.') if turn else ''}"
+                        f"{f' deeper{slide * 1000:.0f}mm' if slide else ''}"
+                        f"{f' along{along * 1000:+.0f}mm' if along else ''}",
+                        pose.T_base_object,
+                        T,
+                        opening,
+                        pose.verdict.score,
+                        pose.verdict.score - cost - c.posture_weight * posture_distance(T),
+                        None,
+                    )
                 )
-                if memo is not None and turn == 0.0:
-                    memo[key] = settled
-            if settled is None:
-                continue
-            T, opening, slide, along, passes = settled
-            if _repeats(T, out, c) or not passes:
-                continue
-            out.append(
-                Candidate(
-                    k,
-                    f"{grasp.source}{f' tilt{tilt:+.0f}' if tilt else ''}{f' spin{spin:+.0f}' if spin else ''}"
-                    f"{f' square{turn:+.1f}'.rstrip('0').rstrip('.') if turn else ''}"
-                    f"{f' deeper{slide * 1000:.0f}mm' if slide else ''}"
-                    f"{f' along{along * 1000:+.0f}mm' if along else ''}",
-                    pose.T_base_object,
-                    T,
-                    opening,
-                    pose.verdict.score,
-                    pose.verdict.score - cost - c.posture_weight * posture_distance(T),
-                    None,
-                )
-            )
         return sorted(out, key=lambda cand: -cand.utility)
 
-    def _settled(self, T, opening, own, own_normals, own_centre, plane, others_tree, view, flags=None):
-        """A candidate pose centred, checked and slid: (T, opening, slide, along, passes), or None.
+    def _settle_block(self, items, detection, own: dict, square: bool, memo, plane, others_tree, view) -> list:
+        """(squaring turn, :meth:`_settled_many` result or None) of each raw candidate of ``items``, in their order.
+
+        None also where the squared pose climbs too steeply. ``own`` caches each pose's model
+        points (filled here); ``memo`` (see :meth:`candidates`) is read and filled.
+        """
+        c = self.config
+        max_up = np.sin(np.radians(c.max_approach_up_deg))
+        model = detection.model
+        results: list = [(0.0, None)] * len(items)
+        todo: dict[int, list] = {}
+        squared: dict[int, tuple[np.ndarray, float]] = {}
+        groups: dict[tuple, list[int]] = {}
+        for j, (_, _, k, _, grasp, _, _, _, _) in enumerate(items):
+            if k not in own:
+                T_bo = detection.poses[k].T_base_object
+                points, normals = transform(T_bo, model.dense), rotate(T_bo, model.dense_normals)
+                flags = _view_flags(points, normals, view, c) if view is not None else None
+                own[k] = (points, normals, points.mean(axis=0), flags)
+            groups.setdefault((k, grasp.opening_m), []).append(j)
+        if square:  # one pose and opening at a time: the same turns
+            for (k, opening), js in groups.items():
+                poses, turns = _squared_many(np.stack([items[j][8] for j in js]), opening, own[k][0], c)
+                squared.update((j, (poses[i], float(turns[i]))) for i, j in enumerate(js))
+        for j, (_, _, k, g, grasp, flip, tilt, spin, T) in enumerate(items):
+            opening, turn = grasp.opening_m, 0.0
+            if square:
+                if squared[j][1] != 0.0:
+                    T, turn = squared[j]
+                if T[2, 2] > max_up:
+                    continue
+            key = (k, g, flip, tilt, spin) if memo is not None and turn == 0.0 else None
+            if key is not None and key in memo:
+                results[j] = (turn, memo[key])  # the same pose settled by an earlier pass (squaring left it as it was)
+                continue
+            todo.setdefault(k, []).append((j, T, opening, turn, key))
+        for k, entries in todo.items():
+            points, normals, centre, flags = own[k]
+            settled = self._settled_many(
+                np.stack([e[1] for e in entries]),
+                [e[2] for e in entries],
+                points,
+                normals,
+                centre,
+                plane,
+                others_tree,
+                view,
+                flags,
+            )
+            for (j, _, _, turn, key), s in zip(entries, settled):
+                results[j] = (turn, s)
+                if key is not None:
+                    memo[key] = s
+        return results
+
+    def _settled_many(self, Ts, openings, own, own_normals, own_centre, plane, others_tree, view, flags=None) -> list:
+        """Candidate poses (K, 4, 4) centred, checked and slid: per pose (T, opening, slide, along, passes), or None.
 
         None: refused before the slides (its section is wider than the gripper opens, or the
         camera saw through the stored surface between its fingers). ``passes``: the settled
         pose is clear of the table, the other clusters and the object (a slid pose was
         checked when it was taken) and, when slid, not seen through. Depends only on the pose
-        and the scene, so passes that meet the same pose share it.
+        and the scene, so passes that meet the same pose share it. Each step is one set of
+        array passes over all the poses still in play.
         """
         c = self.config
+        T, opening = np.array(Ts, dtype=np.float64), np.array(openings, dtype=np.float64)
+        alive = np.ones(len(T), dtype=bool)
         if c.centre_fingers:
-            T, opening = _centred(T, opening, own, c)
-            if opening is None:
-                return None
-        if view is not None and _seen_through(T, opening, own, own_normals, view, c, flags):
-            return None  # before the slides too: they may carry it off the surface that is not there
-        slide = _deepening(T, opening, own, c)
-        if slide > 0.0:
-            deep = T.copy()
-            deep[:3, 3] = T[:3, 3] + slide * T[:3, 2]
-            deep_opening = opening
+            T, opening, alive = _centred_many(T, opening, own, c)
+        if view is not None and alive.any():
+            # before the slides too: they may carry it off the surface that is not there
+            idx = np.flatnonzero(alive)
+            alive[idx[_seen_through_many(T[idx], opening[idx], own, own_normals, view, c, flags)]] = False
+        out: list = [None] * len(T)
+        idx = np.flatnonzero(alive)
+        if not len(idx):
+            return out
+        T, opening = T[idx], opening[idx]
+        slide = _deepening_many(T, opening, own, c)
+        deepen = np.flatnonzero(slide > 0.0)
+        if len(deepen):
+            deep = T[deepen].copy()
+            deep[:, :3, 3] = T[deepen, :3, 3] + slide[deepen, None] * T[deepen, :3, 2]
+            deep_opening, ok = opening[deepen], np.ones(len(deepen), dtype=bool)
             if c.centre_fingers:
-                deep, deep_opening = _centred(deep, opening, own, c)
-            if deep_opening is not None and self._clear(deep, deep_opening, plane, others_tree, own):
-                T, opening = deep, deep_opening
-            else:
-                slide = 0.0
-        T, opening, along = _toward_centre(
-            T, opening, own, own_centre, lambda T_, o_: self._clear(T_, o_, plane, others_tree, own), c
+                deep, deep_opening, ok = _centred_many(deep, deep_opening, own, c)
+            take = np.zeros(len(deepen), dtype=bool)
+            take[ok] = self._clear_many(deep[ok], deep_opening[ok], plane, others_tree, own)
+            T[deepen[take]], opening[deepen[take]] = deep[take], deep_opening[take]
+            slide[deepen[~take]] = 0.0
+        T, opening, along = _toward_centre_many(
+            T, opening, own, own_centre, lambda T_, o_: self._clear_many(T_, o_, plane, others_tree, own), c
         )
-        if slide or along:  # checked clear when taken
-            passes = view is None or not _seen_through(T, opening, own, own_normals, view, c, flags)
-        else:
-            passes = self._clear(T, opening, plane, others_tree, own)
-        return T, opening, slide, along, passes
+        moved = (slide != 0.0) | (along != 0.0)
+        passes = np.zeros(len(T), dtype=bool)
+        if moved.any():  # checked clear when taken
+            passes[moved] = (
+                True
+                if view is None
+                else ~_seen_through_many(T[moved], opening[moved], own, own_normals, view, c, flags)
+            )
+        if not moved.all():
+            passes[~moved] = self._clear_many(T[~moved], opening[~moved], plane, others_tree, own)
+        for j, k in enumerate(idx):
+            out[k] = (T[j], float(opening[j]), float(slide[j]), float(along[j]), bool(passes[j]))
+        return out
 
     def choose(self, detection, plane, others_tree, view: SceneView | None = None) -> list[Candidate]:
         """The candidates of :meth:`candidates`, the best ``ik_checks`` checked with IK: reachable first.
@@ -538,6 +628,16 @@ class GraspChooser:
         return straight + round_about, unchecked
 
 
+def _local_many(Ts: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(K, N, 3): ``points`` in each of the frames (K, 4, 4) stand for (:func:`grasper.transforms.to_frame` of each)."""
+    return np.matmul(np.asarray(points, dtype=np.float64)[None] - Ts[:, None, :3, 3], Ts[:, :3, :3])
+
+
+def _depths(openings) -> np.ndarray:
+    """How far in front of the palm the fingertips reach at each opening, at least 1 cm."""
+    return np.array([max(fingertip_depth(float(o)), 0.01) for o in openings])
+
+
 def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig):
     """``T`` slid along its closing (y) axis to the middle of the object's cross-section between the fingers.
 
@@ -546,20 +646,27 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     pose and the opening (widened to the cross-section plus ``centre_margin_m`` when needed),
     or ``(T, None)`` when the cross-section is wider than the gripper opens.
     """
-    depth = max(fingertip_depth(opening_m), 0.01)
-    half_x = PAD_WIDTH_M / 2
-    local = to_frame(T, own_base)
+    Ts, openings, ok = _centred_many(np.asarray(T, dtype=np.float64)[None], np.array([opening_m]), own_base, config)
+    return Ts[0], (float(openings[0]) if ok[0] else None)
+
+
+def _centred_many(Ts: np.ndarray, openings: np.ndarray, own_base: np.ndarray, config: ChooseConfig):
+    """:func:`_centred` of (K, 4, 4) palm poses: (poses, openings, ok), ok False where the section is too wide."""
+    local = _local_many(Ts, own_base)
     # The band is set by x and z alone, which a slide along y keeps: one slide centres it.
-    band = local[(np.abs(local[:, 0]) < half_x) & (local[:, 2] > 0.0) & (local[:, 2] < depth)]
-    if len(band) == 0:
-        return T, opening_m
-    lo, hi = float(band[:, 1].min()), float(band[:, 1].max())
-    T = T.copy()
-    T[:3, 3] = T[:3, 3] + (lo + hi) / 2 * T[:3, 1]
-    need = hi - lo + config.centre_margin_m
-    if need > MAX_OPENING_M:
-        return T, None
-    return T, max(opening_m, need)
+    band = (
+        (np.abs(local[..., 0]) < PAD_WIDTH_M / 2) & (local[..., 2] > 0.0) & (local[..., 2] < _depths(openings)[:, None])
+    )
+    Ts, openings, ok = Ts.copy(), np.array(openings, dtype=np.float64), np.ones(len(Ts), dtype=bool)
+    h = np.flatnonzero(band.any(axis=1))
+    if len(h):
+        lo = np.where(band[h], local[h, :, 1], np.inf).min(axis=1)
+        hi = np.where(band[h], local[h, :, 1], -np.inf).max(axis=1)
+        Ts[h, :3, 3] = Ts[h, :3, 3] + ((lo + hi) / 2)[:, None] * Ts[h, :3, 1]
+        need = hi - lo + config.centre_margin_m
+        ok[h] = need <= MAX_OPENING_M
+        openings[h] = np.where(ok[h], np.maximum(openings[h], need), openings[h])
+    return Ts, openings, ok
 
 
 def _toward_centre(T: np.ndarray, opening_m: float, own_base: np.ndarray, centroid: np.ndarray, clear, config):
@@ -570,19 +677,41 @@ def _toward_centre(T: np.ndarray, opening_m: float, own_base: np.ndarray, centro
     that section fits the gripper and ``clear(T, opening)`` says it is clear. Otherwise, or
     when the offset is under ``toward_centre_min_m``, ``T`` stays.
     """
+
+    def clear_many(Ts, openings):
+        return np.array([bool(clear(T_, float(o))) for T_, o in zip(Ts, openings)], dtype=bool)
+
+    Ts, openings, along = _toward_centre_many(
+        np.asarray(T, dtype=np.float64)[None], np.array([opening_m]), own_base, centroid, clear_many, config
+    )
+    return Ts[0], float(openings[0]), float(along[0])
+
+
+def _toward_centre_many(Ts, openings, own_base, centroid, clear_many, config):
+    """:func:`_toward_centre` of (K, 4, 4) palm poses; ``clear_many(poses, openings)`` gives (K,) bool."""
     limit = config.toward_centre_max_m
-    want = float(np.clip((np.asarray(centroid) - T[:3, 3]) @ T[:3, 0], -limit, limit))
-    if limit <= 0 or abs(want) < config.toward_centre_min_m:
-        return T, opening_m, 0.0
-    for step in (want, want / 2):
-        moved = T.copy()
-        moved[:3, 3] = T[:3, 3] + step * T[:3, 0]
-        moved_opening = opening_m
+    Ts, openings, along = Ts.copy(), np.array(openings, dtype=np.float64), np.zeros(len(Ts))
+    if limit <= 0:
+        return Ts, openings, along
+    centroid = np.asarray(centroid)
+    want = np.array([float(np.clip((centroid - T[:3, 3]) @ T[:3, 0], -limit, limit)) for T in Ts])
+    todo = np.flatnonzero(np.abs(want) >= config.toward_centre_min_m)
+    for half in (False, True):  # the whole offset, then half of it
+        if not len(todo):
+            break
+        step = want[todo] / 2 if half else want[todo]
+        moved = Ts[todo].copy()
+        moved[:, :3, 3] = Ts[todo, :3, 3] + step[:, None] * Ts[todo, :3, 0]
+        moved_openings, ok = openings[todo], np.ones(len(todo), dtype=bool)
         if config.centre_fingers:
-            moved, moved_opening = _centred(moved, opening_m, own_base, config)
-        if moved_opening is not None and clear(moved, moved_opening):
-            return moved, moved_opening, step
-    return T, opening_m, 0.0
+            moved, moved_openings, ok = _centred_many(moved, moved_openings, own_base, config)
+        good = np.zeros(len(todo), dtype=bool)
+        if ok.any():
+            good[ok] = clear_many(moved[ok], moved_openings[ok])
+        taken = todo[good]
+        Ts[taken], openings[taken], along[taken] = moved[good], moved_openings[good], step[good]
+        todo = todo[~good]
+    return Ts, openings, along
 
 
 def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) -> float:
@@ -595,31 +724,47 @@ def _deepening(T: np.ndarray, opening_m: float, own_base: np.ndarray, config) ->
     past by ``engage_m``. 0 when they already do (a box's flat sides), when too few points lie
     there, or with ``engage_m`` None.
     """
-    if config.engage_m is None or config.deepen_max_m <= 0:
-        return 0.0
-    depth = max(fingertip_depth(opening_m), 0.01)
-    local = to_frame(T, own_base)
+    return float(_deepening_many(np.asarray(T, dtype=np.float64)[None], np.array([opening_m]), own_base, config)[0])
+
+
+def _deepening_many(Ts: np.ndarray, openings: np.ndarray, own_base: np.ndarray, config) -> np.ndarray:
+    """:func:`_deepening` of (K, 4, 4) palm poses: (K,) slides (m)."""
+    slides = np.zeros(len(Ts))
+    if config.engage_m is None or config.deepen_max_m <= 0 or not len(Ts):
+        return slides
+    depth = _depths(openings)
+    local = _local_many(Ts, own_base)
     keep = (
-        (np.abs(local[:, 0]) < PAD_WIDTH_M / 2)
-        & (np.abs(local[:, 1]) <= opening_m / 2)
-        & (local[:, 2] > 0.0)
-        & (local[:, 2] < depth + config.deepen_max_m)
+        (np.abs(local[..., 0]) < PAD_WIDTH_M / 2)
+        & (np.abs(local[..., 1]) <= np.asarray(openings)[:, None] / 2)
+        & (local[..., 2] > 0.0)
+        & (local[..., 2] < (depth + config.deepen_max_m)[:, None])
     )
-    band = local[keep]
-    if len(band) < 10:
-        return 0.0
+    counts = keep.sum(axis=1)
+    rows = np.flatnonzero(counts >= 10)
+    if not len(rows):
+        return slides
+    k, n = np.nonzero(keep[rows])
     step = config.deepen_bin_m
-    bins = np.floor(band[:, 2] / step).astype(np.int64)
-    order = np.argsort(bins, kind="stable")
-    bins, y = bins[order], band[order, 1]
-    starts = np.flatnonzero(np.concatenate([[True], bins[1:] != bins[:-1]]))
-    full = np.diff(np.append(starts, len(bins))) >= 3  # a width needs 3 points in its bin
-    if not full.any():
-        return 0.0
-    widths = (np.maximum.reduceat(y, starts) - np.minimum.reduceat(y, starts))[full]
-    nearest = int(bins[starts][full][widths >= config.engage_width * widths.max()].min())
-    need = (nearest + 0.5) * step + config.engage_m - depth
-    return float(min(max(need, 0.0), config.deepen_max_m))
+    bins = np.floor(local[rows[k], n, 2] / step).astype(np.int64)
+    y = local[rows[k], n, 1]
+    width = int(bins.max()) + 1
+    key = k * width + bins  # one (candidate, depth bin) cell each
+    cells = len(rows) * width
+    count = np.bincount(key, minlength=cells).reshape(len(rows), width)
+    lo, hi = np.full(cells, np.inf), np.full(cells, -np.inf)
+    np.minimum.at(lo, key, y)
+    np.maximum.at(hi, key, y)
+    full = count >= 3  # a width needs 3 points in its bin
+    widths = np.where(full, (hi - lo).reshape(len(rows), width), -np.inf)
+    for j, r in enumerate(rows):
+        if not full[j].any():
+            continue
+        w = widths[j]
+        nearest = int(np.flatnonzero(full[j] & (w >= config.engage_width * w[full[j]].max())).min())
+        need = (nearest + 0.5) * step + config.engage_m - depth[r]
+        slides[r] = float(min(max(need, 0.0), config.deepen_max_m))
+    return slides
 
 
 def _seen_through(
@@ -642,22 +787,30 @@ def _seen_through(
     share reaches ``seen_through_fraction``. ``flags``: :func:`_view_flags` of these points
     (they hold for every grasp of one pose; computed here when None).
     """
+    T = np.asarray(T, dtype=np.float64)[None]
+    return bool(_seen_through_many(T, np.array([opening_m]), own_base, own_normals, view, config, flags)[0])
+
+
+def _seen_through_many(Ts, openings, own_base, own_normals, view: SceneView, config, flags=None) -> np.ndarray:
+    """:func:`_seen_through` of (K, 4, 4) palm poses: (K,) bool."""
     if config.seen_through_fraction is None:
-        return False
-    depth = max(fingertip_depth(opening_m), 0.01)
-    local = to_frame(T, own_base)
+        return np.zeros(len(Ts), dtype=bool)
+    local = _local_many(Ts, own_base)
     band = (
-        (np.abs(local[:, 0]) < PAD_WIDTH_M / 2)
-        & (local[:, 2] > 0.0)
-        & (local[:, 2] < depth)
-        & (np.abs(local[:, 1]) <= opening_m / 2)
+        (np.abs(local[..., 0]) < PAD_WIDTH_M / 2)
+        & (local[..., 2] > 0.0)
+        & (local[..., 2] < _depths(openings)[:, None])
+        & (np.abs(local[..., 1]) <= np.asarray(openings)[:, None] / 2)
     )
     facing, through, agree = flags if flags is not None else _view_flags(own_base, own_normals, view, config)
-    if int(np.count_nonzero(band & facing)) < config.seen_through_min_points:
-        return False
-    seen_through = int(np.count_nonzero(band & through))
-    compared = seen_through + int(np.count_nonzero(band & agree))
-    return compared >= config.seen_through_min_points and seen_through >= config.seen_through_fraction * compared
+    least = config.seen_through_min_points
+    seen_through = np.count_nonzero(band & through, axis=1)
+    compared = seen_through + np.count_nonzero(band & agree, axis=1)
+    return (
+        (np.count_nonzero(band & facing, axis=1) >= least)
+        & (compared >= least)
+        & (seen_through >= config.seen_through_fraction * compared)
+    )
 
 
 def _view_flags(own_base: np.ndarray, own_normals: np.ndarray, view: SceneView, config):
@@ -692,25 +845,41 @@ def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     keeps the taught grasp; of equal ones, the first in that order). Returns the palm pose and
     the turn taken (degrees, 0 for none).
     """
+    Ts, turns = _squared_many(np.asarray(T, dtype=np.float64)[None], opening_m, own_base, config)
+    return (T, 0.0) if turns[0] == 0.0 else (Ts[0], float(turns[0]))
+
+
+def _squared_many(Ts: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig):
+    """:func:`_squared` of (K, 4, 4) palm poses at one opening: (poses, turns in degrees)."""
     depth = max(fingertip_depth(opening_m), 0.01)
     half_x = PAD_WIDTH_M / 2
     turns, motions = _square_turns(config.square_step_deg, config.square_deg, tuple(config.square_axes), depth)
-    poses = np.concatenate([T[None], np.matmul(T, motions)])
+    poses = np.concatenate([Ts[:, None], np.matmul(Ts[:, None], motions[None])], axis=1)  # (K, 1 + turns, 4, 4)
     points = np.asarray(own_base, dtype=np.float64)
     if all(axis == 0 for axis, _ in turns):  # turns about x keep every point's x: the band's x test is shared
-        points = points[np.abs((points - T[:3, 3]) @ T[:3, 0]) < half_x]
-    R = poses[:, :3, :3]
-    local = np.matmul(points[None], R) - np.einsum("kj,kji->ki", poses[:, :3, 3], R)[:, None]
-    band = (np.abs(local[..., 0]) < half_x) & (local[..., 2] > 0.0) & (local[..., 2] < depth)
-    found = band.any(axis=1)
-    if not found[0]:
-        return T, 0.0
-    lo = np.where(band, local[..., 1], np.inf).min(axis=1)
-    hi = np.where(band, local[..., 1], -np.inf).max(axis=1)
+        near = np.abs(np.matmul(points[None] - Ts[:, None, :3, 3], Ts[:, :3, 0:1])[..., 0]) < half_x
+    else:
+        near = np.ones((len(Ts), len(points)), dtype=bool)
+    counts = near.sum(axis=1)
+    out, taken = Ts.copy(), np.zeros(len(Ts))
+    width = int(counts.max()) if len(Ts) else 0
+    if width == 0:
+        return out, taken
+    # each pose's points first, in their order, then padding (masked out below)
+    order = np.argsort(~near, axis=1, kind="stable")[:, :width]
+    valid = np.arange(width)[None] < counts[:, None]
+    R = poses[..., :3, :3]
+    local = np.matmul(points[order][:, None], R) - np.einsum("kmj,kmji->kmi", poses[..., :3, 3], R)[:, :, None]
+    band = valid[:, None] & (np.abs(local[..., 0]) < half_x) & (local[..., 2] > 0.0) & (local[..., 2] < depth)
+    found = band.any(axis=2)
+    lo = np.where(band, local[..., 1], np.inf).min(axis=2)
+    hi = np.where(band, local[..., 1], -np.inf).max(axis=2)
     cost = hi - lo + config.square_slack_m * np.abs(np.array([0.0] + [deg for _, deg in turns])) / 10.0
     cost[~found] = np.inf
-    best = int(np.argmin(cost))  # the first of equal ones; the taught pose (0) unless a turn is better
-    return (T, 0.0) if best == 0 else (poses[best], turns[best - 1][1])
+    best = np.argmin(cost, axis=1)  # the first of equal ones; the taught pose (0) unless a turn is better
+    for k in np.flatnonzero(found[:, 0] & (best > 0)):
+        out[k], taken[k] = poses[k, best[k]], turns[best[k] - 1][1]
+    return out, taken
 
 
 _AXES = {"approach": 2, "fingers": 0}
@@ -780,6 +949,14 @@ def _tilt(deg: float, depth_m: float) -> np.ndarray:
     to, back = np.eye(4), np.eye(4)
     to[2, 3], back[2, 3] = depth_m, -depth_m
     return to @ R @ back
+
+
+@lru_cache(maxsize=256)
+def _tilts(degs: tuple[float, ...], depth_m: float) -> np.ndarray:
+    """(len(degs), 4, 4): :func:`_tilt` of each angle about one pinch point (read-only, cached)."""
+    out = np.stack([_tilt(deg, depth_m) for deg in degs])
+    out.flags.writeable = False
+    return out
 
 
 def _repeats(T: np.ndarray, kept: list[Candidate], config: ChooseConfig) -> bool:

@@ -359,6 +359,7 @@ def test_the_hand_check_agrees_with_the_simulated_robots_hand(robot_and_table):
     nothing = np.zeros((0, 3))
     rng = np.random.default_rng(5)
     refused = kept = 0
+    drawn = []
     for _ in range(300):
         opening = float(rng.uniform(0.02, MAX_OPENING_M))
         q = {n: float(rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper)) for n in arm_joints()}
@@ -376,7 +377,10 @@ def test_the_hand_check_agrees_with_the_simulated_robots_hand(robot_and_table):
         hits = [h.split(" with")[0] for h in robot_collisions(robot, q, [table], 0.0, {table: (PAD_LINKS, 0.003)})]
         deep = [h for h in hits if h in GRIPPER_LINKS]
         far = not [h for h in robot_collisions(robot, q, [table], 0.02) if h.split(" with")[0] in GRIPPER_LINKS]
-        clear = chooser._clear(T, opening, plane, None, nothing)
+        drawn.append((T, opening, deep, far, q))
+    # all of them in one call: the check runs on many poses at once
+    verdicts = chooser._clear_many(np.stack([d[0] for d in drawn]), [d[1] for d in drawn], plane, None, nothing)
+    for (_, opening, deep, far, q), clear in zip(drawn, verdicts):
         if deep:
             refused += 1
             assert not clear, (
@@ -395,8 +399,8 @@ def test_a_hand_that_crosses_the_tables_edge_below_its_top_on_the_way_in_is_refu
     T = _palm([0.74, 0.0, 0.483], [np.cos(a), 0.0, np.sin(a)])
     nothing = np.zeros((0, 3))
     ends_only = GraspChooser(ChooseConfig(path_step_m=0.1))
-    assert ends_only._clear(T, 0.08, plane, None, nothing)
-    assert not GraspChooser()._clear(T, 0.08, plane, None, nothing)
+    assert ends_only._clear_many(T[None], [0.08], plane, None, nothing)[0]
+    assert not GraspChooser()._clear_many(T[None], [0.08], plane, None, nothing)[0]
 
 
 def test_an_object_on_the_way_in_refuses_the_grasp():
@@ -410,9 +414,13 @@ def test_an_object_on_the_way_in_refuses_the_grasp():
     # A small cube 7 cm above the palm: the pre-grasp is 10 cm up, so the palm passes through it.
     other = cKDTree(g + [0.9, 0.0, 0.62])
     chooser = GraspChooser()
-    assert not chooser._clear(T, 0.08, plane, other, nothing)
-    assert GraspChooser(ChooseConfig(pregrasp_m=0.0))._clear(T, 0.08, plane, other, nothing)  # the grasp alone is clear
-    assert chooser._clear(T, 0.08, plane, cKDTree(g + [0.9, 0.3, 0.62]), nothing)  # beside the way: kept
+    assert not chooser._clear_many(T[None], [0.08], plane, other, nothing)[0]
+    assert GraspChooser(ChooseConfig(pregrasp_m=0.0))._clear_many(T[None], [0.08], plane, other, nothing)[
+        0
+    ]  # the grasp alone is clear
+    assert chooser._clear_many(T[None], [0.08], plane, cKDTree(g + [0.9, 0.3, 0.62]), nothing)[
+        0
+    ]  # beside the way: kept
 
 
 def test_passes_sharing_settled_poses_give_what_each_pass_gives_alone():
@@ -429,3 +437,42 @@ def test_passes_sharing_settled_poses_give_what_each_pass_gives_alone():
                 (c.source, c.T_base_palm.tolist(), c.opening_m) for c in alone
             ]
         assert memo  # some poses were left as they were and shared
+
+
+def test_poses_settled_and_squared_together_give_what_each_gives_alone():
+    """The candidate checks run on many poses in one set of array passes; each pose's result is its own.
+
+    Palms drawn round a box standing on a table, some slid, deepened, refused as too wide or
+    into the table, at two openings: settled all at once and one at a time, the same verdicts
+    and poses; squared all at once and one at a time, the same turns.
+    """
+    from grasper.choose import _squared_many
+
+    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -0.45, (0.6, 1.4, -0.5, 0.5), 1000)
+    box = _box_surface((0.03, 0.05, 0.08), np.array([0.9, 0.0, 0.53]))
+    chooser = GraspChooser()
+    rng = np.random.default_rng(3)
+    poses = []
+    for _ in range(40):
+        approach = rng.normal(size=3) * [1.0, 1.0, 0.4] + [1.0, 0.0, -0.2]
+        closing = np.cross(approach, rng.normal(size=3))
+        tip = fingertip_depth(0.08)
+        T = _palm([0.9, 0.0, 0.5], approach, closing / np.linalg.norm(closing))
+        T[:3, 3] = [0.9, 0.0, 0.5] + rng.uniform(-0.04, 0.04, 3) - tip * T[:3, 2]
+        poses.append(T)
+    poses = np.stack(poses)
+    for opening in (0.06, 0.11):
+        together = chooser._settled_many(poses, [opening] * len(poses), box, None, box.mean(axis=0), plane, None, None)
+        alone = [
+            chooser._settled_many(T[None], [opening], box, None, box.mean(axis=0), plane, None, None)[0] for T in poses
+        ]
+        assert sum(a is None for a in alone) not in (0, len(alone))  # some refused, some not
+        assert len({a[4] for a in alone if a is not None}) == 2  # some clear, some not
+        for a, b in zip(together, alone):
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert np.allclose(a[0], b[0], atol=1e-12) and a[1:] == pytest.approx(b[1:], abs=1e-12)
+        squared, turns = _squared_many(poses, opening, box, chooser.config)
+        for T, S, turn in zip(poses, squared, turns):
+            one, one_turn = _squared(T, opening, box, chooser.config)
+            assert turn == one_turn and np.allclose(S, one, atol=1e-12)
