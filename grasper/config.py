@@ -227,7 +227,13 @@ class VerifyConfig(Section):
         min_colour: at least this fraction of the compared colours must agree.
         min_score: fit x coverage x colour of an accepted pose.
         equal_score: hypotheses within this of the best score "explain the data about equally".
-        confident_score: a model explaining a cluster this well ends the search down its shortlist.
+        confident_score: a hypothesis explaining a cluster this well ends the search down its
+            model's other hypotheses.
+        decisive_score: a model with a pose accepted at this score or more ends the search down
+            the cluster's shortlist (the models after it are not tried). On the 261 clusters of
+            the grasper benchmark's 140 scenes (seeds 100+ and 200+, the ten taught records), no
+            model but the one that won had an accepted pose scoring over 0.46 (the taught duck
+            on a lego brick, which the lego won at 0.63); the winners' median was 0.78.
         symmetric_margin: a symmetric pose scoring this much below the best before its ICP is dropped.
         distinct_m, distinct_deg: poses closer than this (position and turn) are one pose.
         support_tolerance_m: a model point this far below the table top is in the table.
@@ -262,6 +268,7 @@ class VerifyConfig(Section):
     min_score: float = Field(0.45, ge=0, le=1)
     equal_score: float = Field(0.05, ge=0, le=1)
     confident_score: float = Field(0.92, ge=0, le=1)
+    decisive_score: float = Field(0.6, ge=0, le=1)
     symmetric_margin: float = Field(0.2, ge=0, le=1)
     distinct_m: float = Field(0.01, ge=0)
     distinct_deg: float = Field(10.0, ge=0)

@@ -158,8 +158,8 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
     for i in candidates:
         model = models.models[i]
         consider(model, matcher.register(scene_cloud, model.match, up, model.up_axes))
-        if best is not None and best[0].verdict.score >= config.verify.confident_score:
-            break  # explained this well: the rest of the shortlist cannot do much better
+        if best is not None and best[0].verdict.score >= config.verify.decisive_score:
+            break  # explained this well: no other model has been seen to explain it as well
     m = config.matching
     for i in list(candidates)[: m.sweep_models] if m.sweep_deg > 0 else []:
         if best is not None:
