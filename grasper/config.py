@@ -122,15 +122,21 @@ class MatchingConfig(Section):
         upright_rescore: the hypotheses with most correspondence inliers (per resting orientation)
             re-scored by how much of the scene lands on the model.
         upright_probe_points: scene points of that re-scoring.
-        sweep_deg: when no shortlisted model verifies, the first ``sweep_models`` are also stood on the plane at
-            the cluster in each resting orientation, turned about the plane's normal in steps of
-            this many degrees, and refined from each (0: off). Features of a flat face are all
-            alike, so a box seen mostly from one side can give no right correspondence at all.
+        sweep_deg: when its features find no pose that verifies, each of the first ``sweep_models``
+            is stood on the plane at the cluster in each resting orientation, turned about the
+            plane's normal in steps of this many degrees, and refined from each (0: off). Features
+            of a flat face are all alike, so a box seen mostly from one side can give no right
+            correspondence at all.
         sweep_points: scene points of the coarse ICP that ranks those hypotheses.
         sweep_checks: of those, the ones the coarse ICP fitted best are refined and render-checked, this many.
         sweep_models: that many of the shortlist are swept, likeliest first, until one verifies
             (the right record is not always the likeliest: a banana among three other objects
             came second, and was found only when the second was swept too).
+        sweep_early: sweep each of those models right after its features failed, before the next
+            model's features are matched (else only once every shortlisted model failed). On the
+            grasper benchmark's 140 scenes (seeds 100+ and 200+) it found the same objects, wrong
+            identities and empty scenes as the late sweep: a quarter of the clusters are found by
+            the sweep of the likeliest model, which no other model's features find.
         full_fallback: when no shortlisted model verifies standing upright, try the first one in any
             orientation (six-degree-of-freedom RANSAC).
         seed: random seed (Open3D's before each run, and the upright draws): reproducible poses.
@@ -157,6 +163,7 @@ class MatchingConfig(Section):
     sweep_points: int = Field(60, ge=10)
     sweep_checks: int = Field(8, ge=1)
     sweep_models: int = Field(2, ge=1)
+    sweep_early: bool = True
     full_fallback: bool = True
     seed: int = 1
 

@@ -155,19 +155,12 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
             if pose.verdict.score >= config.verify.confident_score:
                 return  # the next hypotheses are weaker ones of the same model
 
-    for i in candidates:
-        model = models.models[i]
-        consider(model, matcher.register(scene_cloud, model.match, up, model.up_axes))
-        if best is not None and best[0].verdict.score >= config.verify.decisive_score:
-            break  # explained this well: no other model has been seen to explain it as well
     m = config.matching
-    for i in list(candidates)[: m.sweep_models] if m.sweep_deg > 0 else []:
-        if best is not None:
-            break
-        # no correspondence was right (a flat face's features are alike): stand the likeliest models
-        # under the cluster in every resting orientation and turn, and let ICP and the check decide
-        model = models.models[i]
-        sweep = upright_sweep(
+
+    def sweep(model):
+        # no correspondence was right (a flat face's features are alike): stand the model under the
+        # cluster in every resting orientation and turn, and let ICP and the check decide
+        hypotheses = upright_sweep(
             scene_cloud.points,
             model.dense,
             model.up_axes,
@@ -181,8 +174,24 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
         quick = config.refine.model_copy(
             update={"distances_m": config.refine.distances_m[:1], "iterations": 5, "max_points": m.sweep_points}
         )
-        coarse = refine_many(scene_cloud.points, model, [h.T_model_scene for h in sweep], quick)
+        coarse = refine_many(scene_cloud.points, model, [h.T_model_scene for h in hypotheses], quick)
         consider(model, sorted(coarse, key=lambda r: (-r.fitness, r.rmse_m))[: m.sweep_checks])
+
+    sweeps = list(candidates)[: m.sweep_models] if m.sweep_deg > 0 else []
+    swept = set()
+    for i in candidates:
+        model = models.models[i]
+        consider(model, matcher.register(scene_cloud, model.match, up, model.up_axes))
+        if best is None and m.sweep_early and i in sweeps:
+            sweep(model)  # before the next model's features: the likeliest one standing as it may
+            swept.add(i)
+        if best is not None and best[0].verdict.score >= config.verify.decisive_score:
+            break  # explained this well: no other model has been seen to explain it as well
+    for i in sweeps:  # the likeliest models, until one verifies
+        if best is not None:
+            break
+        if i not in swept:
+            sweep(models.models[i])
     if best is None and candidates and config.matching.full_fallback:
         # nothing stood upright: the likeliest model once more, in any orientation
         model = models.models[candidates[0]]

@@ -220,7 +220,11 @@ def palm_pose_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 def base_penetration(x: float, y: float, boxes: Sequence[Footprint], clearance_m: float) -> np.ndarray:
-    """Per box: how far the base circle (plus clearance) reaches into it (0 when clear)."""
+    """Per box: how far the base circle (plus clearance) reaches into it (0 when clear).
+
+    Scalar arithmetic: the least squares calls it on every residual; :func:`_base_penetrations`
+    is the same for many positions at once.
+    """
     out = np.zeros(len(boxes))
     r = BASE_RADIUS_M + clearance_m
     for k, (x0, x1, y0, y1) in enumerate(boxes):
@@ -230,6 +234,21 @@ def base_penetration(x: float, y: float, boxes: Sequence[Footprint], clearance_m
             out[k] = max(0.0, r - np.hypot(dx, dy))
         else:  # centre inside: distance to leave through the nearest side
             out[k] = r + min(x - x0, x1 - x, y - y0, y1 - y)
+    return out
+
+
+def _base_penetrations(xy: np.ndarray, boxes: Sequence[Footprint], clearance_m: float) -> np.ndarray:
+    """(P, len(boxes)): :func:`base_penetration` of each base position of ``xy`` (P, 2)."""
+    out = np.zeros((len(xy), len(boxes)))
+    r = BASE_RADIUS_M + clearance_m
+    x, y = xy[:, 0], xy[:, 1]
+    for k, (x0, x1, y0, y1) in enumerate(boxes):
+        dx = np.maximum(np.maximum(x0 - x, 0.0), x - x1)
+        dy = np.maximum(np.maximum(y0 - y, 0.0), y - y1)
+        outside = (dx > 0) | (dy > 0)
+        # centre inside: the distance to leave through the nearest side
+        inside = r + np.minimum(np.minimum(x - x0, x1 - x), np.minimum(y - y0, y1 - y))
+        out[:, k] = np.where(outside, np.maximum(0.0, r - np.hypot(dx, dy)), inside)
     return out
 
 
@@ -244,16 +263,12 @@ def base_path_blocked(
     if not boxes:
         return False
     start, goal = np.asarray(start_xy, dtype=float)[:2], np.asarray(goal_xy, dtype=float)[:2]
-    ends = max(
-        base_penetration(start[0], start[1], boxes, clearance_m).max(),
-        base_penetration(goal[0], goal[1], boxes, clearance_m).max(),
-    )
+    ends = _base_penetrations(np.stack([start, goal]), boxes, clearance_m).max()
     steps = int(np.ceil(np.linalg.norm(goal - start) / step_m))
-    for k in range(1, steps):
-        x, y = start + (goal - start) * (k / steps)
-        if base_penetration(x, y, boxes, clearance_m).max() > ends + slack_m:
-            return True
-    return False
+    if steps < 2:
+        return False
+    path = start + (goal - start) * (np.arange(1, steps) / steps)[:, None]
+    return bool((_base_penetrations(path, boxes, clearance_m).max(axis=1) > ends + slack_m).any())
 
 
 def _solve(x0, T_target, x_pref, boxes, posture_weight, base_xy, config: IKConfig):

@@ -16,6 +16,17 @@ def test_a_drive_through_a_table_is_blocked_and_one_beside_it_is_not():
     assert not base_path_blocked((0.0, 0.0), (1.45, 0.0), [], 0.025)
 
 
+def test_base_penetration_of_many_positions_is_that_of_each():
+    """The path check takes every position along the drive at once; each is the scalar form's value."""
+    from demograsp.hsr.ik import _base_penetrations, base_penetration
+
+    boxes = [TABLE, (-1.0, -0.7, 0.2, 0.9)]
+    xy = np.random.default_rng(0).uniform(-1.5, 1.6, (2000, 2))
+    many = _base_penetrations(xy, boxes, 0.05)
+    assert np.array_equal(many, [base_penetration(x, y, boxes, 0.05) for x, y in xy])
+    assert (many > 0).any() and (many == 0).any()  # inside, near and far positions all drawn
+
+
 def _facing_back() -> np.ndarray:
     """A palm over the table whose approach points back at the robot (and a little sideways)."""
     z = np.array([-0.84, 0.54, 0.08])
