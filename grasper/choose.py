@@ -850,35 +850,47 @@ def _squared(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
 
 
 def _squared_many(Ts: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig):
-    """:func:`_squared` of (K, 4, 4) palm poses at one opening: (poses, turns in degrees)."""
+    """:func:`_squared` of (K, 4, 4) palm poses at one opening: (poses, turns in degrees).
+
+    A turn about the palm's x or z axis through the pinch point moves a point's palm-frame
+    coordinates in the plane of the other two, so every turn's section comes from the points'
+    coordinates in the unturned frame: a turn about x keeps each point's x, so only the
+    points already within half a finger's width of the closing plane are turned.
+    """
     depth = max(fingertip_depth(opening_m), 0.01)
     half_x = PAD_WIDTH_M / 2
     turns, motions = _square_turns(config.square_step_deg, config.square_deg, tuple(config.square_axes), depth)
-    poses = np.concatenate([Ts[:, None], np.matmul(Ts[:, None], motions[None])], axis=1)  # (K, 1 + turns, 4, 4)
-    points = np.asarray(own_base, dtype=np.float64)
-    if all(axis == 0 for axis, _ in turns):  # turns about x keep every point's x: the band's x test is shared
-        near = np.abs(np.matmul(points[None] - Ts[:, None, :3, 3], Ts[:, :3, 0:1])[..., 0]) < half_x
-    else:
-        near = np.ones((len(Ts), len(points)), dtype=bool)
-    counts = near.sum(axis=1)
     out, taken = Ts.copy(), np.zeros(len(Ts))
-    width = int(counts.max()) if len(Ts) else 0
-    if width == 0:
+    if not len(Ts):
         return out, taken
-    # each pose's points first, in their order, then padding (masked out below)
-    order = np.argsort(~near, axis=1, kind="stable")[:, :width]
-    valid = np.arange(width)[None] < counts[:, None]
-    R = poses[..., :3, :3]
-    local = np.matmul(points[order][:, None], R) - np.einsum("kmj,kmji->kmi", poses[..., :3, 3], R)[:, :, None]
-    band = valid[:, None] & (np.abs(local[..., 0]) < half_x) & (local[..., 2] > 0.0) & (local[..., 2] < depth)
-    found = band.any(axis=2)
-    lo = np.where(band, local[..., 1], np.inf).min(axis=2)
-    hi = np.where(band, local[..., 1], -np.inf).max(axis=2)
-    cost = hi - lo + config.square_slack_m * np.abs(np.array([0.0] + [deg for _, deg in turns])) / 10.0
+    local = _local_many(Ts, own_base)
+    about_x = all(axis == 0 for axis, _ in turns)
+    k, n = np.nonzero(np.abs(local[..., 0]) < half_x) if about_x else np.nonzero(np.ones(local.shape[:2], dtype=bool))
+    if not len(k):
+        return out, taken
+    x0, y0, z0 = local[k, n, 0], local[k, n, 1], local[k, n, 2] - depth  # z about the pinch point
+    a = np.radians([deg for _, deg in turns])
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    axis = np.array([axis for axis, _ in turns])[:, None]
+    if about_x:  # the inverse turn of each point: x stays, and is within the band already
+        y = np.concatenate([y0[None], c * y0 + s * z0])
+        z = np.concatenate([z0[None], c * z0 - s * y0])
+        band = (z > -depth) & (z < 0.0)
+    else:
+        x = np.concatenate([x0[None], np.where(axis == 0, x0, c * x0 + s * y0)])
+        y = np.concatenate([y0[None], np.where(axis == 0, c * y0 + s * z0, c * y0 - s * x0)])
+        z = np.concatenate([z0[None], np.where(axis == 0, c * z0 - s * y0, z0)])
+        band = (z > -depth) & (z < 0.0) & (np.abs(x) < half_x)
+    starts = np.flatnonzero(np.concatenate([[True], k[1:] != k[:-1]]))  # each pose's points are consecutive
+    rows = k[starts]
+    found = np.logical_or.reduceat(band, starts, axis=1)
+    lo = np.minimum.reduceat(np.where(band, y, np.inf), starts, axis=1)
+    hi = np.maximum.reduceat(np.where(band, y, -np.inf), starts, axis=1)
+    cost = hi - lo + config.square_slack_m * np.abs(np.array([0.0] + [deg for _, deg in turns]))[:, None] / 10.0
     cost[~found] = np.inf
-    best = np.argmin(cost, axis=1)  # the first of equal ones; the taught pose (0) unless a turn is better
-    for k in np.flatnonzero(found[:, 0] & (best > 0)):
-        out[k], taken[k] = poses[k, best[k]], turns[best[k] - 1][1]
+    best = np.argmin(cost, axis=0)  # the first of equal ones; the taught pose (0) unless a turn is better
+    for j in np.flatnonzero(found[0] & (best > 0)):
+        out[rows[j]], taken[rows[j]] = Ts[rows[j]] @ motions[best[j] - 1], turns[best[j] - 1][1]
     return out, taken
 
 
