@@ -71,38 +71,44 @@ def refine_many(
     H, n = len(T), len(src)
     fitness, rmse = np.zeros(H), np.full(H, np.inf)
     lost = np.zeros(H, dtype=bool)
+    dense, normals, tree = model.dense, model.dense_normals, model.tree
     for distance in config.distances_m:
         active = ~lost
         for _ in range(config.iterations):
             if not active.any():
                 break
             idx_h = np.flatnonzero(active)
-            p = np.einsum("hij,nj->hni", T[idx_h, :3, :3], src) + T[idx_h, None, :3, 3]
-            d, idx = model.tree.query(p.reshape(-1, 3), distance_upper_bound=distance)
+            R = np.ascontiguousarray(T[idx_h, :3, :3].transpose(0, 2, 1))
+            p = np.matmul(src[None], R) + T[idx_h, None, :3, 3]
+            d, idx = tree.query(p.reshape(-1, 3), distance_upper_bound=distance)
             d, idx = d.reshape(len(idx_h), n), idx.reshape(len(idx_h), n)
-            ok = np.isfinite(d)
-            few = ok.sum(axis=1) < 6
+            ok = idx < len(dense)  # a miss is given the index len(dense) (and distance inf)
+            count = ok.sum(axis=1)
+            few = count < 6
             if few.any():
                 gone = idx_h[few]
                 lost[gone], active[gone] = True, False
-                fitness[gone], rmse[gone] = ok[few].mean(axis=1), np.inf
-            keep = ~few
-            if not keep.any():
-                break
-            idx_h, p, d, idx, ok = idx_h[keep], p[keep], d[keep], idx[keep], ok[keep]
+                fitness[gone], rmse[gone] = count[few] / n, np.inf
+                keep = ~few
+                if not keep.any():
+                    break
+                idx_h, p, d, idx, ok, count = idx_h[keep], p[keep], d[keep], idx[keep], ok[keep], count[keep]
             safe = np.where(ok, idx, 0)
-            q, nrm = model.dense[safe], model.dense_normals[safe]
-            A = np.concatenate([np.cross(p, nrm), nrm], axis=2) * ok[..., None]
-            b = np.einsum("hni,hni->hn", nrm, q - p) * ok
-            AtA, Atb = np.einsum("hni,hnj->hij", A, A), np.einsum("hni,hn->hi", A, b)
+            q, nrm = dense[safe], normals[safe] * ok[..., None]  # a miss weighs nothing
+            px, py, pz = p[..., 0], p[..., 1], p[..., 2]
+            nx, ny, nz = nrm[..., 0], nrm[..., 1], nrm[..., 2]
+            A = np.stack([py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx, nx, ny, nz], axis=2)  # p x n, n
+            b = np.einsum("hni,hni->hn", nrm, q - p)
+            At = np.ascontiguousarray(A.transpose(0, 2, 1))
+            AtA, Atb = np.matmul(At, A), np.matmul(At, b[..., None])[..., 0]
             try:
                 x = np.linalg.solve(AtA, Atb[..., None])[..., 0]
             except np.linalg.LinAlgError:
                 x = np.array([np.linalg.lstsq(M, v, rcond=None)[0] for M, v in zip(AtA, Atb)])
             step = _steps(x)
-            T[idx_h] = step @ T[idx_h]
-            fitness[idx_h] = ok.mean(axis=1)
-            rmse[idx_h] = np.sqrt(np.where(ok, d, 0.0).__pow__(2).sum(axis=1) / ok.sum(axis=1))
+            T[idx_h] = np.matmul(step, T[idx_h])
+            fitness[idx_h] = count / n
+            rmse[idx_h] = np.sqrt(np.where(ok, d * d, 0.0).sum(axis=1) / count)
             still = (np.abs(step[:, :3, 3]).max(axis=1) >= config.converged_m) | (
                 np.abs(step[:, :3, :3] - np.eye(3)).max(axis=(1, 2)) >= 1e-4
             )
