@@ -411,17 +411,40 @@ def forward_kinematics(link: str, q: dict[str, float]) -> np.ndarray:
 
 
 def forward_kinematics_many(links, q: dict[str, float]) -> list[np.ndarray]:
-    """T_world_link for each of ``links`` (missing joints are 0), the chains they share walked once."""
+    """T_world_link for each of ``links`` (missing joints are 0), the chains they share walked once.
+
+    Each joint's motion is applied to the running transform in place (a revolute joint's
+    rotation by Rodrigues' formula with its axis' cross-product matrices computed once), not
+    as a 4x4 product: the grasper's arm check runs this for every IK solution it tries.
+    """
     done: dict[str, np.ndarray] = {}
 
     def pose(link: str) -> np.ndarray:
         if link not in done:
-            chain = chain_to(link)
-            if not chain:
+            if link == "world":
                 done[link] = np.eye(4)
             else:
-                joint = chain[-1]
-                done[link] = pose(joint.parent) @ joint_transform(joint, q.get(joint.name, 0.0))
+                joint = _JOINT_BY_CHILD[link]
+                T = pose(joint.parent) @ _origin(joint.name)
+                if joint.kind != _FIXED:
+                    axis, K, K2 = _axis_matrices(joint.name)
+                    value = q.get(joint.name, 0.0)
+                    if joint.kind == _PRI:
+                        T[:3, 3] += T[:3, :3] @ (axis * value)
+                    else:
+                        T[:3, :3] = T[:3, :3] @ (_I3 + math.sin(value) * K + (1.0 - math.cos(value)) * K2)
+                done[link] = T
         return done[link]
 
     return [pose(link) for link in links]
+
+
+_I3 = np.eye(3)
+
+
+@cache
+def _axis_matrices(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A joint's unit axis, its cross-product matrix K and K @ K."""
+    axis = np.asarray(JOINTS_BY_NAME[name].axis, dtype=float)
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return axis, K, K @ K

@@ -166,3 +166,18 @@ def test_gripper_opening_range(world):
     assert robot.gripper_opening() == pytest.approx(0.05, abs=1e-3)
     with pytest.raises(InputError, match="outside 0 .. 0.135"):
         robot.set_gripper_opening(0.2)
+
+
+def test_the_shared_walk_over_many_links_equals_each_links_own_chain():
+    """``forward_kinematics_many`` (the grasper's arm check; joint motions applied in place) gives
+    each link's ``forward_kinematics`` pose, at joint values drawn over the whole ranges."""
+    from demograsp.hsr.kinematics import forward_kinematics_many
+
+    links = ["base_link", "arm_flex_link", "wrist_roll_link", "hand_palm_link", "head_rgbd_sensor_link", "world"]
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        q = {j.name: float(rng.uniform(max(j.lower, -3.0), min(j.upper, 3.0))) for j in JOINTS}
+        for link, T in zip(links, forward_kinematics_many(links, q)):
+            assert np.allclose(T, forward_kinematics(link, q), atol=1e-12), link
+    with pytest.raises(KeyError):
+        forward_kinematics_many(["no_such_link"], {})
