@@ -466,16 +466,17 @@ def closed_form_solutions(
     yaws = np.radians(np.arange(-180.0, 180.0, c.yaw_step_deg))
     flexes = np.arange(_UPPER[4], _LOWER[4] - 1e-9, -c.flex_step_rad)
     # N = Rz(roll) Ry(-wflex) Rz(wroll) = Ry(flex) Rz(-yaw) R B^T (the flex axis is -y).
-    G = np.einsum("yab,bc->yac", _rot_z(-yaws), T[:3, :3] @ _CF_B.T)
-    N = np.einsum("fab,ybc->fyac", _rot_y(flexes), G).reshape(-1, 3, 3)
+    G = np.matmul(_rot_z(-yaws), T[:3, :3] @ _CF_B.T)
+    N = np.matmul(_rot_y(flexes)[:, None], G[None]).reshape(-1, 3, 3)
     yaw = np.tile(yaws, len(flexes))
     flex = np.repeat(flexes, len(yaws))
     b = np.arccos(np.clip(N[:, 2, 2], -1.0, 1.0))
     regular = np.sin(b) > 1e-9
     roll = np.where(regular, np.arctan2(N[:, 1, 2], N[:, 0, 2]), 0.0)
-    # With roll known, Rz(wroll) = Ry(b)^T Rz(roll)^T N (also where the wrist is straight).
-    M = np.einsum("nba,ncb,ncd->nad", _rot_y(b), _rot_z(roll), N)
-    wroll = np.arctan2(M[:, 1, 0], M[:, 0, 0])
+    # With roll known, Rz(wroll) = Ry(b)^T Rz(roll)^T N (also where the wrist is straight): its
+    # first column, written out.
+    cr, sr, cb, sb = np.cos(roll), np.sin(roll), np.cos(b), np.sin(b)
+    wroll = np.arctan2(cr * N[:, 1, 0] - sr * N[:, 0, 0], cb * (cr * N[:, 0, 0] + sr * N[:, 1, 0]) - sb * N[:, 2, 0])
     # Two branches: (roll, b, wroll) and (roll + pi, -b, wroll + pi); wrist flex is -b.
     roll = np.concatenate([roll, roll + np.pi])
     wflex = np.concatenate([-b, b])
@@ -486,11 +487,15 @@ def closed_form_solutions(
     ok = ok_roll & ok_wroll & (wflex >= _LOWER[6]) & (wflex <= _UPPER[6])
     # Position: p = (x, y, lift) + Rz(yaw) (a0 + Ry(-flex) (a1 + N a2)).
     arm = _CF_A1 + N @ _CF_A2
-    local = _CF_A0 + np.einsum("nab,nb->na", _rot_y(-flex), arm)
-    offset = np.einsum("nab,nb->na", _rot_z(yaw), local)
-    x = T[0, 3] - offset[:, 0]
-    y = T[1, 3] - offset[:, 1]
-    lift = T[2, 3] - offset[:, 2]
+    cf, sf, cy, sy = np.cos(flex), np.sin(flex), np.cos(yaw), np.sin(yaw)
+    local = (  # a0 + Ry(-flex) arm
+        _CF_A0[0] + cf * arm[:, 0] - sf * arm[:, 2],
+        _CF_A0[1] + arm[:, 1],
+        _CF_A0[2] + sf * arm[:, 0] + cf * arm[:, 2],
+    )
+    x = T[0, 3] - (cy * local[0] - sy * local[1])  # minus Rz(yaw) local
+    y = T[1, 3] - (sy * local[0] + cy * local[1])
+    lift = T[2, 3] - local[2]
     ok &= (lift >= _LOWER[3]) & (lift <= _UPPER[3])
     xs = np.stack([x, y, yaw, lift, flex, roll, wflex, wroll], axis=1)[ok]
     if len(xs) == 0:
