@@ -19,9 +19,9 @@ from demograsp.geometry import pose_error
 from grasper.config import GrasperConfig
 from grasper.descriptors import cluster_descriptor
 from grasper.matching import upright_sweep
-from grasper.refine import refine, refine_many
+from grasper.refine import refine_many
 from grasper.transforms import rotate, transform
-from grasper.verify import Verdict, verify
+from grasper.verify import Verdict, verify_many
 
 __all__ = ["Pose", "Detection", "localize"]
 
@@ -72,25 +72,29 @@ def _probe(frame, cluster, scene_cloud, count: int) -> _Probe:
     return _Probe(points, frame.rgb[pixels[:, 1], pixels[:, 0]], scene_cloud.normals[nearest])
 
 
-def _check(frame, scene, probe: _Probe, model, T_model_scene, config: GrasperConfig) -> Pose:
+def _check_many(frame, scene, probe: _Probe, model, T_model_scenes, config: GrasperConfig) -> list[Pose]:
+    """The render check of several poses of one model (:func:`grasper.verify.verify_many`), in order."""
+    if not len(T_model_scenes):
+        return []
+    T_model_scene = np.asarray(T_model_scenes, dtype=np.float64)
     T_base_object = np.linalg.inv(T_model_scene)
     T_camera_object = np.linalg.inv(scene.T_base_camera) @ T_base_object
     support = None
     if scene.plane is not None:  # the table in the camera frame
         R, t = scene.T_base_camera[:3, :3], scene.T_base_camera[:3, 3]
         support = (R.T @ scene.plane.normal, float(scene.plane.normal @ t + scene.plane.offset))
-    verdict = verify(
+    verdicts = verify_many(
         scene.depth_m,
         frame.intrinsics,
         T_camera_object,
         model,
-        transform(T_model_scene, probe.points),
+        np.stack([transform(T, probe.points) for T in T_model_scene]),
         config.verify,
         probe.colours,
-        rotate(T_model_scene, probe.normals),
+        np.stack([rotate(T, probe.normals) for T in T_model_scene]),
         support,
     )
-    return Pose(T_base_object, verdict)
+    return [Pose(T, verdict) for T, verdict in zip(T_base_object, verdicts)]
 
 
 def _distinct(pose: Pose, kept: list[Pose], config: GrasperConfig) -> bool:
@@ -106,13 +110,12 @@ def _symmetric_poses(frame, scene, scene_cloud, cluster_points, model, best: Pos
     kept = [best]
     floor = best.verdict.score - config.verify.equal_score
     quick = config.refine.model_copy(update={"distances_m": config.refine.symmetric_distances_m})
-    for S in model.symmetries[1:]:
-        T_model_scene = np.linalg.inv(best.T_base_object @ S)
-        pose = _check(frame, scene, cluster_points, model, T_model_scene, config)
-        if pose.verdict.score < floor - config.verify.symmetric_margin:
-            continue  # far off before refinement: not a symmetry of what the camera sees
-        refined = refine(scene_cloud.points, model, T_model_scene, quick)
-        pose = _check(frame, scene, cluster_points, model, refined.T_model_scene, config)
+    turned = [np.linalg.inv(best.T_base_object @ S) for S in model.symmetries[1:]]
+    before = _check_many(frame, scene, cluster_points, model, turned, config)
+    # far off before refinement: not a symmetry of what the camera sees
+    near = [T for T, pose in zip(turned, before) if pose.verdict.score >= floor - config.verify.symmetric_margin]
+    refined = [r.T_model_scene for r in refine_many(scene_cloud.points, model, near, quick)]
+    for pose in _check_many(frame, scene, cluster_points, model, refined, config):
         if pose.verdict.accepted and pose.verdict.score >= floor and _distinct(pose, kept, config):
             kept.append(pose)
     return sorted(kept, key=lambda p: -p.verdict.score)
@@ -148,12 +151,13 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
     def consider(model, hypotheses):
         nonlocal best
         starts = [h.T_model_scene for h in hypotheses]  # matcher hypotheses or coarse ICP results
-        for refined in refine_many(scene_cloud.points, model, starts, config.refine):
-            pose = _check(frame, scene, check_points, model, refined.T_model_scene, config)
-            if pose.verdict.accepted and (best is None or pose.verdict.score > best[0].verdict.score):
-                best = (pose, model)
-            if pose.verdict.score >= config.verify.confident_score:
-                return  # the next hypotheses are weaker ones of the same model
+        refined = [r.T_model_scene for r in refine_many(scene_cloud.points, model, starts, config.refine)]
+        for group in (refined[:1], refined[1:]):  # the likeliest alone: often the one
+            for pose in _check_many(frame, scene, check_points, model, group, config):
+                if pose.verdict.accepted and (best is None or pose.verdict.score > best[0].verdict.score):
+                    best = (pose, model)
+                if pose.verdict.score >= config.verify.confident_score:
+                    return  # the later hypotheses are weaker ones of the same model: not taken
 
     m = config.matching
 

@@ -40,9 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasper.config import VerifyConfig
-from grasper.transforms import rotate, transform
 
-__all__ = ["Verdict", "verify"]
+__all__ = ["Verdict", "verify", "verify_many"]
 
 
 @dataclass(frozen=True)
@@ -59,42 +58,72 @@ class Verdict:
     below: float = 0.0
 
 
-def _fit(depth_m: np.ndarray, intrinsics, T_camera_model, p: np.ndarray, model, config: VerifyConfig) -> tuple:
-    """``p``: the model's dense points posed in the camera frame."""
-    n = rotate(T_camera_model, model.dense_normals)
-    front = (np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)
+def _posed_many(T: np.ndarray, points: np.ndarray, *, move: bool = True) -> np.ndarray:
+    """(S, N, 3): ``points`` turned (and with ``move``, moved) by each of the (S, 4, 4) poses, in one
+    matrix product (N, 3) x (3, 3S).
+    """
+    S = len(T)
+    R = np.ascontiguousarray(T[:, :3, :3].transpose(2, 0, 1)).reshape(3, 3 * S)  # column block s: R_s^T
+    out = (np.asarray(points, dtype=np.float64) @ R).reshape(-1, S, 3)
+    if move:
+        out += T[:, :3, 3]
+    return out.transpose(1, 0, 2)
+
+
+def _fit_many(depth_m: np.ndarray, intrinsics, T: np.ndarray, posed: np.ndarray, model, config: VerifyConfig):
+    """``fit`` and pixels compared per pose; ``posed``: (S, N, 3) the model's dense points in the camera frame.
+
+    The z-buffers of all poses in one pass: each pose renders into its own box of pixels
+    (the bounds of its projection), so no full image is allocated per pose.
+    """
+    S = len(T)
+    normals = _posed_many(T, model.dense_normals, move=False)
+    front = (np.einsum("snj,snj->sn", posed, normals) < 0) & (posed[..., 2] > 1e-3)
     observed = getattr(model, "dense_observed", None)
-    weight = np.ones(len(p)) if observed is None else np.where(observed, 1.0, config.completed_weight)
-    p, weight = p[front], weight[front]
-    if not len(p):
-        return 0.0, 0
+    weight = np.ones(posed.shape[1]) if observed is None else np.where(observed, 1.0, config.completed_weight)
+    fits, compared = np.zeros(S), np.zeros(S, dtype=np.int64)
+    pose, n = np.nonzero(front)
+    if not len(pose):
+        return fits, compared
+    p, weight = posed[pose, n], weight[n]
     s = config.stride
     k = intrinsics
     h, w = depth_m.shape
     u = np.rint((k.fx * p[:, 0] / p[:, 2] + k.cx) / s).astype(np.int64)
     v = np.rint((k.fy * p[:, 1] / p[:, 2] + k.cy) / s).astype(np.int64)
     inside = (u >= 0) & (v >= 0) & (u * s < w) & (v * s < h)
-    u, v, z, weight = u[inside], v[inside], p[inside, 2], weight[inside]
+    pose, u, v, z, weight = pose[inside], u[inside], v[inside], p[inside, 2], weight[inside]
     if not len(z):
-        return 0.0, 0
-    cols = (w + s - 1) // s
-    key = v * cols + u
-    rendered = np.full(((h + s - 1) // s) * cols, np.inf)
+        return fits, compared
+    # each pose's own box of pixels, the boxes one after another
+    u0, v0 = np.full(S, np.iinfo(np.int64).max), np.full(S, np.iinfo(np.int64).max)
+    u1, v1 = np.full(S, -1), np.full(S, -1)
+    np.minimum.at(u0, pose, u)
+    np.minimum.at(v0, pose, v)
+    np.maximum.at(u1, pose, u)
+    np.maximum.at(v1, pose, v)
+    cols = np.where(u1 >= u0, u1 - u0 + 1, 0)
+    area = cols * np.where(v1 >= v0, v1 - v0 + 1, 0)
+    start = np.concatenate([[0], np.cumsum(area)[:-1]])
+    key = start[pose] + (v - v0[pose]) * cols[pose] + (u - u0[pose])
+    rendered = np.full(int(area.sum()), np.inf)
     np.minimum.at(rendered, key, z)  # z-buffer: the nearest point of each pixel
     nearest = z <= rendered[key]
     pixel_weight = np.zeros_like(rendered)
     pixel_weight[key[nearest]] = weight[nearest]  # the weight of the point the pixel shows
-    pixels = np.unique(key)
-    r, wt = rendered[pixels], pixel_weight[pixels]
-    measured = depth_m[(pixels // cols) * s, (pixels % cols) * s].astype(np.float64)
+    pixels, first = np.unique(key, return_index=True)
+    r, wt, owner = rendered[pixels], pixel_weight[pixels], pose[first]
+    measured = depth_m[v[first] * s, u[first] * s].astype(np.float64)
     seen = measured > 0
-    r, measured, wt = r[seen], measured[seen], wt[seen]
+    r, measured, wt, owner = r[seen], measured[seen], wt[seen], owner[seen]
     tol = config.depth_tolerance_m + config.depth_tolerance_rel * r
     agree = np.abs(measured - r) <= tol
     violate = measured > r + tol
-    compared = int(agree.sum() + violate.sum())
-    total = float(wt[agree].sum() + wt[violate].sum())
-    return (float(wt[agree].sum()) / total if total > 0 else 0.0), compared
+    compared = np.bincount(owner, agree | violate, minlength=S).astype(np.int64)
+    good = np.bincount(owner, np.where(agree, wt, 0.0), minlength=S)
+    total = good + np.bincount(owner, np.where(violate, wt, 0.0), minlength=S)
+    fits = np.where(total > 0, good / np.where(total > 0, total, 1.0), 0.0)
+    return fits, compared
 
 
 def _chroma(rgb: np.ndarray, min_brightness: float) -> tuple[np.ndarray, np.ndarray]:
@@ -150,25 +179,62 @@ def verify(
         support_camera: the table as (unit normal, offset) in the camera frame (the height of
             p above it is ``normal @ p + offset``), or None: then ``below`` is not judged.
     """
-    posed = transform(T_camera_model, model.dense)
-    fit, compared = _fit(depth_m, intrinsics, T_camera_model, posed, model, config)
+    normals = None if cluster_normals is None else np.asarray(cluster_normals)[None]
+    return verify_many(
+        depth_m,
+        intrinsics,
+        np.asarray(T_camera_model, dtype=np.float64)[None],
+        model,
+        np.asarray(cluster_model, dtype=np.float64)[None],
+        config,
+        cluster_colours,
+        normals,
+        support_camera,
+    )[0]
+
+
+def verify_many(
+    depth_m: np.ndarray,
+    intrinsics,
+    T_camera_models: np.ndarray,
+    model,
+    cluster_models: np.ndarray,
+    config: VerifyConfig = VerifyConfig(),
+    cluster_colours: np.ndarray | None = None,
+    cluster_normals: np.ndarray | None = None,
+    support_camera: tuple[np.ndarray, float] | None = None,
+) -> list[Verdict]:
+    """:func:`verify` of S poses of one model at once: ``T_camera_models`` (S, 4, 4), ``cluster_models``
+    (S, N, 3) the cluster's points in each pose's model frame, ``cluster_normals`` (S, N, 3) or None;
+    the colours are the cluster's, shared. One verdict per pose, in order.
+    """
+    T = np.asarray(T_camera_models, dtype=np.float64)
+    S, P = cluster_models.shape[:2]
+    posed = _posed_many(T, model.dense)
+    fits, compared = _fit_many(depth_m, intrinsics, T, posed, model, config)
     # one search serves both distances: explained (explained_m) and near enough to excuse (unseen_max_m)
-    dist, idx = model.tree.query(cluster_model, distance_upper_bound=max(config.explained_m, config.unseen_max_m))
+    dist, idx = model.tree.query(
+        np.asarray(cluster_models, dtype=np.float64).reshape(-1, 3),
+        distance_upper_bound=max(config.explained_m, config.unseen_max_m),
+    )
+    dist, idx = dist.reshape(S, P), idx.reshape(S, P)
     explained = dist < config.explained_m
-    coverage_all = float(np.mean(explained)) if len(cluster_model) else 0.0
-    unseen = _unseen(model, cluster_normals, config) if cluster_normals is not None else None
+    coverage_all = explained.mean(axis=1) if P else np.zeros(S)
+    unseen = None
+    if cluster_normals is not None:
+        unseen = _unseen(model, np.asarray(cluster_normals).reshape(-1, 3), config)
+        unseen = None if unseen is None else unseen.reshape(S, P)
     if unseen is not None and config.unseen_max_m > 0 and not getattr(model, "partial", False):
         # a completed record puts a guess of its unseen sides where they are; a partial one has none
         unseen &= dist < config.unseen_max_m
-    counted = ~unseen | explained if unseen is not None else np.ones(len(explained), dtype=bool)
-    coverage = float(explained.sum() / counted.sum()) if counted.any() else 0.0
-    colour = _colour(cluster_colours, model, idx, explained, config)
-    score = fit * coverage * colour
-    below = 0.0
-    if support_camera is not None and len(posed):
+    counted = ~unseen | explained if unseen is not None else np.ones((S, P), dtype=bool)
+    counts = counted.sum(axis=1)
+    coverage = np.where(counts > 0, explained.sum(axis=1) / np.maximum(counts, 1), 0.0)
+    below = np.zeros(S)
+    if support_camera is not None and posed.shape[1]:
         normal, offset = support_camera
         heights = posed @ np.asarray(normal, dtype=np.float64) + float(offset)
-        below = float(np.mean(heights < -config.support_tolerance_m))
+        below = np.mean(heights < -config.support_tolerance_m, axis=1)
     if getattr(model, "partial", False):
         min_coverage = config.min_coverage_partial
     elif getattr(model, "short", False):
@@ -177,12 +243,22 @@ def verify(
         min_coverage = config.min_coverage_fused
     else:
         min_coverage = config.min_coverage
-    accepted = (
-        fit >= config.min_fit
-        and coverage >= min_coverage
-        and coverage_all >= config.min_coverage_all
-        and colour >= config.min_colour
-        and score >= config.min_score
-        and below <= config.max_below_support
-    )
-    return Verdict(fit, coverage, colour, score, compared, bool(accepted), coverage_all, below)
+    out = []
+    for s in range(S):
+        fit, cover = float(fits[s]), float(coverage[s])
+        colour = _colour(cluster_colours, model, idx[s], explained[s], config)
+        score = fit * cover * colour
+        accepted = (
+            fit >= config.min_fit
+            and cover >= min_coverage
+            and coverage_all[s] >= config.min_coverage_all
+            and colour >= config.min_colour
+            and score >= config.min_score
+            and below[s] <= config.max_below_support
+        )
+        out.append(
+            Verdict(
+                fit, cover, colour, score, int(compared[s]), bool(accepted), float(coverage_all[s]), float(below[s])
+            )
+        )
+    return out
