@@ -195,3 +195,35 @@ def test_a_pose_standing_in_the_table_is_refused():
     assert sunk.below == pytest.approx(0.15, abs=0.03)  # the three sides' lower fifth, below the 1 cm tolerance
     assert not sunk.accepted and (sunk.fit, sunk.coverage, sunk.score) == (resting.fit, resting.coverage, resting.score)
     assert verify(depth, k, T, model, face, config).accepted  # no table known: not judged
+
+
+def test_poses_checked_together_get_the_verdicts_each_gets_alone():
+    """``verify_many`` (one product and one search for all poses, a z-buffer box per pose) gives each
+    pose the verdict ``verify`` gives it: right, turned, slid, out of the image and behind the camera."""
+    from scipy.spatial.transform import Rotation
+
+    from grasper.verify import verify_many
+
+    model = _model([_part(*f) for f in SEEN_FOUR] + [_part(0, 1.0, seen=False)], {"frames_fused": 100})
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    depth = np.full((48, 64), 1.0, np.float32)
+    depth[:10] = 0.0  # no readings along the top rows
+    face, normals = _face(2, 1.0)
+    rng = np.random.default_rng(2)
+    poses = []
+    for i in range(12):
+        T = np.diag([1.0, -1.0, -1.0, 1.0])
+        T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec(rng.normal(0.0, 0.4 * (i % 3), 3)).as_matrix()
+        T[:3, 3] = [rng.normal(0.0, 0.03 * (i % 4)), 0.0, 1.0 + HALF]
+        poses.append(T)
+    poses[-2][:3, 3] = [2.0, 0.0, 1.0]  # out of the image
+    poses[-1][2, 3] = -1.0  # behind the camera
+    config = VerifyConfig(stride=1)
+    table = (np.array([0.0, 0.0, -1.0]), 1.0 + 2 * HALF)
+    clusters = np.stack([face] * len(poses))
+    cluster_normals = np.stack([normals] * len(poses))
+    many = verify_many(depth, k, np.stack(poses), model, clusters, config, None, cluster_normals, table)
+    alone = [verify(depth, k, T, model, face, config, None, normals, table) for T in poses]
+    assert many == alone
+    assert 0 < sum(v.accepted for v in alone) < len(alone)  # some accepted, some not
+    assert alone[-1].compared == alone[-2].compared == 0
