@@ -294,9 +294,9 @@ class GraspChooser:
         local = np.stack([corners for corners, _ in hands])  # (K, C, 3)
         grasp_corners = np.matmul(local, np.ascontiguousarray(Ts[:, :3, :3].transpose(0, 2, 1))) + Ts[:, None, :3, 3]
         corners = grasp_corners[:, None] + back[None, :, None, None] * Ts[:, None, None, :3, 2]  # (K, S, C, 3)
+        floors = np.stack([floor for _, floor in hands])[:, None, :]  # (K, 1, C): the same at every step
+        heights = (plane.height(corners.reshape(-1, 3)).reshape(corners.shape[:3]) - floors).reshape(len(Ts), -1)
         corners = corners.reshape(len(Ts), -1, 3)
-        floors = np.stack([np.tile(floor, len(back)) for _, floor in hands])
-        heights = plane.height(corners.reshape(-1, 3)).reshape(len(Ts), -1) - floors
         low = heights < 0
         x0, x1, y0, y1 = plane.footprint
         over = (corners[..., 0] > x0) & (corners[..., 0] < x1) & (corners[..., 1] > y0) & (corners[..., 1] < y1)
@@ -316,11 +316,13 @@ class GraspChooser:
                     clear[k] = False
         todo = np.flatnonzero(clear)
         if len(todo):
-            own = _local_many(Ts[todo], own_base)  # only points within the hand's corners' bounds can be in a box
-            for j, k in enumerate(todo):
-                lo, hi = local[k].min(axis=0), local[k].max(axis=0)
-                inside = own[j][np.all((own[j] >= lo) & (own[j] <= hi), axis=1)]
-                clear[k] = _inside(inside, gripper_link_boxes(openings[k]), 0.0) <= c.own_penetration_points
+            own = _local_many(Ts[todo], own_base)
+            # only points within the bounds of the hand's corners can be in a box
+            lo, hi = local[todo].min(axis=1)[:, None], local[todo].max(axis=1)[:, None]
+            near = np.all((own >= lo) & (own <= hi), axis=2)
+            for j in np.flatnonzero(near.sum(axis=1) > c.own_penetration_points):  # fewer cannot be too many
+                k = todo[j]
+                clear[k] = _inside(own[j][near[j]], gripper_link_boxes(openings[k]), 0.0) <= c.own_penetration_points
         return clear
 
     def _arm_collisions(self, plane, others_tree):
@@ -766,13 +768,11 @@ def _deepening_many(Ts: np.ndarray, openings: np.ndarray, own_base: np.ndarray, 
     np.maximum.at(hi, key, y)
     full = count >= 3  # a width needs 3 points in its bin
     widths = np.where(full, (hi - lo).reshape(len(rows), width), -np.inf)
-    for j, r in enumerate(rows):
-        if not full[j].any():
-            continue
-        w = widths[j]
-        nearest = int(np.flatnonzero(full[j] & (w >= config.engage_width * w[full[j]].max())).min())
-        need = (nearest + 0.5) * step + config.engage_m - depth[r]
-        slides[r] = float(min(max(need, 0.0), config.deepen_max_m))
+    some = full.any(axis=1)
+    wide = full & (widths >= config.engage_width * widths.max(axis=1)[:, None])
+    nearest = np.argmax(wide, axis=1)  # the first bin as wide as that
+    need = (nearest + 0.5) * step + config.engage_m - depth[rows]
+    slides[rows[some]] = np.minimum(np.maximum(need, 0.0), config.deepen_max_m)[some]
     return slides
 
 
