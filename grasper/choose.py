@@ -326,15 +326,28 @@ class GraspChooser:
         return clear
 
     def _arm_collisions(self, plane, others_tree):
+        """``collisions(q, shift=None)``: the arm's links at posture ``q`` (moved by ``shift``, world
+        metres, when given) against the table and the other clusters, one line per hit.
+
+        The pre-grasp posture differs from the grasp's only in base x, y and arm lift, which
+        move every arm link by the same world translation: it is checked as the grasp's link
+        points shifted, the forward kinematics of the last posture kept for it.
+        """
         c = self.config
         x0, x1, y0, y1 = plane.footprint
         shapes = _arm_points(c.arm_points_m)
+        links = [link for link, _ in shapes]
+        last: dict = {}
 
-        def collisions(q) -> list[str]:
+        def collisions(q, shift=None) -> list[str]:
+            key = tuple(q.items())
+            if last.get("q") != key:
+                poses = forward_kinematics_many(links, q)
+                last["q"], last["points"] = key, [transform(T, local) for (_, local), T in zip(shapes, poses)]
             hits = []
-            poses = forward_kinematics_many([link for link, _ in shapes], q)
-            for (link, local), T_world_link in zip(shapes, poses):
-                pts = transform(T_world_link, local)
+            for link, pts in zip(links, last["points"]):
+                if shift is not None:
+                    pts = pts + shift
                 over = (pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0) & (pts[:, 1] < y1)
                 if (plane.height(pts[over]) < c.arm_clearance_m).any():
                     hits.append(f"{link} with the table")
@@ -380,15 +393,13 @@ class GraspChooser:
         robot pushes the base into the table there, and one that drops steeply needs lift.
         """
         back = -self.config.pregrasp_m * T_base_palm[:3, 2]
-        pre = dict(q, odom_x=q["odom_x"] + back[0], odom_y=q["odom_y"] + back[1])
-        pre["arm_lift_joint"] = q["arm_lift_joint"] + back[2]
         lift = JOINTS_BY_NAME["arm_lift_joint"]
-        if not lift.lower <= pre["arm_lift_joint"] <= lift.upper:
+        if not lift.lower <= q["arm_lift_joint"] + back[2] <= lift.upper:
             return False
         clearance = self.config.ik.base_clearance_m
-        if base_penetration(pre["odom_x"], pre["odom_y"], [plane.footprint], clearance).any():
+        if base_penetration(q["odom_x"] + back[0], q["odom_y"] + back[1], [plane.footprint], clearance).any():
             return False
-        return not collisions(pre)
+        return not collisions(q, back)  # base x, y and lift moved: the arm moved by ``back``
 
     def candidates(
         self,

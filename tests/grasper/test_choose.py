@@ -227,7 +227,7 @@ def test_a_pregrasp_that_pushes_the_base_into_the_table_is_refused():
     forward, backward = np.eye(4), np.eye(4)  # the approach (palm z) along +x, away from the robot, and along -x
     forward[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]
     backward[:3, :3] = [[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]
-    nothing = lambda q: []  # noqa: E731 (only the base and the lift are under test)
+    nothing = lambda q, shift=None: []  # noqa: E731 (only the base and the lift are under test)
     assert chooser._pregrasp_clear(q, forward, plane, nothing)  # the pre-grasp backs the base away
     assert not chooser._pregrasp_clear(q, backward, plane, nothing)  # it would drive the base into the table
     # an approach straight down needs the lift 0.1 m higher at the pre-grasp
@@ -476,3 +476,25 @@ def test_poses_settled_and_squared_together_give_what_each_gives_alone():
         for T, S, turn in zip(poses, squared, turns):
             one, one_turn = _squared(T, opening, box, chooser.config)
             assert turn == one_turn and np.allclose(S, one, atol=1e-12)
+
+
+def test_the_pregrasp_arm_check_by_a_shift_is_the_check_of_the_moved_posture():
+    """The pre-grasp posture (base x, y and arm lift moved) is checked as the grasp posture's arm
+    points shifted: the same hits as the forward kinematics of the moved posture."""
+    from sim.config import TableConfig
+
+    t = TableConfig()
+    plane = SupportPlane(np.array([0.0, 0.0, 1.0]), -t.top_z_m, (*t.x_m, *t.y_m), 1000)
+    check = GraspChooser()._arm_collisions(plane, None)
+    rng = np.random.default_rng(4)
+    hit = clear = 0
+    for _ in range(200):
+        q = {n: float(rng.uniform(JOINTS_BY_NAME[n].lower, JOINTS_BY_NAME[n].upper)) for n in arm_joints()}
+        q.update(odom_x=float(rng.uniform(0.1, 0.4)), odom_y=float(rng.uniform(-0.3, 0.3)), odom_t=0.0)
+        back = rng.normal(0.0, 0.05, 3)
+        moved = dict(q, odom_x=q["odom_x"] + back[0], odom_y=q["odom_y"] + back[1])
+        moved["arm_lift_joint"] = q["arm_lift_joint"] + back[2]
+        shifted = check(q, back)
+        assert shifted == check(moved)
+        hit, clear = hit + bool(shifted), clear + (not shifted)
+    assert hit > 10 and clear > 10
