@@ -303,23 +303,29 @@ def upright_sweep(
     if facing:
         view = centre - np.asarray(viewpoint, dtype=np.float64)
         view /= max(np.linalg.norm(view), 1e-9)
-    out = []
-    for u in model_up:
-        R0 = _align(np.asarray(u, dtype=np.float64), n)
-        for R in _about(n, np.radians(np.arange(0.0, 360.0, step_deg))):
-            Rm = R @ R0
-            moved = model_points @ Rm.T
-            # facing the camera, not at a grazing angle (beyond about 78 degrees it sees little)
-            near = (np.asarray(model_normals) @ Rm.T) @ view < -0.2 if facing else None
-            t = centre - (moved[near] if near is not None and near.any() else moved).mean(axis=0)
-            t -= (t @ n) * n
-            # the bottom on the plane: a low percentile, not the lowest point (a record's few stray
-            # points would lift the whole model off the table)
-            t += (-table_height - float(np.percentile(moved @ n, 1.0))) * n
-            T = np.eye(4)
-            T[:3, :3], T[:3, 3] = Rm, t
-            out.append(Hypothesis(np.linalg.inv(T), 0.0))
-    return out
+    turns = _about(n, np.radians(np.arange(0.0, 360.0, step_deg)))
+    Rm = np.concatenate([turns @ _align(np.asarray(u, dtype=np.float64), n) for u in model_up])  # (H, 3, 3)
+    if not len(Rm):
+        return []
+    points = np.asarray(model_points, dtype=np.float64)
+    # every hypothesis at once: a model point p goes to Rm p, so its height is p . (Rm^T n) and
+    # its normal's view cosine normal . (Rm^T view)
+    heights = points @ np.einsum("hji,j->ih", Rm, n)  # (M, H)
+    if facing:
+        # facing the camera, not at a grazing angle (beyond about 78 degrees it sees little)
+        near = (np.asarray(model_normals, dtype=np.float64) @ np.einsum("hji,j->ih", Rm, view)) < -0.2
+        count = near.sum(axis=0)
+        mean = np.where(count[:, None] > 0, (near.T @ points) / np.maximum(count, 1)[:, None], points.mean(axis=0))
+    else:
+        mean = np.broadcast_to(points.mean(axis=0), (len(Rm), 3))
+    t = centre - np.einsum("hij,hj->hi", Rm, mean)  # the model's (near side's) centre on the cluster's
+    t -= (t @ n)[:, None] * n
+    # the bottom on the plane: a low percentile, not the lowest point (a record's few stray
+    # points would lift the whole model off the table)
+    t += (-table_height - np.percentile(heights, 1.0, axis=0))[:, None] * n
+    T = np.tile(np.eye(4), (len(Rm), 1, 1))
+    T[:, :3, :3], T[:, :3, 3] = Rm, t
+    return [Hypothesis(T_model_scene, 0.0) for T_model_scene in np.linalg.inv(T)]
 
 
 class Matcher:
