@@ -53,7 +53,14 @@ from functools import lru_cache
 import numpy as np
 
 from demograsp.hsr.geometry import surface_points
-from demograsp.hsr.gripper import MAX_OPENING_M, PAD_LINKS, PAD_WIDTH_M, fingertip_depth, gripper_link_boxes
+from demograsp.hsr.gripper import (
+    MAX_OPENING_M,
+    PAD_LINKS,
+    PAD_WIDTH_M,
+    fingertip_depth,
+    fingertip_depths,
+    gripper_link_boxes,
+)
 from demograsp.hsr.ik import ARM_SEEDS, base_penetration, palm_pose_jacobian, whole_body_ik
 from demograsp.hsr.kinematics import JOINTS_BY_NAME, forward_kinematics_many
 from grasper.config import ChooseConfig
@@ -657,7 +664,7 @@ def _local_many(Ts: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 def _depths(openings) -> np.ndarray:
     """How far in front of the palm the fingertips reach at each opening, at least 1 cm."""
-    return np.array([max(fingertip_depth(float(o)), 0.01) for o in openings])
+    return np.maximum(fingertip_depths(openings), 0.01)
 
 
 def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: ChooseConfig):
@@ -893,9 +900,14 @@ def _squared_many(Ts: np.ndarray, opening_m: float, own_base: np.ndarray, config
     c, s = np.cos(a)[:, None], np.sin(a)[:, None]
     axis = np.array([axis for axis, _ in turns])[:, None]
     if about_x:  # the inverse turn of each point: x stays, and is within the band already
-        y = np.concatenate([y0[None], c * y0 + s * z0])
-        z = np.concatenate([z0[None], c * z0 - s * y0])
-        band = (z > -depth) & (z < 0.0)
+        y, z = np.empty((1 + len(turns), len(k))), np.empty((1 + len(turns), len(k)))
+        y[0], z[0] = y0, z0
+        np.multiply(c, y0, out=y[1:])
+        y[1:] += s * z0
+        np.multiply(c, z0, out=z[1:])
+        z[1:] -= s * y0
+        band = z > -depth
+        band &= z < 0.0
     else:
         x = np.concatenate([x0[None], np.where(axis == 0, x0, c * x0 + s * y0)])
         y = np.concatenate([y0[None], np.where(axis == 0, c * y0 + s * z0, c * y0 - s * x0)])

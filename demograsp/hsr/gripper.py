@@ -23,6 +23,7 @@ __all__ = [
     "opening_to_motor",
     "motor_to_opening",
     "fingertip_depth",
+    "fingertip_depths",
     "palm_to_pad_depth",
     "approach_opening",
     "GRIPPER_LINKS",
@@ -83,6 +84,11 @@ def opening_to_motor(opening_m: float) -> float:
 def fingertip_depth(opening_m: float) -> float:
     """How far in front of the palm (along its z) the fingertips reach at an opening (m)."""
     return float(np.interp(opening_m, _OPENINGS, _DEPTHS))
+
+
+def fingertip_depths(openings_m) -> np.ndarray:
+    """:func:`fingertip_depth` of each of many openings (m)."""
+    return np.interp(np.asarray(openings_m, dtype=np.float64), _OPENINGS, _DEPTHS)
 
 
 def motor_to_opening(motor_rad: float) -> float:
