@@ -151,9 +151,9 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
     def consider(model, hypotheses):
         nonlocal best
         starts = [h.T_model_scene for h in hypotheses]  # matcher hypotheses or coarse ICP results
-        refined = [r.T_model_scene for r in refine_many(scene_cloud.points, model, starts, config.refine)]
-        for group in (refined[:1], refined[1:]):  # the likeliest alone: often the one
-            for pose in _check_many(frame, scene, check_points, model, group, config):
+        for group in (starts[:1], starts[1:]):  # the likeliest alone first: often the one
+            refined = [r.T_model_scene for r in refine_many(scene_cloud.points, model, group, config.refine)]
+            for pose in _check_many(frame, scene, check_points, model, refined, config):
                 if pose.verdict.accepted and (best is None or pose.verdict.score > best[0].verdict.score):
                     best = (pose, model)
                 if pose.verdict.score >= config.verify.confident_score:
