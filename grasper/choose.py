@@ -679,18 +679,37 @@ def _centred(T: np.ndarray, opening_m: float, own_base: np.ndarray, config: Choo
     return Ts[0], (float(openings[0]) if ok[0] else None)
 
 
+def _slab(local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pose, point) indices, pose-major, of the points within half a finger's width of each pose's
+    closing plane: every test between the fingers looks at these alone.
+    """
+    return np.nonzero(np.abs(local[..., 0]) < PAD_WIDTH_M / 2)
+
+
+def _lowest_highest(k: np.ndarray, values: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per pose 0..K-1, the lowest and the highest of ``values`` whose pose is ``k`` (sorted):
+    inf and -inf where it has none.
+    """
+    lo, hi = np.full(K, np.inf), np.full(K, -np.inf)
+    if len(k):
+        starts = np.flatnonzero(np.concatenate([[True], k[1:] != k[:-1]]))
+        lo[k[starts]] = np.minimum.reduceat(values, starts)
+        hi[k[starts]] = np.maximum.reduceat(values, starts)
+    return lo, hi
+
+
 def _centred_many(Ts: np.ndarray, openings: np.ndarray, own_base: np.ndarray, config: ChooseConfig):
     """:func:`_centred` of (K, 4, 4) palm poses: (poses, openings, ok), ok False where the section is too wide."""
     local = _local_many(Ts, own_base)
     # The band is set by x and z alone, which a slide along y keeps: one slide centres it.
-    band = (
-        (np.abs(local[..., 0]) < PAD_WIDTH_M / 2) & (local[..., 2] > 0.0) & (local[..., 2] < _depths(openings)[:, None])
-    )
+    k, n = _slab(local)
+    z = local[k, n, 2]
+    inside = (z > 0.0) & (z < _depths(openings)[k])
+    lo, hi = _lowest_highest(k[inside], local[k[inside], n[inside], 1], len(Ts))
     Ts, openings, ok = Ts.copy(), np.array(openings, dtype=np.float64), np.ones(len(Ts), dtype=bool)
-    h = np.flatnonzero(band.any(axis=1))
+    h = np.flatnonzero(np.isfinite(lo))
     if len(h):
-        lo = np.where(band[h], local[h, :, 1], np.inf).min(axis=1)
-        hi = np.where(band[h], local[h, :, 1], -np.inf).max(axis=1)
+        lo, hi = lo[h], hi[h]
         Ts[h, :3, 3] = Ts[h, :3, 3] + ((lo + hi) / 2)[:, None] * Ts[h, :3, 1]
         need = hi - lo + config.centre_margin_m
         ok[h] = need <= MAX_OPENING_M
@@ -763,20 +782,19 @@ def _deepening_many(Ts: np.ndarray, openings: np.ndarray, own_base: np.ndarray, 
         return slides
     depth = _depths(openings)
     local = _local_many(Ts, own_base)
-    keep = (
-        (np.abs(local[..., 0]) < PAD_WIDTH_M / 2)
-        & (np.abs(local[..., 1]) <= np.asarray(openings)[:, None] / 2)
-        & (local[..., 2] > 0.0)
-        & (local[..., 2] < (depth + config.deepen_max_m)[:, None])
-    )
-    counts = keep.sum(axis=1)
+    k, n = _slab(local)
+    y, z = local[k, n, 1], local[k, n, 2]
+    keep = (np.abs(y) <= np.asarray(openings)[k] / 2) & (z > 0.0) & (z < (depth + config.deepen_max_m)[k])
+    k, y, z = k[keep], y[keep], z[keep]
+    counts = np.bincount(k, minlength=len(Ts))
     rows = np.flatnonzero(counts >= 10)
     if not len(rows):
         return slides
-    k, n = np.nonzero(keep[rows])
+    enough = counts[k] >= 10
+    k, y, z = k[enough], y[enough], z[enough]
+    k = np.cumsum(counts >= 10)[k] - 1  # the pose's place among ``rows``
     step = config.deepen_bin_m
-    bins = np.floor(local[rows[k], n, 2] / step).astype(np.int64)
-    y = local[rows[k], n, 1]
+    bins = np.floor(z / step).astype(np.int64)
     width = int(bins.max()) + 1
     key = k * width + bins  # one (candidate, depth bin) cell each
     cells = len(rows) * width
@@ -823,18 +841,17 @@ def _seen_through_many(Ts, openings, own_base, own_normals, view: SceneView, con
     if config.seen_through_fraction is None:
         return np.zeros(len(Ts), dtype=bool)
     local = _local_many(Ts, own_base)
-    band = (
-        (np.abs(local[..., 0]) < PAD_WIDTH_M / 2)
-        & (local[..., 2] > 0.0)
-        & (local[..., 2] < _depths(openings)[:, None])
-        & (np.abs(local[..., 1]) <= np.asarray(openings)[:, None] / 2)
-    )
+    k, n = _slab(local)
+    y, z = local[k, n, 1], local[k, n, 2]
+    band = (z > 0.0) & (z < _depths(openings)[k]) & (np.abs(y) <= np.asarray(openings)[k] / 2)
+    k, n = k[band], n[band]
     facing, through, agree = flags if flags is not None else _view_flags(own_base, own_normals, view, config)
     least = config.seen_through_min_points
-    seen_through = np.count_nonzero(band & through, axis=1)
-    compared = seen_through + np.count_nonzero(band & agree, axis=1)
+    K = len(Ts)
+    seen_through = np.bincount(k[through[n]], minlength=K)
+    compared = seen_through + np.bincount(k[agree[n]], minlength=K)
     return (
-        (np.count_nonzero(band & facing, axis=1) >= least)
+        (np.bincount(k[facing[n]], minlength=K) >= least)
         & (compared >= least)
         & (seen_through >= config.seen_through_fraction * compared)
     )
