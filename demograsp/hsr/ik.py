@@ -528,6 +528,9 @@ def _closed_form_ik(T_target, base_xy, boxes, collisions, config: IKConfig, pref
         if tried and np.abs(np.asarray(tried)[:, 2:] - x[2:]).max(axis=1).min() < config.distinct_rad:
             continue  # too like a sample already checked
         tried.append(x)
+        straight = not base_path_blocked(base_xy, x[:2], boxes, config.base_clearance_m)
+        if not straight and prefer_clear_path and round_about is not None:
+            continue  # at best another solution reached round the table: the first is kept
         dpos, dang = pose_error(_palm_pose_x(x), T_target)
         q = dict(zip(WHOLE_BODY_JOINTS, (float(v) for v in x)))
         hits = collisions(q) if collisions is not None else []
@@ -535,7 +538,7 @@ def _closed_form_ik(T_target, base_xy, boxes, collisions, config: IKConfig, pref
             if collided is None:
                 collided = IKResult(False, "in_collision", q, dpos, dang, "collides: " + "; ".join(hits))
             continue
-        if not base_path_blocked(base_xy, x[:2], boxes, config.base_clearance_m):
+        if straight:
             return IKResult(True, "ok", q, dpos, dang, "", len(tried))
         if not prefer_clear_path:
             return IKResult(True, "ok", q, dpos, dang, "reached round an obstacle", len(tried), False)
