@@ -50,7 +50,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 SIZES = (1, 10, 100)
-VARIANT_SCALES = (0.55, 0.65, 0.75, 1.35, 1.5, 1.65, 1.8, 2.0)
+VARIANT_SCALES = (0.55, 0.65, 0.75, 1.35, 1.5, 1.65, 1.8, 2.0, 2.25)
 
 
 def _cli(*args) -> subprocess.CompletedProcess:

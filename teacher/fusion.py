@@ -45,6 +45,8 @@ class FusionConfig(Section):
         min_object_pixels: fewer object pixels than this and a frame is not used.
         icp_voxels_m, icp_distances_m, icp_iterations: the multi-scale ICP, coarse to fine.
         model_refresh_frames: the model surface is re-extracted from the TSDF this often.
+        predict_window_frames: the next frame's pose is predicted from the turn over up to this
+            many frames before the last tracked one (:func:`_predict`).
         icp_max_source_points, icp_max_model_points: caps on the points per ICP level (an
             even spread is kept), so large objects cost no more than small ones.
         lost_fitness, lost_rmse_m: a registration below this fitness or above this RMSE has
@@ -81,6 +83,7 @@ class FusionConfig(Section):
     icp_distances_m: tuple[float, ...] = (0.02, 0.008, 0.005)
     icp_iterations: tuple[int, ...] = (20, 15, 10)
     model_refresh_frames: int = Field(5, ge=1)
+    predict_window_frames: int = Field(8, ge=1)
     icp_max_source_points: int = Field(3000, ge=100)
     icp_max_model_points: int = Field(20000, ge=500)
     lost_fitness: float = 0.5
@@ -242,18 +245,21 @@ class _Model:
         self.config = config
         self.points = np.zeros((0, 3), np.float32)
         self.normals = np.zeros((0, 3), np.float32)
+        self.centre = np.zeros(3)
         self.levels: list[tuple[np.ndarray, np.ndarray]] = []
 
     def refresh(self) -> None:
         pc = self.volume.extract_point_cloud(self.config.model_weight_threshold)
         if "positions" not in pc.point or len(pc.point.positions) == 0:
             return
-        self.points = pc.point.positions.numpy()
-        self.normals = pc.point.normals.numpy()
+        # the volume's hash map hands its blocks out in an order that changes from run to run:
+        # in a fixed order, the points each level keeps (and so the tracking) are the same every run
+        self.points, self.normals = _ordered(pc.point.positions.numpy(), pc.point.normals.numpy())
+        self.centre = self.points.astype(np.float64).mean(axis=0)
         self.levels = []
         for voxel in self.config.icp_voxels_m:
             down = pc.voxel_down_sample(voxel)
-            points, normals = down.point.positions.numpy(), down.point.normals.numpy()
+            points, normals = _ordered(down.point.positions.numpy(), down.point.normals.numpy())
             keep = _spread(len(points), self.config.icp_max_model_points)
             self.levels.append((points[keep], normals[keep]))
 
@@ -263,6 +269,12 @@ class _Model:
         eye = np.linalg.inv(T_camera_model)[:3, 3]
         facing = np.einsum("ij,ij->i", normals, eye - points) > 0
         return _cloud(points[facing], normals[facing])
+
+
+def _ordered(points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (and their normals) sorted by position: x, then y, then z."""
+    order = np.lexsort((points[:, 2], points[:, 1], points[:, 0]))
+    return points[order], normals[order]
 
 
 def _downsample(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -353,22 +365,33 @@ def _relocalise(source_points: np.ndarray, model: _Model, config: FusionConfig) 
     return result.transformation if result.fitness > 0.2 else None
 
 
-def _predict(poses: np.ndarray, good: list[int], t: int) -> np.ndarray:
-    """The pose of frame ``t`` if the hand keeps turning as it did between the last two tracked
-    frames (constant velocity, per frame); the last pose when only one is known.
+def _predict(poses: np.ndarray, good: list[int], t: int, centre_model: np.ndarray, window: int) -> np.ndarray:
+    """The pose of frame ``t`` if the hand keeps turning as it did over the last tracked frames.
+
+    Constant velocity, per frame, measured between the last tracked frame and the earliest
+    tracked one at most ``window`` frames before it (over one frame, the noise of two poses
+    multiplied by a long gap puts the prediction far off): the turn about ``centre_model``
+    (the model's centre, model frame) and the straight motion of that centre. The last pose
+    when only one is known.
     """
     from scipy.spatial.transform import Rotation
 
     if len(good) < 2:
         return poses[good[-1]]
-    a, b = good[-2], good[-1]
-    step = poses[b] @ np.linalg.inv(poses[a])  # motion from a to b, in the camera frame
+    b = good[-1]
+    a = good[-2]
+    for k in reversed(good[:-1]):
+        if b - k > window:
+            break
+        a = k
     rate = (t - b) / max(b - a, 1)
-    rotvec = Rotation.from_matrix(step[:3, :3]).as_rotvec() * rate
-    moved = np.eye(4)
-    moved[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
-    moved[:3, 3] = step[:3, 3] * rate
-    return moved @ poses[b]
+    turn = poses[b][:3, :3] @ poses[a][:3, :3].T  # the turn from a to b, in the camera frame
+    centre_a = poses[a][:3, :3] @ centre_model + poses[a][:3, 3]
+    centre_b = poses[b][:3, :3] @ centre_model + poses[b][:3, 3]
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_rotvec(Rotation.from_matrix(turn).as_rotvec() * rate).as_matrix() @ poses[b][:3, :3]
+    out[:3, 3] = centre_b + rate * (centre_b - centre_a) - out[:3, :3] @ centre_model
+    return out
 
 
 def _relocalise_bound_deg(poses: np.ndarray, good: list[int], t: int, config: FusionConfig) -> float:
@@ -442,10 +465,14 @@ def track_and_fuse(
             model.refresh()
             good.append(t)
             continue
-        T_pred = _predict(poses, good, t)
+        T_pred = _predict(poses, good, t, model.centre, config.predict_window_frames)
         result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
         ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
         T_model_camera = result.transformation.numpy()
+        if ok and t - good[-1] > 1:
+            # after a gap, ICP from a doubtful prediction can settle on a turned copy of a
+            # symmetric shape: a registration far from the prediction is not believed
+            ok = _rotation_deg(T_model_camera @ T_pred) <= _relocalise_bound_deg(poses, good, t, config)
         how = "tracked"
         if not ok:
             guess = _relocalise(frame.points, model, config)

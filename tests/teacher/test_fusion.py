@@ -34,3 +34,38 @@ def test_points_most_frames_call_hand_are_dropped_and_unseen_ones_kept():
     assert keep.tolist() == [True, False, True, True]
     lost = Track(track.T_camera_model, ["lost"] * frames, track.fitness, track.rmse_m)
     assert object_consensus(points, labels, depth_mm, K, lost, FusionConfig()).all()  # no frames, no votes
+
+
+def _turning(t: float, centre: np.ndarray) -> np.ndarray:
+    """T_camera_model of a steady turn (3 deg per frame about a tilted axis through the moving ``centre``)."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_rotvec(np.radians(3.0 * t) * np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2]))
+    T = np.eye(4)
+    T[:3, :3] = R.as_matrix()
+    where = np.array([0.02, -0.01, 0.5]) + t * np.array([0.001, 0.0, -0.0005])  # the centre, camera frame
+    T[:3, 3] = where - T[:3, :3] @ centre
+    return T
+
+
+def test_the_prediction_carries_a_steady_turn_across_a_gap():
+    from teacher.fusion import _predict
+
+    centre = np.array([0.01, 0.03, -0.02])  # the model's centre, model frame
+    poses = np.stack([_turning(t, centre) for t in range(40)])
+    good = [0, 1, 2, 3, 5, 6]  # frame 4 lost, then a gap of 20 frames (a 60-degree turn)
+    for window in (1, 8):
+        predicted = _predict(poses, good, 26, centre, window)
+        assert np.allclose(predicted, poses[26], atol=1e-9)
+    # the velocity over a window of frames, not the last two: the last pose 1 degree off puts the
+    # prediction 20 frames later 21 degrees off with a velocity over one frame, 4.3 over six
+    noisy = poses.copy()
+    noisy[6, :3, :3] = _turning(-1 / 3, np.zeros(3))[:3, :3] @ poses[6, :3, :3]
+    noisy[6, :3, 3] = poses[6, :3, :3] @ centre + poses[6, :3, 3] - noisy[6, :3, :3] @ centre
+
+    def off_deg(window):
+        R = _predict(noisy, good, 26, centre, window)[:3, :3] @ poses[26, :3, :3].T
+        return np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+
+    assert off_deg(1) > 15.0
+    assert off_deg(8) < 5.0
