@@ -70,6 +70,9 @@ class FusionConfig(Section):
             that see it labelled it object (a hand part the segmenter called object in a
             few frames is voted out by the others: hand and object move together, so the
             model frame alone cannot tell them apart).
+        stray_gap_m, stray_min_share: the fused object surface falls into pieces joined within
+            the gap; pieces with fewer than this share of the largest one's points are dropped
+            (:func:`main_surface`; 0: none are).
     """
 
     voxel_size_m: float = Field(0.003, gt=0.0005, le=0.02)
@@ -98,6 +101,8 @@ class FusionConfig(Section):
     consensus_frames: int = Field(60, ge=1)
     consensus_tolerance_m: float = Field(0.006, gt=0)
     consensus_min_share: float = Field(0.5, ge=0, le=1)
+    stray_gap_m: float = Field(0.015, gt=0)
+    stray_min_share: float = Field(0.05, ge=0, le=1)
 
 
 @dataclass
@@ -567,6 +572,30 @@ def object_consensus(
         votes_all[seen] += 1
         votes_object[seen] += said[sees & (said > 0)] == label
     return (votes_all == 0) | (votes_object >= config.consensus_min_share * votes_all)
+
+
+def main_surface(points_model: np.ndarray, config: FusionConfig) -> np.ndarray:
+    """Which fused object points belong to the object's body: a boolean mask.
+
+    The points fall into pieces, each joined within ``stray_gap_m``. The largest piece stays,
+    and so does every piece with at least ``stray_min_share`` of its points; smaller pieces
+    apart from those are dropped: background or arm the segmenter called object in a few
+    frames, fused into small scraps away from the object (a scrap of wall 0.37 m behind a
+    banana). All stay when the share is 0.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(points_model)
+    if n == 0 or config.stray_min_share <= 0:
+        return np.ones(n, dtype=bool)
+    pairs = cKDTree(points_model).query_pairs(config.stray_gap_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, piece = connected_components(graph, directed=False)
+    sizes = np.bincount(piece)
+    kept = (sizes >= config.stray_min_share * sizes.max()) | (sizes == sizes.max())
+    return kept[piece]
 
 
 def _close_loop(track: Track, frames, config: FusionConfig) -> int:

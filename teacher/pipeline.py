@@ -377,10 +377,13 @@ def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, confi
 
 
 def _consensus(fusion, labels, frames: DemoFrames, points, normals, colors):
-    """The fused object points the frames agree are object (:func:`teacher.fusion.object_consensus`)."""
-    from teacher.fusion import object_consensus
+    """The fused object points the frames agree are object (:func:`teacher.fusion.object_consensus`),
+    small scraps apart from the object's body left out (:func:`teacher.fusion.main_surface`).
+    """
+    from teacher.fusion import main_surface, object_consensus
 
     keep = object_consensus(points, labels, frames.depth_mm, frames.intrinsics, fusion.track, fusion.config)
+    keep[keep] = main_surface(points[keep], fusion.config)  # and small scraps away from the object go
     return points[keep], normals[keep], (colors[keep] if colors is not None else None)
 
 
@@ -412,6 +415,11 @@ def _record(
     faces = mesh.triangle.indices.numpy().astype(np.int64)
     # the surface where the frames agree it is object (as the cloud); faces of dropped vertices go
     keep = object_consensus(vertices_model, labels, frames.depth_mm, frames.intrinsics, fusion.track, fusion.config)
+    if len(obj_points) and keep.any():  # and, as the cloud, no scraps apart from the object's body
+        from scipy.spatial import cKDTree
+
+        near, _ = cKDTree(obj_points).query(vertices_model[keep], distance_upper_bound=fusion.config.stray_gap_m)
+        keep[keep] = np.isfinite(near)
     faces = faces[keep[faces].all(axis=1)]
     used = np.unique(faces)
     remap = np.full(len(vertices_model), -1, np.int64)

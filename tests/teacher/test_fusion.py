@@ -69,3 +69,26 @@ def test_the_prediction_carries_a_steady_turn_across_a_gap():
 
     assert off_deg(1) > 15.0
     assert off_deg(8) < 5.0
+
+
+def test_small_scraps_apart_from_the_object_are_dropped_and_its_pieces_kept():
+    from teacher.fusion import main_surface
+
+    rng = np.random.default_rng(0)
+
+    def patch(centre, count, size=0.04):  # a dense square of surface, 3 mm spacing or less
+        side = int(np.ceil(np.sqrt(count)))
+        u, v = np.meshgrid(np.linspace(0, size, side), np.linspace(0, size, side))
+        return (np.stack([u.ravel(), v.ravel(), np.zeros(side * side)], axis=1) + centre)[:count]
+
+    body = patch(np.zeros(3), 400)  # the object, 2 mm spacing
+    handle = patch(np.array([0.0, 0.08, 0.0]), 100, 0.02)  # a piece of it the fusion left apart: a quarter
+    scrap = patch(np.array([0.3, 0.0, 0.1]), 12, 0.01)  # a bit of wall, fused
+    near_scrap = patch(np.array([0.045, 0.0, 0.0]), 6, 0.004)  # 5 mm from the body: joined to it
+    points = np.concatenate([body, handle, scrap, near_scrap])
+    keep = main_surface(points, FusionConfig())
+    assert keep[:500].all() and not keep[500:512].any() and keep[512:].all()
+    order = rng.permutation(len(points))
+    assert (main_surface(points[order], FusionConfig()) == keep[order]).all()  # the order does not matter
+    assert main_surface(points, FusionConfig(stray_min_share=0.0)).all()
+    assert main_surface(np.zeros((0, 3)), FusionConfig()).shape == (0,)
