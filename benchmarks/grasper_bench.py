@@ -17,7 +17,8 @@ a development figure and must never be reported as a result.
    frame. A case succeeds when the object's best entry has the right name and ADD-S below
    10% of the object's diameter (ADD-S: mean over the record's points posed by the estimate
    of the distance to the closest point of the record posed by the truth; a taught record's
-   frame is tied to the true object by its demonstration's ground truth, ``alignment.json``).
+   frame is tied to the true object by its demonstration's ground truth, ``alignment.json``;
+   the diameter is the true mesh's, not the record's).
    A wrong identity is an entry whose name is not the object at its place. Scenes of objects
    outside a half library must give empty lists (each half against the other's scenes).
 2. Latency. Libraries of 1, 10 and 100 records (the 100 are the records plus scaled copies,
@@ -182,13 +183,24 @@ def render_scenes(objects, singles: int, multi: int, seed0: int, object_dir) -> 
 # Accuracy --------------------------------------------------------------------------------
 
 
-def accuracy(planner, scenes, records, alignment) -> dict:
+def true_diameters(names, object_dir) -> dict[str, float]:
+    """Each object's diameter (m) from its true mesh (the benchmark may read the sim's objects)."""
+    from grasper.metrics import diameter
+    from sim.world.objects import object_mesh, resolve_object
+
+    dirs = [object_dir] if object_dir else []
+    return {n: diameter(np.asarray(object_mesh(resolve_object(n, dirs)).vertices)) for n in names}
+
+
+def accuracy(planner, scenes, records, alignment, diam: dict[str, float]) -> dict:
+    """ADD-S of each case against 10% of ``diam``: the TRUE object's diameter (a record's own
+    would grow with any stray surface it holds, and loosen its threshold).
+    """
     from demograsp.protocol import SceneFrame
-    from grasper.metrics import add_s, diameter
+    from grasper.metrics import add_s
     from grasper.transforms import transform
 
     points = {n: np.asarray(r.geometry.points_m, dtype=float) for n, r in records.items()}
-    diam = {n: diameter(p) for n, p in points.items()}
     align = {n: np.asarray(alignment[n], dtype=float).reshape(4, 4) for n in records}
     rows, wrong, entries = [], 0, 0
     for scene in scenes:
@@ -443,7 +455,7 @@ def main() -> int:
     from grasper.planner import GraspPlanner
 
     planner = GraspPlanner(list(records.values()), config)
-    acc = accuracy(planner, scenes, records, alignment)
+    acc = accuracy(planner, scenes, records, alignment, true_diameters(sorted(records), ycb))
     empty = empty_scenes(records, scenes, config)
     for kind in ("single", "multi"):
         if kind in acc:

@@ -70,9 +70,10 @@ class FusionConfig(Section):
             that see it labelled it object (a hand part the segmenter called object in a
             few frames is voted out by the others: hand and object move together, so the
             model frame alone cannot tell them apart).
-        stray_gap_m, stray_min_share: the fused object surface falls into pieces joined within
-            the gap; pieces with fewer than this share of the largest one's points are dropped
-            (:func:`main_surface`; 0: none are).
+        stray_gap_m, stray_min_share, stray_far_m: the fused object surface falls into pieces
+            joined within the gap; pieces with fewer than this share of the largest one's
+            points, all of them farther than ``stray_far_m`` from the larger ones, are dropped
+            (:func:`main_surface`; share 0: none are).
     """
 
     voxel_size_m: float = Field(0.003, gt=0.0005, le=0.02)
@@ -103,6 +104,7 @@ class FusionConfig(Section):
     consensus_min_share: float = Field(0.5, ge=0, le=1)
     stray_gap_m: float = Field(0.015, gt=0)
     stray_min_share: float = Field(0.05, ge=0, le=1)
+    stray_far_m: float = Field(0.05, ge=0)
 
 
 @dataclass
@@ -578,10 +580,11 @@ def main_surface(points_model: np.ndarray, config: FusionConfig) -> np.ndarray:
     """Which fused object points belong to the object's body: a boolean mask.
 
     The points fall into pieces, each joined within ``stray_gap_m``. The largest piece stays,
-    and so does every piece with at least ``stray_min_share`` of its points; smaller pieces
-    apart from those are dropped: background or arm the segmenter called object in a few
-    frames, fused into small scraps away from the object (a scrap of wall 0.37 m behind a
-    banana). All stay when the share is 0.
+    and so does every piece with at least ``stray_min_share`` of its points (the body);
+    smaller pieces all farther than ``stray_far_m`` from the body are dropped: background or
+    arm the segmenter called object in a few frames, fused into small scraps away from the
+    object (a scrap of wall 0.37 m behind a banana). Nearer ones stay (the object seen in
+    pieces). All stay when the share is 0.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -594,8 +597,14 @@ def main_surface(points_model: np.ndarray, config: FusionConfig) -> np.ndarray:
     graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, piece = connected_components(graph, directed=False)
     sizes = np.bincount(piece)
-    kept = (sizes >= config.stray_min_share * sizes.max()) | (sizes == sizes.max())
-    return kept[piece]
+    body = ((sizes >= config.stray_min_share * sizes.max()) | (sizes == sizes.max()))[piece]
+    if body.all():
+        return body
+    # a small piece near the body is most likely the object seen in pieces (past a finger)
+    near, _ = cKDTree(points_model[body]).query(points_model[~body], distance_upper_bound=config.stray_far_m)
+    close = np.zeros(len(sizes), dtype=bool)
+    close[piece[~body][np.isfinite(near)]] = True
+    return body | close[piece]
 
 
 def _close_loop(track: Track, frames, config: FusionConfig) -> int:

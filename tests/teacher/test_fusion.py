@@ -85,9 +85,11 @@ def test_small_scraps_apart_from_the_object_are_dropped_and_its_pieces_kept():
     handle = patch(np.array([0.0, 0.08, 0.0]), 100, 0.02)  # a piece of it the fusion left apart: a quarter
     scrap = patch(np.array([0.3, 0.0, 0.1]), 12, 0.01)  # a bit of wall, fused
     near_scrap = patch(np.array([0.045, 0.0, 0.0]), 6, 0.004)  # 5 mm from the body: joined to it
-    points = np.concatenate([body, handle, scrap, near_scrap])
+    apart = patch(np.array([0.0, -0.035, 0.0]), 4, 0.003)  # 35 mm from it: small, but near (past a finger)
+    points = np.concatenate([body, handle, scrap, near_scrap, apart])
     keep = main_surface(points, FusionConfig())
     assert keep[:500].all() and not keep[500:512].any() and keep[512:].all()
+    assert not main_surface(points, FusionConfig(stray_far_m=0.02))[-4:].any()
     order = rng.permutation(len(points))
     assert (main_surface(points[order], FusionConfig()) == keep[order]).all()  # the order does not matter
     assert main_surface(points, FusionConfig(stray_min_share=0.0)).all()
