@@ -1,0 +1,110 @@
+"""Tracking benchmark: the teacher's tracking and fusion stage alone, against ground truth, run several times.
+
+Usage: python benchmarks/tracking_bench.py DEMO_DIR [DEMO_DIR ...] [--runs 3] [--json out/tracking_bench.json]
+
+Each simulated demonstration folder is segmented once (the shipped segmenter: segmentation is
+deterministic), then tracked and fused ``--runs`` times (``teacher.fusion.track_and_fuse``;
+Open3D's parallel ICP sums in a different order each run, so runs differ). Every fused frame's
+pose is compared with gt/ (allowed here, in a benchmark), both taken relative to the first
+fused frame: the rotation angle and how far the object's origin is put off, RMS and max, and
+the frames off by more than 5 degrees. Prints a row per run, and writes a JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def _angle_deg(R: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(R[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+class _Quiet:
+    def update(self, n: int) -> None:
+        pass
+
+
+def errors(track, T_camera_object: np.ndarray) -> dict:
+    """Per fused frame: the tracked pose against the true one, both relative to the first fused frame."""
+    used = np.flatnonzero(track.used)
+    first = track.first
+    rot, trans = [], []
+    for t in used:
+        E = np.linalg.inv(track.T_camera_model[t] @ T_camera_object[first]) @ T_camera_object[t]
+        rot.append(_angle_deg(E))
+        trans.append(float(np.linalg.norm(E[:3, 3])))
+    rot, trans = np.array(rot), np.array(trans)
+    return {
+        "frames_used": len(used),
+        "rot_rms_deg": float(np.sqrt(np.mean(rot**2))),
+        "rot_max_deg": float(rot.max()),
+        "trans_rms_mm": 1000 * float(np.sqrt(np.mean(trans**2))),
+        "trans_max_mm": 1000 * float(trans.max()),
+        "frames_over_5_deg": int((rot > 5.0).sum()),
+        "loop_edges": int(track.loop_edges),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("demos", nargs="+", type=Path, help="simulated demonstration folders (with gt/)")
+    parser.add_argument("--runs", type=int, default=3, help="tracking runs per folder")
+    parser.add_argument("--json", type=Path, default=ROOT / "out" / "tracking_bench.json")
+    args = parser.parse_args()
+
+    import open3d as o3d
+
+    from demograsp.demo_folder import read_demo_folder
+    from demograsp.errors import InputError
+    from teacher import pipeline
+    from teacher.config import TeacherConfig
+    from teacher.frames import load_frames
+
+    config = TeacherConfig()
+    rows = []
+    for demo in args.demos:
+        frames = load_frames(demo, False)
+        labels = pipeline._labels(frames, config, _Quiet())[0]
+        _, gt = read_demo_folder(demo).gt()
+        for run in range(args.runs):
+            row = {"demo": demo.name, "run": run}
+            try:
+                with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+                    fusion = pipeline._fuse(frames, labels, config)
+                row.update(errors(fusion.track, gt["T_camera_object"]))
+            except InputError as exc:
+                row["refused"] = str(exc)
+            rows.append(row)
+            if "refused" in row:
+                print(f"{demo.name:>24} run {run}: refused: {row['refused']}", flush=True)
+            else:
+                print(
+                    f"{demo.name:>24} run {run}: {row['frames_used']} frames, rotation RMS/max "
+                    f"{row['rot_rms_deg']:.2f}/{row['rot_max_deg']:.1f} deg, translation RMS/max "
+                    f"{row['trans_rms_mm']:.1f}/{row['trans_max_mm']:.1f} mm, "
+                    f"{row['frames_over_5_deg']} frames over 5 deg",
+                    flush=True,
+                )
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    report = {
+        "benchmark": "tracking",
+        "runs": args.runs,
+        "machine": {"platform": platform.platform(), "python": platform.python_version()},
+        "rows": rows,
+    }
+    args.json.write_text(json.dumps(report, indent=1))
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
