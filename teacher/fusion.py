@@ -259,8 +259,8 @@ class _Model:
         pc = self.volume.extract_point_cloud(self.config.model_weight_threshold)
         if "positions" not in pc.point or len(pc.point.positions) == 0:
             return
-        # the volume's hash map hands its blocks out in an order that changes from run to run:
-        # in a fixed order, the points each level keeps (and so the tracking) are the same every run
+        # the volume hands its points out in its hash map's order: sorted, the points each level
+        # keeps do not depend on that order (Open3D's parallel ICP still differs run to run)
         self.points, self.normals = _ordered(pc.point.positions.numpy(), pc.point.normals.numpy())
         self.centre = self.points.astype(np.float64).mean(axis=0)
         self.levels = []
