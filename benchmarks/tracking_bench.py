@@ -64,7 +64,7 @@ def main() -> int:
     import open3d as o3d
 
     from demograsp.demo_folder import read_demo_folder
-    from demograsp.errors import InputError
+    from demograsp.errors import DemoGraspError, InputError
     from teacher import pipeline
     from teacher.config import TeacherConfig
     from teacher.frames import load_frames
@@ -72,9 +72,19 @@ def main() -> int:
     config = TeacherConfig()
     rows = []
     for demo in args.demos:
-        frames = load_frames(demo, False)
+        try:
+            frames = load_frames(demo, False)
+            _, gt = read_demo_folder(demo).gt()
+        except DemoGraspError as exc:
+            print(f"tracking_bench: {demo}: {exc} (a folder of `demograsp sim record-demo`, with gt/)", file=sys.stderr)
+            return 2
+        if "T_camera_object" not in gt:
+            print(
+                f"tracking_bench: {demo}: no ground truth (gt/); record it with `demograsp sim record-demo`",
+                file=sys.stderr,
+            )
+            return 2
         labels = pipeline._labels(frames, config, _Quiet())[0]
-        _, gt = read_demo_folder(demo).gt()
         for run in range(args.runs):
             row = {"demo": demo.name, "run": run}
             try:
