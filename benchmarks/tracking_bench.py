@@ -24,10 +24,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def _angle_deg(R: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(R[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))))
-
-
 class _Quiet:
     def update(self, n: int) -> None:
         pass
@@ -35,14 +31,14 @@ class _Quiet:
 
 def errors(track, T_camera_object: np.ndarray) -> dict:
     """Per fused frame: the tracked pose against the true one, both relative to the first fused frame."""
+    from demograsp.geometry import pose_error
+
     used = np.flatnonzero(track.used)
     first = track.first
-    rot, trans = [], []
-    for t in used:
-        E = np.linalg.inv(track.T_camera_model[t] @ T_camera_object[first]) @ T_camera_object[t]
-        rot.append(_angle_deg(E))
-        trans.append(float(np.linalg.norm(E[:3, 3])))
-    rot, trans = np.array(rot), np.array(trans)
+    # the object as tracked (the first frame's true pose carried by the tracked motion) against the truth
+    pairs = [pose_error(track.T_camera_model[t] @ T_camera_object[first], T_camera_object[t]) for t in used]
+    trans = np.array([p[0] for p in pairs])
+    rot = np.degrees([p[1] for p in pairs])
     return {
         "frames_used": len(used),
         "rot_rms_deg": float(np.sqrt(np.mean(rot**2))),
