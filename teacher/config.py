@@ -15,6 +15,7 @@ from demograsp.config import Section
 from teacher.completion import CompletionConfig
 from teacher.fusion import FusionConfig
 from teacher.grasp import GraspConfig
+from teacher.hand_colour import HandColourConfig
 from teacher.hand_fit import HandFitConfig
 from teacher.merge import MergeConfig
 from teacher.record import RecordConfig
@@ -37,6 +38,7 @@ class TeacherConfig(Section):
     fusion: FusionConfig = FusionConfig()
     completion: CompletionConfig = CompletionConfig()
     hand_fit: HandFitConfig = HandFitConfig()
+    hand_colour: HandColourConfig = HandColourConfig()
     grasp: GraspConfig = GraspConfig()
     record: RecordConfig = RecordConfig()
     merge: MergeConfig = MergeConfig()

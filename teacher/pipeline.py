@@ -210,15 +210,33 @@ class Teacher:
                 f"{frames.root}: the object could not be reconstructed ({len(obj_points)} surface points); "
                 "keep it in view, about 0.3-0.8 m from the camera"
             )
-        fit = stages.run("hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg)
+        fit, hand_points, hand_normals, hand_colors = stages.run(
+            "hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg
+        )
+        from teacher.hand_colour import split_by_colour
         from teacher.hand_fit import on_hand_surface
 
         on_hand = on_hand_surface(obj_points, obj_normals, fit, cfg.hand_fit)
+        # and, by colour: fingers farther from the fitted hand than that, and object surface
+        # fused as hand (a small object held before the palm)
+        by_colour, object_coloured = split_by_colour(
+            obj_points, obj_colors, hand_points, hand_colors, fit.mesh_vertices_m, fit.mesh_faces, cfg.hand_colour
+        )
+        by_colour &= ~on_hand
+        on_hand |= by_colour
         if len(obj_points) - on_hand.sum() < 50:  # nearly all of it "on the hand": the fit, not the surface, is wrong
-            on_hand[:] = False
+            on_hand[:] = by_colour[:] = False
         share_on_hand = float(on_hand.mean())
+        share_by_colour = float(by_colour.mean())
+        removed_points = obj_points[on_hand]
         obj_points, obj_normals = obj_points[~on_hand], obj_normals[~on_hand]
         obj_colors = obj_colors[~on_hand] if obj_colors is not None else None
+        # the share of the object surface that came from the hand volume
+        share_from_hand = float(object_coloured.sum() / max(1, len(obj_points) + object_coloured.sum()))
+        if object_coloured.any():  # then obj_colors is not None: split_by_colour needs them
+            obj_points = np.concatenate([obj_points, hand_points[object_coloured]])
+            obj_normals = np.concatenate([obj_normals, hand_normals[object_coloured]])
+            obj_colors = np.concatenate([obj_colors, hand_colors[object_coloured]])
         completed = None
         all_points, all_normals, all_colors = obj_points, obj_normals, obj_colors
         if completion:
@@ -250,6 +268,8 @@ class Teacher:
             "segmentation_confidence": seg_confidence,
             "grasp_width_m": float(grasp.width_m),
             "object_points_on_hand": share_on_hand,
+            "object_points_hand_coloured": share_by_colour,
+            "object_points_from_hand": share_from_hand,
         }
         provenance = {
             "teacher": "demograsp teach",
@@ -288,6 +308,7 @@ class Teacher:
             provenance,
             cfg,
             completed,
+            removed_points,
         )
         warnings = []
         if completed is not None and completed.confidence < cfg.completion.warn_below_confidence:
@@ -352,15 +373,17 @@ def _with_completion(points, normals, colors, completed):
 
 
 def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, config: TeacherConfig):
+    """The hand fit, with the fused hand surface it was fitted to (model frame): points, normals, colours."""
     from teacher.fusion import MASK_HAND, object_consensus
     from teacher.hand_fit import HandObservation, fit_hand
 
-    hand_points, hand_normals, _ = _cloud_arrays(fusion.hand_cloud())
+    hand_points, hand_normals, hand_colors = _cloud_arrays(fusion.hand_cloud())
     # as the object: hand surface most frames that see it call object is the object's
     keep = object_consensus(
         hand_points, labels, frames.depth_mm, frames.intrinsics, fusion.track, fusion.config, MASK_HAND
     )
     hand_points, hand_normals = hand_points[keep], hand_normals[keep]
+    hand_colors = hand_colors[keep] if hand_colors is not None else None
     if len(hand_points) < config.hand_fit.min_hand_points:
         raise InputError(
             f"{frames.root}: too little of the hand was reconstructed ({len(hand_points)} points); "
@@ -373,7 +396,7 @@ def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, confi
         obj_normals,
         _silhouettes(fusion, labels, frames.intrinsics, config.silhouette_frames),
     )
-    return fit_hand(observation, config.hand_fit)
+    return fit_hand(observation, config.hand_fit), hand_points, hand_normals, hand_colors
 
 
 def _consensus(fusion, labels, frames: DemoFrames, points, normals, colors):
@@ -402,6 +425,7 @@ def _record(
     provenance,
     config: TeacherConfig,
     completed=None,
+    removed_points=None,
 ):
     from library.record import Geometry, Grasp, Hand, Record
     from teacher.record import decimate, symmetry_estimate, thumbnail_png, transform_points
@@ -419,6 +443,9 @@ def _record(
         from scipy.spatial import cKDTree
 
         near, _ = cKDTree(obj_points).query(vertices_model[keep], distance_upper_bound=fusion.config.stray_gap_m)
+        if removed_points is not None and len(removed_points):  # nor the hand surface taken out of the cloud
+            nearer = cKDTree(removed_points).query(vertices_model[keep])[0] < near
+            near[nearer] = np.inf
         keep[keep] = np.isfinite(near)
     faces = faces[keep[faces].all(axis=1)]
     used = np.unique(faces)
