@@ -201,6 +201,15 @@ class VerifyConfig(Section):
     cracker box's face where the fingers were), and 0.9 lost 18 of 130 cases of the grasper
     benchmark; what told a yellow duck from a taught banana there at 0.9 is told by the
     table now (``max_below_support``: the banana posed on the duck stood 8-25% in it).
+    A record of a whole turn, completed (or from a mesh), needs score 0.58: once the teacher
+    told its hand and object surface apart by colour, the taught lego explained the duck's
+    cluster at 0.45-0.55 (coverage 0.90-0.97, fit 0.66-0.71, colour 0.66-0.83) in 4 of 5
+    scenes without a duck in the library, while right poses of such records scored 0.60-0.99
+    on the 139 entries of the grasper benchmark (the lowest: a soup can among neighbours).
+    Such a record must also explain 0.78 of every cluster point (``min_coverage_all_full``):
+    the taught duck explained a lego brick's cluster at score 0.65-0.75 (fit 0.96-0.99, coverage
+    0.80-0.82 of what it could explain, 0.73-0.75 of all) in 3 of 5 scenes without a lego in
+    the library; right poses of such records explained 0.81 or more of all on those 139.
 
     Attributes:
         stride: pixel step of the rendered check.
@@ -216,7 +225,9 @@ class VerifyConfig(Section):
             refused for the sides it never saw, while what it did see must match.
         completed_weight: in ``fit``, a pixel showing completed (unseen) record surface counts this
             much of one showing seen surface.
-        min_coverage_all: and at least this fraction of every cluster point, left-out ones included.
+        min_coverage_all: and at least this fraction of every cluster point, left-out ones
+            included, for a partial or short record.
+        min_coverage_all_full: the same for any other record (a whole turn, completed; or a mesh).
         unseen_deg: a scene normal this far from every seen direction of the record faces an unseen way.
         min_coverage_partial: the same for a record that holds only the surface its
             demonstration saw (taught without shape completion: where the fingers were, it
@@ -232,7 +243,8 @@ class VerifyConfig(Section):
         min_brightness: darker colours (r+g+b) say little about hue and are not compared.
         min_colour_points: fewer comparable colours and colour is not judged (counts as agreeing).
         min_colour: at least this fraction of the compared colours must agree.
-        min_score: fit x coverage x colour of an accepted pose.
+        min_score: fit x coverage x colour of an accepted pose of a partial or short record.
+        min_score_full: the same for any other record (a whole turn, completed; or a mesh).
         equal_score: hypotheses within this of the best score "explain the data about equally".
         confident_score: a hypothesis explaining a cluster this well ends the search down its
             model's other hypotheses.
@@ -263,6 +275,7 @@ class VerifyConfig(Section):
     min_coverage: float = Field(0.9, ge=0, le=1)
     min_coverage_fused: float = Field(0.8, ge=0, le=1)
     min_coverage_all: float = Field(0.6, ge=0, le=1)
+    min_coverage_all_full: float = Field(0.78, ge=0, le=1)
     completed_weight: float = Field(0.5, ge=0, le=1)
     unseen_deg: float = Field(35.0, ge=0, le=180)
     min_coverage_partial: float = Field(0.75, ge=0, le=1)
@@ -273,6 +286,7 @@ class VerifyConfig(Section):
     min_colour_points: int = Field(20, ge=1)
     min_colour: float = Field(0.5, ge=0, le=1)
     min_score: float = Field(0.45, ge=0, le=1)
+    min_score_full: float = Field(0.58, ge=0, le=1)
     equal_score: float = Field(0.05, ge=0, le=1)
     confident_score: float = Field(0.92, ge=0, le=1)
     decisive_score: float = Field(0.6, ge=0, le=1)

@@ -15,7 +15,7 @@ Two numbers, both in 0..1:
   saw faces a side the record holds no observation of, and is left out; for a completed
   record only within ``unseen_max_m`` of the model (completion put a guess of that side
   there: farther off, it is not a side the record missed). ``coverage_all``
-  counts every point; it must clear ``min_coverage_all``.
+  counts every point; it must clear ``min_coverage_all_full`` (``min_coverage_all`` for a partial or short record).
 - ``colour``: of the explained points bright enough to have a hue, the fraction whose
   chromaticity agrees with the model's nearest point (1 when the record has no colours).
 
@@ -30,7 +30,7 @@ Two numbers, both in 0..1:
 A wrong object (or none of the library's) leaves part of the cluster unexplained, pokes
 into seen free space or into the table, or has the wrong colours where it lies; the pose
 is accepted when each clears its limit and the product of fit, coverage and colour, the
-score, clears ``min_score``.
+score, clears ``min_score_full`` (``min_score`` for a partial or short record).
 """
 
 from __future__ import annotations
@@ -235,6 +235,10 @@ def verify_many(
         normal, offset = support_camera
         heights = posed @ np.asarray(normal, dtype=np.float64) + float(offset)
         below = np.mean(heights < -config.support_tolerance_m, axis=1)
+    # a record of a whole turn (or from a mesh) is held to more than a partial or short one
+    min_score, min_coverage_all = config.min_score_full, config.min_coverage_all_full
+    if getattr(model, "partial", False) or getattr(model, "short", False):
+        min_score, min_coverage_all = config.min_score, config.min_coverage_all
     if getattr(model, "partial", False):
         min_coverage = config.min_coverage_partial
     elif getattr(model, "short", False):
@@ -251,9 +255,9 @@ def verify_many(
         accepted = (
             fit >= config.min_fit
             and cover >= min_coverage
-            and coverage_all[s] >= config.min_coverage_all
+            and coverage_all[s] >= min_coverage_all
             and colour >= config.min_colour
-            and score >= config.min_score
+            and score >= min_score
             and below[s] <= config.max_below_support
         )
         out.append(

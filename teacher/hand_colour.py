@@ -9,7 +9,7 @@ the simulated demonstrations:
   ``strip_radius_m`` off, :func:`teacher.hand_fit.on_hand_surface` misses them (13-27% of
   the banana's, foam brick's and lego's object points were such fingers);
 - a small object held before the palm is called hand, and its surface is fused into the
-  hand volume (70% of the duck's visible surface was missing from its record).
+  hand volume (the duck's record held 30% of its surface, within 5 mm).
 
 Colour tells them apart. Each point's chromaticity is compared with two sets of samples:
 the hand's (fused hand surface on the fitted hand) and the object's (object surface far

@@ -178,6 +178,28 @@ def test_a_record_fused_from_a_demonstration_is_held_to_less_coverage_than_one_f
     assert [v.accepted for v in verdicts] == [False, True]
 
 
+def test_a_whole_turn_record_needs_a_higher_score_than_a_short_one():
+    """A score of about 0.55 (fit 0.65, coverage 0.85) passes a short record, not a whole turn's:
+    a taught lego explained a duck's cluster at 0.45-0.55, right poses of whole records scored 0.6 up."""
+    parts = [_part(*f) for f in SEEN_FOUR]
+    whole = _model(parts, {"turn_deg": 360.0, "frames_fused": 200})
+    short = _model(parts, {"turn_deg": 100.0, "frames_fused": 200})
+    assert short.short and not whole.short and whole.fused
+    k = CameraIntrinsics(64, 48, 300.0, 300.0, 32.0, 24.0)  # the top face spans 30 x 30 pixels
+    depth = np.full((48, 64), 1.0, np.float32)
+    depth[:, 32 + 15 - 10 :] = 1.3  # the camera saw past a third of the top face: the model fills seen space
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[2, 3] = 1.0 + HALF
+    face, _ = _face(2, 1.0)
+    cluster = np.concatenate([face, face[: len(face) * 3 // 17] + (0.0, 0.0, 0.2)])  # 85% explained
+    config = VerifyConfig(stride=1)
+    verdicts = [verify(depth, k, T, model, cluster, config) for model in (whole, short)]
+    for v in verdicts:
+        assert config.min_score < v.score < config.min_score_full
+        assert v.fit >= config.min_fit and v.coverage >= config.min_coverage_fused
+    assert [v.accepted for v in verdicts] == [False, True]
+
+
 def test_a_pose_standing_in_the_table_is_refused():
     """A model pushed into the table hides its lower part behind the table top, where the
     depth check sees nothing wrong: the table itself refuses it."""
