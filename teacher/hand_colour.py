@@ -106,13 +106,11 @@ def split_by_colour(
     none = (np.zeros(n, dtype=bool), np.zeros(h, dtype=bool))
     if n == 0 or h == 0 or colors is None or hand_colors is None or len(hand_faces) == 0:
         return none
-    import trimesh
     from scipy.spatial import cKDTree
 
-    mesh = trimesh.Trimesh(np.asarray(hand_vertices), np.asarray(hand_faces), process=False)
-    count = int(np.clip(mesh.area / config.spacing_m**2, 1000, 200_000))
-    surface, _ = trimesh.sample.sample_surface(mesh, count, seed=config.seed)
-    tree = cKDTree(surface)
+    from teacher.hand_fit import hand_surface_samples
+
+    tree = cKDTree(hand_surface_samples(hand_vertices, hand_faces, config.spacing_m, config.seed)[0])
     to_hand = tree.query(points)[0]
     hand_to_hand = tree.query(hand_points)[0]
     hand_side = (hand_to_hand < config.hand_near_m) & _bright(hand_colors, config)

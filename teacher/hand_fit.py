@@ -309,17 +309,28 @@ def on_hand_surface(points: np.ndarray, normals: np.ndarray, fit: HandFit, confi
     """
     if config.strip_radius_m <= 0 or len(points) == 0 or len(fit.mesh_faces) == 0:
         return np.zeros(len(points), dtype=bool)
-    import trimesh
     from scipy.spatial import cKDTree
 
-    mesh = trimesh.Trimesh(fit.mesh_vertices_m, fit.mesh_faces, process=False)
-    count = int(np.clip(mesh.area / config.strip_spacing_m**2, 1000, 200_000))
-    samples, face = trimesh.sample.sample_surface(mesh, count, seed=config.seed)
+    samples, sample_normals = hand_surface_samples(
+        fit.mesh_vertices_m, fit.mesh_faces, config.strip_spacing_m, config.seed
+    )
     distance, nearest = cKDTree(samples).query(points, distance_upper_bound=config.strip_radius_m)
     near = np.isfinite(distance)
     cos = np.zeros(len(points))
-    cos[near] = np.einsum("ij,ij->i", normals[near], mesh.face_normals[face[nearest[near]]])
+    cos[near] = np.einsum("ij,ij->i", normals[near], sample_normals[nearest[near]])
     return near & (cos > config.strip_min_cos)
+
+
+def hand_surface_samples(vertices: np.ndarray, faces: np.ndarray, spacing_m: float, seed: int):
+    """Points spread over a hand mesh's surface about ``spacing_m`` apart (1,000-200,000, seeded),
+    with their faces' outward normals: ``(samples, normals)``, each (S, 3).
+    """
+    import trimesh
+
+    mesh = trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False)
+    count = int(np.clip(mesh.area / spacing_m**2, 1000, 200_000))
+    samples, face = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    return samples, mesh.face_normals[face]
 
 
 def inside_hand(points: np.ndarray, fit: HandFit, clearance_m: float) -> np.ndarray:
