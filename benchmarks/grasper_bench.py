@@ -22,7 +22,10 @@ a development figure and must never be reported as a result.
    A wrong identity is an entry whose name is not the object at its place. Scenes of objects
    outside a half library must give empty lists (each half against the other's scenes).
 2. Latency. Libraries of 1, 10 and 100 records (the 100 are the records plus scaled copies,
-   renamed), each planning ``--latency-frames`` single-object frames: wall time of
+   renamed), each planning ``--latency-frames`` single-object frames of the objects in that
+   library, taken in turn from each (one of every object's scenes before a second of any;
+   earlier runs took the first frames in name order, which at 10 records were only the
+   banana's, cracker box's and foam brick's): wall time of
    ``plan()`` p50/p95 cold (IK cache emptied per frame, every frame a new scene) and warm
    (the same frame again: IK verdicts cached), the perception part alone (no IK), CPU time
    per frame, model-loading time and the process's peak memory.
@@ -298,7 +301,7 @@ def latency(records, scenes, config, frames: int) -> list[dict]:
     for size in SIZES:
         library = pool[:size] if size <= len(pool) else pool
         names = {r.name for r in library}
-        frames_here = [s for s in singles if set(s["truth"]) <= names][:frames] or singles[:frames]
+        frames_here = _in_turn([s for s in singles if set(s["truth"]) <= names], frames) or singles[:frames]
         t0 = time.perf_counter()
         planner = GraspPlanner(library, config)
         load_s = time.perf_counter() - t0
@@ -321,6 +324,7 @@ def latency(records, scenes, config, frames: int) -> list[dict]:
             {
                 "library_size": len(library),
                 "frames": len(frames_here),
+                "frame_objects": sorted({next(iter(s["truth"])) for s in frames_here}),
                 "model_load_s": load_s,
                 "cold_p50_ms": 1000 * float(np.percentile(cold, 50)),
                 "cold_p95_ms": 1000 * float(np.percentile(cold, 95)),
@@ -334,6 +338,16 @@ def latency(records, scenes, config, frames: int) -> list[dict]:
         )
         print(_latency_line(rows[-1]), flush=True)
     return rows
+
+
+def _in_turn(scenes: list[dict], count: int) -> list[dict]:
+    """Up to ``count`` single-object scenes taken in turn from each object (its seeds in order)."""
+    by_object: dict[str, list[dict]] = {}
+    for s in scenes:
+        by_object.setdefault(next(iter(s["truth"])), []).append(s)
+    rounds = max((len(v) for v in by_object.values()), default=0)
+    ordered = [v[i] for i in range(rounds) for v in by_object.values() if i < len(v)]
+    return ordered[:count]
 
 
 def _latency_line(r: dict) -> str:
@@ -407,7 +421,7 @@ def main() -> int:
     parser.add_argument("--seed0", type=int, default=100, help="first scene seed")
     parser.add_argument("--singles", type=int, default=5, help="single-object scenes per object")
     parser.add_argument("--multi", type=int, default=20, help="scenes of 4 objects")
-    parser.add_argument("--latency-frames", type=int, default=12)
+    parser.add_argument("--latency-frames", type=int, default=24, help="frames planned per library size")
     parser.add_argument(
         "--execute",
         type=int,

@@ -89,6 +89,21 @@ class ObjectModel:
     dense_observed: np.ndarray | None = None
     _tree: object = field(default=None, repr=False)
     _seen_tree: object = field(default=None, repr=False)
+    _icp: object = field(default=None, repr=False)
+
+    @property
+    def icp_weights(self):
+        """(N,) weight of each ``dense`` point in ICP, or None (all 1): of a record of a whole turn,
+        completed (unseen) surface weighs ``COMPLETED_ICP_WEIGHT`` of seen surface (completion's
+        guess bulges: a soup can completed 12 mm over its top was pulled 13 mm into the table).
+        """
+        if self._icp is None:
+            seen = self.dense_observed
+            if seen is None or self.short or self.partial:
+                self._icp = (None,)
+            else:
+                self._icp = (np.where(np.asarray(seen, dtype=bool), 1.0, COMPLETED_ICP_WEIGHT),)
+        return self._icp[0]
 
     @property
     def tree(self):
@@ -107,6 +122,9 @@ class ObjectModel:
 
             self._seen_tree = cKDTree(self.seen_directions)
         return self._seen_tree
+
+
+COMPLETED_ICP_WEIGHT = 0.1
 
 
 def _turn_about(axis: np.ndarray, angle: float, centre: np.ndarray) -> np.ndarray:

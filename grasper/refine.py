@@ -30,7 +30,8 @@ class Refined:
 def refine(
     scene_points: np.ndarray, model, T_model_scene: np.ndarray, config: RefineConfig = RefineConfig()
 ) -> Refined:
-    """Point-to-plane ICP of ``scene_points`` onto ``model`` (its ``dense``, ``dense_normals`` and ``tree``).
+    """Point-to-plane ICP of ``scene_points`` onto ``model`` (its ``dense``, ``dense_normals`` and ``tree``;
+    each correspondence weighted by ``icp_weights`` when the model has them).
 
     One run per correspondence distance of ``config.distances_m``, each up to
     ``config.iterations`` steps.
@@ -72,6 +73,7 @@ def refine_many(
     fitness, rmse = np.zeros(H), np.full(H, np.inf)
     lost = np.zeros(H, dtype=bool)
     dense, normals, tree = model.dense, model.dense_normals, model.tree
+    weights = getattr(model, "icp_weights", None)
     for distance in config.distances_m:
         active = ~lost
         for _ in range(config.iterations):
@@ -95,6 +97,8 @@ def refine_many(
                 idx_h, p, d, idx, ok, count = idx_h[keep], p[keep], d[keep], idx[keep], ok[keep], count[keep]
             safe = np.where(ok, idx, 0)
             q, nrm = dense[safe], normals[safe] * ok[..., None]  # a miss weighs nothing
+            if weights is not None:  # completed surface less than seen surface
+                nrm = nrm * weights[safe][..., None]
             px, py, pz = p[..., 0], p[..., 1], p[..., 2]
             nx, ny, nz = nrm[..., 0], nrm[..., 1], nrm[..., 2]
             A = np.stack([py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx, nx, ny, nz], axis=2)  # p x n, n

@@ -249,3 +249,34 @@ def test_poses_checked_together_get_the_verdicts_each_gets_alone():
     assert many == alone
     assert 0 < sum(v.accepted for v in alone) < len(alone)  # some accepted, some not
     assert alone[-1].compared == alone[-2].compared == 0
+
+
+def test_icp_leans_on_the_seen_surface_of_a_whole_turn_record_not_on_a_completed_bulge(monkeypatch):
+    """Half the cube's top was completed 12 mm too high: refined from the true pose, the seen half
+    holds the cube within 3 mm; counted like seen surface, the bulge pulls it about 6 mm."""
+    import grasper.models as models
+    from grasper.config import RefineConfig
+    from grasper.refine import refine
+
+    top, top_n = _face(2, 1.0, inset=0.0)
+    seen_half = top[:, 0] < 0.0
+    bulge = top[~seen_half] + (0.0, 0.0, 0.012)
+    sides = [_part(*f) for f in [(0, -1.0), (0, 1.0), (1, 1.0), (1, -1.0), (2, -1.0)]]
+    parts = sides + [
+        (top[seen_half], top_n[seen_half], np.full(seen_half.sum(), True)),
+        (bulge, top_n[~seen_half], np.full(len(bulge), False)),
+    ]
+    provenance = {"turn_deg": 360.0, "frames_fused": 200}
+    scene = np.concatenate([top, _face(0, 1.0)[0]])  # the camera sees the true top and one side
+    config = RefineConfig(distances_m=(0.015, 0.006), iterations=30)
+    z, shipped = {}, models.COMPLETED_ICP_WEIGHT
+    assert shipped < 1.0
+    for weight in (shipped, 1.0):
+        monkeypatch.setattr(models, "COMPLETED_ICP_WEIGHT", weight)
+        model = _model(parts, provenance)
+        assert model.icp_weights is not None and model.icp_weights.min() == pytest.approx(weight)
+        z[weight] = abs(np.linalg.inv(refine(scene, model, np.eye(4), config).T_model_scene)[2, 3])
+    assert z[shipped] < 0.003
+    assert z[1.0] > 0.004
+    short = _model(parts, {"turn_deg": 100.0, "frames_fused": 200})
+    assert short.icp_weights is None  # a short record is mostly completed: all of it counts
