@@ -238,6 +238,9 @@ class VerifyConfig(Section):
         min_coverage_fused: the same for any other record whose shape was fused from a
             demonstration (``ObjectModel.fused``); a record from a mesh keeps ``min_coverage``.
         short_turn_deg: a demonstration that turned the object less than this is short.
+        short_frames: and so is a record fused from fewer frames than this: the demo's lego,
+            turned 363 degrees in 120 frames of which 66 were fused, scored 0.51-0.65 at right
+            poses (fit 0.63-0.76), under ``min_score_full``.
         chroma_tolerance: a seen and a stored colour agree when their chromaticities (r, g over
             r+g+b) are this close.
         min_brightness: darker colours (r+g+b) say little about hue and are not compared.
@@ -281,6 +284,7 @@ class VerifyConfig(Section):
     min_coverage_partial: float = Field(0.75, ge=0, le=1)
     min_coverage_short: float = Field(0.75, ge=0, le=1)
     short_turn_deg: float = Field(150.0, ge=0, le=3600)
+    short_frames: int = Field(100, ge=0)
     chroma_tolerance: float = Field(0.05, gt=0)
     min_brightness: float = Field(60.0, ge=0)
     min_colour_points: int = Field(20, ge=1)

@@ -57,8 +57,9 @@ class ObjectModel:
         partial: the record holds only the surface its demonstration saw (taught, shape
             completion not run); the render check expects less of a cluster explained.
         short: the record was taught from a demonstration that turned the object less than
-            ``verify.short_turn_deg`` (provenance ``turn_deg``): most of its shape is completed,
-            a guess, and the render check expects less of a cluster explained.
+            ``verify.short_turn_deg`` (provenance ``turn_deg``), or fused from fewer than
+            ``verify.short_frames`` frames (``frames_fused``): much of its shape is a guess, and
+            the render check expects less of a cluster explained.
         fused: the record's shape was fused from a demonstration's frames (provenance
             ``frames_fused``), not taken from a mesh: it is off by a centimetre in places (where
             the fingers were), and the render check expects less of a cluster explained.
@@ -166,8 +167,14 @@ def _fused(record) -> bool:
 
 
 def _short(record, config: GrasperConfig) -> bool:
-    """A taught record whose demonstration turned the object less than ``verify.short_turn_deg``."""
-    turn = (record.provenance or {}).get("turn_deg")
+    """A taught record whose demonstration turned the object less than ``verify.short_turn_deg``,
+    or that was fused from fewer than ``verify.short_frames`` frames.
+    """
+    provenance = record.provenance or {}
+    frames = provenance.get("frames_fused")
+    if isinstance(frames, int) and not isinstance(frames, bool) and 0 < frames < config.verify.short_frames:
+        return True
+    turn = provenance.get("turn_deg")
     if isinstance(turn, bool) or not isinstance(turn, (int, float)) or not np.isfinite(turn):
         return False  # not recorded (a record from before it, or not taught): judged as a full record
     return float(turn) < config.verify.short_turn_deg

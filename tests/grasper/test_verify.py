@@ -145,6 +145,8 @@ def test_a_record_from_a_short_demonstration_is_held_to_less_coverage():
     full, short = _model(parts, {"turn_deg": 360.0}), _model(parts, {"turn_deg": 100.0})
     assert short.short and not full.short and not _model(parts).short  # no turn recorded: a full record
     assert not any(_model(parts, {"turn_deg": bad}).short for bad in (True, "90", float("nan")))
+    assert _model(parts, {"turn_deg": 360.0, "frames_fused": 66}).short  # a whole turn from few frames
+    assert not _model(parts, {"turn_deg": 360.0, "frames_fused": 200}).short
     k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
     depth = np.full((48, 64), 1.0, np.float32)  # a wall 1 m away, on which the cube's top (+z) face lies
     T = np.diag([1.0, -1.0, -1.0, 1.0])  # turned half about x: its top faces the camera
