@@ -31,7 +31,7 @@ __all__ = ["HandColourConfig", "split_by_colour"]
 
 
 class HandColourConfig(Section):
-    """Settings of :func:`hand_coloured`.
+    """Settings of :func:`split_by_colour`.
 
     Attributes:
         radius_m: only object points this close to the fitted hand's surface may go (0: none do).
