@@ -12,10 +12,14 @@ gt/:
 
 - before = the fused object surface the teacher observed (what ``--no-completion`` stores);
   after = the record the teacher stored (the fused surface plus the completed one);
-- volumetric IoU on a 32^3 grid around the true shape (the network's resolution; also at
-  64^3): truth = the mesh's occupancy; before = the voxels the fused surface touches, with
-  the space they enclose filled; after = the same for the record's surface, united with the
-  merged completed occupancy;
+- volumetric IoU on the completion's own 32^3 grid (the network's grid, placed by the
+  teacher around the observed surface): truth = the voxels the true solid fills or its
+  surface touches (what the network is trained to predict); before = the voxels the fused
+  surface touches, with the space they enclose filled; after = the same for the record's
+  surface, united with the merged completed occupancy. Also on 32^3 and 64^3 grids around
+  the true shape, the completed occupancy read there at the nearest voxel: a coarser grid
+  resampled into a finer one, its boundary voxels overhang (about one voxel of false
+  positives all round);
 - Chamfer distance both ways, mean of nearest distances: record -> truth (accuracy) and
   truth -> record (completeness), on 20,000 points sampled on the true surface;
 - completion's confidence and time.
@@ -109,6 +113,12 @@ def _measure(demo: str, name: str, object_dirs: list[str], queue) -> None:
             if c is not None:
                 after |= _resample(c.solid(), c.box, box)
             iou[size] = (grid_iou(before, truth), grid_iou(after, truth))
+        if c is not None:  # on the completion's own grid: no resampling of one voxel grid into another
+            truth = mesh_occupancy(truth_v, mesh.faces, c.box)
+            before, after = _solid(observed, c.box), _solid(record_points, c.box) | c.solid()
+            iou["own"] = (grid_iou(before, truth), grid_iou(after, truth))
+        else:
+            iou["own"] = (float("nan"), float("nan"))
         np.savez_compressed(  # what the figures are computed from, to look at or measure again
             Path(demo) / "completion_bench.npz",
             observed_model=observed,
@@ -126,6 +136,8 @@ def _measure(demo: str, name: str, object_dirs: list[str], queue) -> None:
                 "iou_after": iou[32][1],
                 "iou64_before": iou[64][0],
                 "iou64_after": iou[64][1],
+                "iou_own_before": iou["own"][0],
+                "iou_own_after": iou["own"][1],
                 "accuracy_before_mm": 1000 * _chamfer(observed, truth_points),
                 "accuracy_after_mm": 1000 * _chamfer(record_points, truth_points),
                 "completeness_before_mm": 1000 * _chamfer(truth_points, observed),
@@ -173,6 +185,8 @@ def _summary(rows: list[dict], fractions: list[float]) -> dict:
                     "iou_after",
                     "iou64_before",
                     "iou64_after",
+                    "iou_own_before",
+                    "iou_own_after",
                     "accuracy_before_mm",
                     "accuracy_after_mm",
                     "completeness_before_mm",
@@ -180,7 +194,7 @@ def _summary(rows: list[dict], fractions: list[float]) -> dict:
                 )
             },
             "completeness_improved": sum(r["completeness_after_mm"] < r["completeness_before_mm"] for r in ok),
-            "iou_improved": sum(r["iou_after"] > r["iou_before"] for r in ok),
+            "iou_improved": sum(r["iou_own_after"] > r["iou_own_before"] for r in ok),
         }
     return out
 
@@ -228,7 +242,8 @@ def main() -> int:
             if row.get("ok"):
                 print(
                     f"{row['object']:<18} f={row['fraction']:<4} "
-                    f"IoU {row['iou_before']:.3f} -> {row['iou_after']:.3f}  "
+                    f"IoU {row['iou_own_before']:.3f} -> {row['iou_own_after']:.3f} "
+                    f"(truth grid {row['iou_before']:.3f} -> {row['iou_after']:.3f})  "
                     f"accuracy {row['accuracy_before_mm']:5.1f} -> {row['accuracy_after_mm']:5.1f} mm  "
                     f"completeness {row['completeness_before_mm']:5.1f} -> {row['completeness_after_mm']:5.1f} mm  "
                     f"conf {row['confidence']:.2f}  complete {row['complete_s']:.2f} s",
@@ -239,10 +254,14 @@ def main() -> int:
     rows.sort(key=lambda r: (objects.index(r["object"]), -r["fraction"]))
     summary = _summary(rows, fractions)
     print("\nmedians over objects (before -> after completion)")
-    print("fraction  objects  IoU            accuracy mm    completeness mm  improved (completeness, IoU)")
+    print(
+        "fraction  objects  IoU own grid   IoU truth grid  accuracy mm    completeness mm  "
+        "improved (completeness, IoU)"
+    )
     for f, s in summary.items():
         print(
-            f"{f:<9} {s['objects']:<8} {s['iou_before']:.3f} -> {s['iou_after']:.3f}  "
+            f"{f:<9} {s['objects']:<8} {s['iou_own_before']:.3f} -> {s['iou_own_after']:.3f}  "
+            f"{s['iou_before']:.3f} -> {s['iou_after']:.3f}   "
             f"{s['accuracy_before_mm']:5.1f} -> {s['accuracy_after_mm']:5.1f}  "
             f"{s['completeness_before_mm']:5.1f} -> {s['completeness_after_mm']:5.1f}     "
             f"{s['completeness_improved']}/{s['objects']}, {s['iou_improved']}/{s['objects']}"

@@ -42,7 +42,10 @@ class FusionConfig(Section):
         depth_min_m, depth_max_m: depth readings used.
         forearm_cut_m: hand points farther than this from the object's centre are the arm
             beyond the wrist: left out of tracking and fusion.
-        min_object_pixels: fewer object pixels than this and a frame is not used.
+        min_object_pixels: fewer object pixels than this and a frame is not fused.
+        min_hand_pixels: such a frame with at least this many hand pixels is tracked by the
+            hand (into the tracking volume only: the turn goes on while the hand hides the
+            object or the segmenter calls all of it hand).
         icp_voxels_m, icp_distances_m, icp_iterations: the multi-scale ICP, coarse to fine.
         model_refresh_frames: the model surface is re-extracted from the TSDF this often.
         predict_window_frames: the next frame's pose is predicted from the turn over up to this
@@ -83,6 +86,7 @@ class FusionConfig(Section):
     depth_max_m: float = 1.5
     forearm_cut_m: float = Field(0.14, gt=0.02)
     min_object_pixels: int = Field(50, ge=1)
+    min_hand_pixels: int = Field(2000, ge=1)
     icp_voxels_m: tuple[float, ...] = (0.008, 0.004, 0.0025)
     icp_distances_m: tuple[float, ...] = (0.02, 0.008, 0.005)
     icp_iterations: tuple[int, ...] = (20, 15, 10)
@@ -113,8 +117,9 @@ class Track:
 
     Attributes:
         T_camera_model: (N, 4, 4) pose of every frame (identity for frame 0).
-        status: per frame "first", "tracked", "relocalised", "lost" (not fused) or "skipped"
-            (too few object pixels).
+        status: per frame "first", "tracked", "relocalised", "lost" (not fused), "hand"
+            (too few object pixels, tracked by the hand into the tracking volume, not fused)
+            or "skipped" (too few object pixels, not tracked).
         fitness, rmse_m: of each frame's final registration (NaN where none).
         loop_edges: loop-closure registrations that were added to the pose graph.
         first: the frame whose camera frame is the model frame (the first usable one).
@@ -189,10 +194,18 @@ def _new_volume(config: FusionConfig):
 
 
 class _Frame:
-    """One frame's masked depth images (uint16 mm) and the foreground points for tracking."""
+    """One frame's masked depth images (uint16 mm) and the foreground points for tracking.
+
+    A frame with enough object pixels is ``usable``: its points are the object and the hand
+    within ``forearm_cut_m`` of the object's median point. A frame without them (the object
+    hidden behind the hand, or all of it called hand) but with ``min_hand_pixels`` of hand is
+    ``hand_only``: it can still be tracked by the hand that holds the object
+    (:meth:`crop_about`, about where the object is predicted to be), never fused.
+    """
 
     def __init__(self, color, depth_mm, labels, intrinsics: CameraIntrinsics, config: FusionConfig):
         self.color = color
+        self.config = config
         lo, hi = int(config.depth_min_m * 1000), int(config.depth_max_m * 1000)
         rows, cols = np.nonzero((labels > 0) & (depth_mm >= lo) & (depth_mm <= hi))
         z = depth_mm[rows, cols].astype(np.float32) / 1000.0
@@ -201,14 +214,28 @@ class _Frame:
         is_object = labels[rows, cols] == MASK_OBJECT
         self.object_pixels = int(is_object.sum())
         self.usable = self.object_pixels >= config.min_object_pixels
-        keep = is_object.copy()
-        if self.usable:
-            centre = np.median(np.stack([x[is_object], y[is_object], z[is_object]], axis=1), axis=0)
-            near = (x - centre[0]) ** 2 + (y - centre[1]) ** 2 + (z - centre[2]) ** 2 <= config.forearm_cut_m**2
-            keep |= ~is_object & near  # the hand; the arm beyond the wrist is left out
-        self.points = np.stack([x[keep], y[keep], z[keep]], axis=1).astype(np.float32)
+        self.hand_only = not self.usable and int((~is_object).sum()) >= config.min_hand_pixels
         self.shape = depth_mm.shape
-        self._pixels = (rows[keep], cols[keep], depth_mm[rows[keep], cols[keep]], is_object[keep])
+        self._all = (np.stack([x, y, z], axis=1), rows, cols, depth_mm[rows, cols], is_object)
+        self.centre = None
+        if self.usable:
+            self.centre = np.median(np.stack([x[is_object], y[is_object], z[is_object]], axis=1), axis=0)
+            self.crop_about(self.centre)
+        elif not self.hand_only:
+            self.crop_about(None)
+
+
+    def crop_about(self, centre_camera: np.ndarray | None) -> None:
+        """Keep the object and the hand within ``forearm_cut_m`` of ``centre_camera`` (the arm
+        beyond the wrist is left out); None: the object alone. Once: the rest is let go.
+        """
+        xyz, rows, cols, mm, is_object = self._all
+        self._all = None
+        keep = is_object.copy()
+        if centre_camera is not None:
+            keep |= ~is_object & (np.sum((xyz - centre_camera) ** 2, axis=1) <= self.config.forearm_cut_m**2)
+        self.points = xyz[keep].astype(np.float32)
+        self._pixels = (rows[keep], cols[keep], mm[keep], is_object[keep])
 
     def depth(self, which: str) -> np.ndarray:
         """Depth (uint16 mm) of "object", "hand" or "joint" pixels, 0 elsewhere."""
@@ -457,22 +484,45 @@ def track_and_fuse(
     t0 = time.perf_counter()
     first = None
     good: list[int] = []
+    object_centres: list[np.ndarray] = []  # the object's median point of each fused frame, model frame
     since_refresh = 0
     for t in range(n):
         frame = _Frame(color[t], depth_mm[t], labels[t], intrinsics, config)
         frames[t] = frame
         progress.update(1)
-        if not frame.usable:
+        if not frame.usable and not (frame.hand_only and first is not None):
             continue
         if first is None:
             first = t
             poses[t] = np.eye(4)  # the model frame is the camera frame of the first usable frame
             status[t] = "first"
+            object_centres.append(frame.centre)
             _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
             model.refresh()
             good.append(t)
             continue
         T_pred = _predict(poses, good, t, model.centre, config.predict_window_frames)
+        if frame.hand_only:  # tracked by the hand about where the object should be; never fused
+            centre_model = np.median(object_centres, axis=0)
+            frame.crop_about(T_pred[:3, :3] @ centre_model + T_pred[:3, 3])
+            result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
+            fitness[t], rmse[t] = float(result.fitness), float(result.inlier_rmse)
+            T_model_camera = result.transformation.numpy()
+            if (
+                float(result.fitness) < config.lost_fitness
+                or float(result.inlier_rmse) > config.lost_rmse_m
+                or _rotation_deg(T_model_camera @ T_pred) > _relocalise_bound_deg(poses, good, t, config)
+            ):
+                continue  # stays "skipped"
+            poses[t] = np.linalg.inv(T_model_camera)
+            status[t] = "hand"
+            _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
+            good.append(t)
+            since_refresh += 1
+            if since_refresh >= config.model_refresh_frames:
+                model.refresh()
+                since_refresh = 0
+            continue
         result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
         ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
         T_model_camera = result.transformation.numpy()
@@ -498,6 +548,7 @@ def track_and_fuse(
             continue
         poses[t] = np.linalg.inv(T_model_camera)
         status[t] = how
+        object_centres.append(T_model_camera[:3, :3] @ frame.centre + T_model_camera[:3, 3])
         _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
         good.append(t)
         since_refresh += 1
@@ -511,7 +562,7 @@ def track_and_fuse(
         )
     track = Track(poses, status, fitness, rmse, first=first)
     used = int(track.used.sum())
-    if used < max(3, 0.5 * sum(s != "skipped" for s in status)):
+    if used < max(3, 0.5 * sum(s not in ("skipped", "hand") for s in status)):
         raise InputError(
             f"tracking failed: only {used} of {n} frames could be registered; "
             "turn the object more slowly or keep it and the hand in view"

@@ -94,3 +94,36 @@ def test_small_scraps_apart_from_the_object_are_dropped_and_its_pieces_kept():
     assert (main_surface(points[order], FusionConfig()) == keep[order]).all()  # the order does not matter
     assert main_surface(points, FusionConfig(stray_min_share=0.0)).all()
     assert main_surface(np.zeros((0, 3)), FusionConfig()).shape == (0,)
+
+
+def test_frames_the_segmenter_calls_all_hand_are_tracked_by_the_hand_and_not_fused(demo_dir):
+    """A mug hidden behind the hand (or all of it called hand) for a stretch of the turn: those
+    frames are tracked by the hand that holds it, into the tracking volume only, so the turn
+    goes on; without them tracking must re-find the object after the gap, or loses it.
+    """
+    from demograsp.demo_folder import read_demo_folder
+    from teacher.fusion import track_and_fuse
+
+    demo = read_demo_folder(demo_dir)
+    n = demo.frame_count
+    color = np.stack([demo.color(t) for t in range(n)])
+    depth_mm = np.stack([np.round(demo.depth_m(t) * 1000).astype(np.uint16) for t in range(n)])
+    labels = np.stack([demo.gt_mask(t) for t in range(n)])
+    hidden = range(15, 30)  # a quarter of the turn: every object pixel called hand
+    for t in hidden:
+        labels[t][labels[t] == MASK_OBJECT] = MASK_HAND
+    fusion = track_and_fuse(color, depth_mm, labels, demo.intrinsics, FusionConfig())
+    track = fusion.track
+    assert [track.status[t] for t in hidden] == ["hand"] * len(hidden)
+    assert not track.used[list(hidden)].any()  # not fused: their labels say nothing of the object
+    assert track.used[[t for t in range(n) if t not in hidden]].all()
+    _, gt = demo.gt()
+    T_co = gt["T_camera_object"]
+    for t in (*hidden, n - 1):  # within 1 cm of the true pose at the object's centre
+        T_true = T_co[t] @ np.linalg.inv(T_co[track.first])  # T_camera_model
+        centre = T_co[track.first][:3, 3]
+        off = track.T_camera_model[t][:3, :3] @ centre + track.T_camera_model[t][:3, 3]
+        assert np.linalg.norm(off - (T_true[:3, :3] @ centre + T_true[:3, 3])) < 0.01, t
+    off = FusionConfig(min_hand_pixels=10**9)  # hand tracking off: those frames are skipped
+    skipped = track_and_fuse(color, depth_mm, labels, demo.intrinsics, off).track
+    assert [skipped.status[t] for t in hidden] == ["skipped"] * len(hidden)
