@@ -55,6 +55,9 @@ class CompletionConfig(Section):
             point joins the record (nearer, the observed surface is kept as it is).
         min_far_m: ... and never nearer than this.
         warn_below_confidence: the teacher warns when completion's confidence is lower.
+        flips: the prediction is the mean over the grid's 8 mirror images
+            (:meth:`Completer.predict`); on the validation shapes IoU 0.804 -> 0.812 at the
+            threshold 0.7, 8 times the network's time (0.03 -> 0.24 s an object on 2 cores).
     """
 
     weights: Path | None = None
@@ -63,6 +66,7 @@ class CompletionConfig(Section):
     far_voxels: float = Field(1.5, ge=0)
     min_far_m: float = Field(0.006, ge=0)
     warn_below_confidence: float = Field(0.5, ge=0, le=1)
+    flips: bool = True
 
 
 def _torch():
@@ -187,12 +191,27 @@ class Completer:
         net.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
         return cls(net, manifest)
 
-    def predict(self, observed: np.ndarray) -> np.ndarray:
-        """Occupancy probability (G, G, G) of one observation grid (2, G, G, G)."""
+    def predict(self, observed: np.ndarray, flips: bool = False) -> np.ndarray:
+        """Occupancy probability (G, G, G) of one observation grid (2, G, G, G).
+
+        ``flips``: the mean over the grid mirrored along each combination of its axes (8
+        passes, each mirrored back; the network was trained on every symmetry of the cube,
+        so each pass is as good a guess and their mean a steadier one).
+        """
+        import itertools
+
         torch = _torch()
         with torch.inference_mode():
             x = torch.from_numpy(np.ascontiguousarray(observed, dtype=np.float32))[None]
-            return torch.sigmoid(self.net(x))[0, 0].numpy()
+            if not flips:
+                return torch.sigmoid(self.net(x))[0, 0].numpy()
+            total = None
+            for mirrored in itertools.product((False, True), repeat=3):
+                dims = [2 + k for k in range(3) if mirrored[k]]
+                y = torch.sigmoid(self.net(torch.flip(x, dims) if dims else x))
+                y = torch.flip(y, dims) if dims else y
+                total = y if total is None else total + y
+            return (total / 8.0)[0, 0].numpy()
 
 
 def merge(probability: np.ndarray, observed: np.ndarray) -> np.ndarray:
@@ -297,7 +316,7 @@ def complete(
     completer = completer or Completer.load(config.weights)
     box = grid_around(points_model, completer.grid)
     observed = observe(box, points_model, views)
-    probability = completer.predict(observed)
+    probability = completer.predict(observed, flips=config.flips)
     field = merge(probability, observed)
     threshold = config.threshold if config.threshold is not None else completer.threshold
     vertices, faces, normals = field_mesh(field, box, threshold)

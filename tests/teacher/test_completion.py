@@ -31,6 +31,20 @@ def test_the_shipped_weights_load_and_run_on_a_tiny_grid(completer):
     assert p.shape == (16, 16, 16) and np.isfinite(p).all() and (0 <= p).all() and (p <= 1).all()
 
 
+def test_the_mirrored_mean_does_not_depend_on_which_way_the_grid_faces(completer):
+    """With ``flips`` a grid and its mirror image are completed alike (mirrored): no
+    preference of the network for one side of the grid is left in the guess.
+    """
+    rng = np.random.default_rng(0)
+    observed = np.zeros((2, 16, 16, 16), np.float32)
+    observed[SURFACE, 4:12, 3:9, 5] = rng.random((8, 6)) < 0.8  # a seen patch, the rest unknown
+    observed[1, :, :, :3] = 1  # free space in front of it
+    p = completer.predict(observed, flips=True)
+    for axis in range(3):
+        q = completer.predict(np.flip(observed, axis=1 + axis).copy(), flips=True)
+        assert np.allclose(np.flip(q, axis=axis), p, atol=1e-5)
+
+
 def test_changed_weights_are_refused(tmp_path, completer):
     from demograsp.errors import FormatError
     from teacher.completion import WEIGHTS_DIR
