@@ -19,7 +19,8 @@ gt/:
   surface, united with the merged completed occupancy. Also on 32^3 and 64^3 grids around
   the true shape, the completed occupancy read there at the nearest voxel: a coarser grid
   resampled into a finer one, its boundary voxels overhang (about one voxel of false
-  positives all round);
+  positives all round), so even a perfect completion scores below 1 there: ``iou_ceiling``
+  and ``iou64_ceiling`` are the true occupancy on the completion's grid read the same way;
 - Chamfer distance both ways, mean of nearest distances: record -> truth (accuracy) and
   truth -> record (completeness), on 20,000 points sampled on the true surface;
 - completion's confidence and time.
@@ -104,7 +105,7 @@ def _measure(demo: str, name: str, object_dirs: list[str], queue) -> None:
             [g.points_m @ T_mo[:3, :3].T + T_mo[:3, 3], g.vertices_m @ T_mo[:3, :3].T + T_mo[:3, 3]]
         )
         c = result.completion
-        iou = {}
+        iou, ceiling = {}, {}
         for size in (32, 64):
             box = grid_around(truth_v, size, pad_fraction=0.1, pad_m=0.01)
             truth = mesh_occupancy(truth_v, mesh.faces, box)
@@ -112,6 +113,9 @@ def _measure(demo: str, name: str, object_dirs: list[str], queue) -> None:
             after = _solid(record_points, box)
             if c is not None:
                 after |= _resample(c.solid(), c.box, box)
+                # a perfect completion (the true occupancy on the completion's grid) read the same way
+                perfect = _resample(mesh_occupancy(truth_v, mesh.faces, c.box), c.box, box)
+                ceiling[size] = grid_iou(perfect, truth)
             iou[size] = (grid_iou(before, truth), grid_iou(after, truth))
         if c is not None:  # on the completion's own grid: no resampling of one voxel grid into another
             truth = mesh_occupancy(truth_v, mesh.faces, c.box)
@@ -136,6 +140,8 @@ def _measure(demo: str, name: str, object_dirs: list[str], queue) -> None:
                 "iou_after": iou[32][1],
                 "iou64_before": iou[64][0],
                 "iou64_after": iou[64][1],
+                "iou_ceiling": ceiling.get(32, float("nan")),
+                "iou64_ceiling": ceiling.get(64, float("nan")),
                 "iou_own_before": iou["own"][0],
                 "iou_own_after": iou["own"][1],
                 "accuracy_before_mm": 1000 * _chamfer(observed, truth_points),
@@ -185,6 +191,8 @@ def _summary(rows: list[dict], fractions: list[float]) -> dict:
                     "iou_after",
                     "iou64_before",
                     "iou64_after",
+                    "iou_ceiling",
+                    "iou64_ceiling",
                     "iou_own_before",
                     "iou_own_after",
                     "accuracy_before_mm",
@@ -261,7 +269,7 @@ def main() -> int:
     for f, s in summary.items():
         print(
             f"{f:<9} {s['objects']:<8} {s['iou_own_before']:.3f} -> {s['iou_own_after']:.3f}  "
-            f"{s['iou_before']:.3f} -> {s['iou_after']:.3f}   "
+            f"{s['iou_before']:.3f} -> {s['iou_after']:.3f} (perfect {s['iou_ceiling']:.2f})  "
             f"{s['accuracy_before_mm']:5.1f} -> {s['accuracy_after_mm']:5.1f}  "
             f"{s['completeness_before_mm']:5.1f} -> {s['completeness_after_mm']:5.1f}     "
             f"{s['completeness_improved']}/{s['objects']}, {s['iou_improved']}/{s['objects']}"

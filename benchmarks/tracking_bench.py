@@ -47,6 +47,8 @@ def errors(track, T_camera_object: np.ndarray) -> dict:
         "trans_max_mm": 1000 * float(trans.max()),
         "frames_over_5_deg": int((rot > 5.0).sum()),
         "loop_edges": int(track.loop_edges),
+        # frames with no object pixels tracked by the hand (not fused, not in the figures above)
+        "hand_frames": int(sum(s == "hand" for s in track.status)),
     }
 
 
@@ -97,7 +99,7 @@ def main() -> int:
                     f"{demo.name:>24} run {run}: {row['frames_used']} frames, rotation RMS/max "
                     f"{row['rot_rms_deg']:.2f}/{row['rot_max_deg']:.1f} deg, translation RMS/max "
                     f"{row['trans_rms_mm']:.1f}/{row['trans_max_mm']:.1f} mm, "
-                    f"{row['frames_over_5_deg']} frames over 5 deg",
+                    f"{row['frames_over_5_deg']} frames over 5 deg, {row['hand_frames']} tracked by the hand",
                     flush=True,
                 )
     args.json.parent.mkdir(parents=True, exist_ok=True)
