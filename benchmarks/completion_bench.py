@@ -263,8 +263,7 @@ def main() -> int:
     summary = _summary(rows, fractions)
     print("\nmedians over objects (before -> after completion)")
     print(
-        "fraction  objects  IoU own grid   IoU truth grid  accuracy mm    completeness mm  "
-        "improved (completeness, IoU)"
+        "fraction  objects  IoU own grid   IoU truth grid  accuracy mm    completeness mm  improved (completeness, IoU)"
     )
     for f, s in summary.items():
         print(

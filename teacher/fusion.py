@@ -224,7 +224,6 @@ class _Frame:
         elif not self.hand_only:
             self.crop_about(None)
 
-
     def crop_about(self, centre_camera: np.ndarray | None) -> None:
         """Keep the object and the hand within ``forearm_cut_m`` of ``centre_camera`` (the arm
         beyond the wrist is left out); None: the object alone. Once: the rest is let go.
