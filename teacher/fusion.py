@@ -138,8 +138,10 @@ class Track:
 
     @property
     def turned_deg(self) -> float:
-        """How far the object turned over the frames used: the sum of the rotations between them, degrees."""
-        used = np.flatnonzero(self.used)
+        """How far the object turned over the frames tracked (fused, or tracked by the hand): the
+        sum of the rotations between them, degrees.
+        """
+        used = np.flatnonzero(self.used | np.array([s == "hand" for s in self.status]))
         poses = self.T_camera_model
         return float(sum(_rotation_deg(poses[b] @ np.linalg.inv(poses[a])) for a, b in zip(used[:-1], used[1:])))
 

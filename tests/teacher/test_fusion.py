@@ -124,6 +124,11 @@ def test_frames_the_segmenter_calls_all_hand_are_tracked_by_the_hand_and_not_fus
         centre = T_co[track.first][:3, 3]
         off = track.T_camera_model[t][:3, :3] @ centre + track.T_camera_model[t][:3, 3]
         assert np.linalg.norm(off - (T_true[:3, :3] @ centre + T_true[:3, 3])) < 0.01, t
+    # the turn counts the frames tracked by the hand too (the gap is not cut short)
+    from teacher.fusion import _rotation_deg
+
+    true_turn = sum(_rotation_deg(T_co[b] @ np.linalg.inv(T_co[a])) for a, b in zip(range(n - 1), range(1, n)))
+    assert abs(track.turned_deg - true_turn) < 0.1 * true_turn
     off = FusionConfig(min_hand_pixels=10**9)  # hand tracking off: those frames are skipped
     skipped = track_and_fuse(color, depth_mm, labels, demo.intrinsics, off).track
     assert [skipped.status[t] for t in hidden] == ["skipped"] * len(hidden)
