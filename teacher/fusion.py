@@ -506,33 +506,16 @@ def track_and_fuse(
         if frame.hand_only:  # tracked by the hand about where the object should be; never fused
             centre_model = np.median(object_centres, axis=0)
             frame.crop_about(T_pred[:3, :3] @ centre_model + T_pred[:3, 3])
-            result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
-            fitness[t], rmse[t] = float(result.fitness), float(result.inlier_rmse)
-            T_model_camera = result.transformation.numpy()
-            if (
-                float(result.fitness) < config.lost_fitness
-                or float(result.inlier_rmse) > config.lost_rmse_m
-                or _rotation_deg(T_model_camera @ T_pred) > _relocalise_bound_deg(poses, good, t, config)
-            ):
-                continue  # stays "skipped"
-            poses[t] = np.linalg.inv(T_model_camera)
-            status[t] = "hand"
-            _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
-            good.append(t)
-            since_refresh += 1
-            if since_refresh >= config.model_refresh_frames:
-                model.refresh()
-                since_refresh = 0
-            continue
         result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
         ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
         T_model_camera = result.transformation.numpy()
-        if ok and t - good[-1] > 1:
+        if ok and (t - good[-1] > 1 or frame.hand_only):
             # after a gap, ICP from a doubtful prediction can settle on a turned copy of a
-            # symmetric shape: a registration far from the prediction is not believed
+            # symmetric shape (and a hand alone is a weaker hold): a registration far from the
+            # prediction is not believed
             ok = _rotation_deg(T_model_camera @ T_pred) <= _relocalise_bound_deg(poses, good, t, config)
-        how = "tracked"
-        if not ok:
+        how = "hand" if frame.hand_only else "tracked"
+        if not ok and not frame.hand_only:
             guess = _relocalise(frame.points, model, config)
             # a symmetric object can be matched upside down: a re-localisation far from where the
             # steady turn puts the frame is not believed
@@ -545,11 +528,12 @@ def track_and_fuse(
                 how = "relocalised"
         fitness[t], rmse[t] = float(result.fitness), float(result.inlier_rmse)
         if not ok:
-            status[t] = "lost"
+            status[t] = "skipped" if frame.hand_only else "lost"
             continue
         poses[t] = np.linalg.inv(T_model_camera)
         status[t] = how
-        object_centres.append(T_model_camera[:3, :3] @ frame.centre + T_model_camera[:3, 3])
+        if not frame.hand_only:
+            object_centres.append(T_model_camera[:3, :3] @ frame.centre + T_model_camera[:3, 3])
         _integrate(joint, frame.depth("joint"), frame.color, K, poses[t], config)
         good.append(t)
         since_refresh += 1
