@@ -253,6 +253,7 @@ class Completion:
         confidence: mean of |2p - 1| over the voxels the demonstration left unknown (1 = sure).
         weights_sha256: the network that ran.
         threshold: the field above this is solid.
+        flips: the probability is the mean over the grid's 8 mirror images.
     """
 
     box: object
@@ -266,6 +267,7 @@ class Completion:
     confidence: float
     weights_sha256: str
     threshold: float = 0.5
+    flips: bool = False
 
     def without(self, drop_point: np.ndarray, drop_vertex: np.ndarray) -> Completion:
         """The completion less the added points and mesh vertices flagged (their triangles go too)."""
@@ -292,6 +294,7 @@ class Completion:
             "grid": int(self.box.size),
             "voxel_m": round(float(self.box.voxel_m), 5),
             "threshold": float(self.threshold),
+            "flips": bool(self.flips),
             "confidence": round(float(self.confidence), 4),
             "added_points": int(len(self.added_points)),
             "added_triangles": int(len(self.added_faces)),
@@ -342,4 +345,5 @@ def complete(
         confidence,
         completer.manifest.get("weights_sha256", ""),
         threshold,
+        config.flips,
     )

@@ -65,6 +65,7 @@ def test_a_small_demonstration_is_taught_end_to_end(small_demo, tmp_path):
     assert len(record.geometry.points_m) > 200 and len(record.geometry.faces) > 100
     completion = record.provenance["completion"]  # on by default, with the shipped network
     assert completion["ran"] and len(completion["weights_sha256"]) == 64 and summary["completion"] == completion
+    assert completion["flips"] is True  # the default: the mean over the mirror images
     assert record.geometry.completion_confidence == pytest.approx(completion["confidence"], abs=1e-4)
     distance_m, angle_deg = _grasp_error(record, small_demo)
     assert distance_m < 0.07 and angle_deg < 30  # 6.4 cm in one of three runs (tracking varies)
