@@ -57,7 +57,8 @@ class CompletionConfig(Section):
         warn_below_confidence: the teacher warns when completion's confidence is lower.
         flips: the prediction is the mean over the grid's 8 mirror images
             (:meth:`Completer.predict`); on the validation shapes IoU 0.804 -> 0.812 at the
-            threshold 0.7, 8 times the network's time (0.03 -> 0.24 s an object on 2 cores).
+            threshold 0.7; the 8 go through the network as one batch (the completion stage
+            0.3-0.4 s a demonstration on 2 cores).
     """
 
     weights: Path | None = None

@@ -492,6 +492,8 @@ def track_and_fuse(
         frames[t] = frame
         progress.update(1)
         if not frame.usable and not (frame.hand_only and first is not None):
+            if frame.hand_only:  # before the first usable frame: nothing to track it against
+                frame.crop_about(None)
             continue
         if first is None:
             first = t
