@@ -17,6 +17,7 @@ from teacher.fusion import FusionConfig
 from teacher.grasp import GraspConfig
 from teacher.hand_colour import HandColourConfig
 from teacher.hand_fit import HandFitConfig
+from teacher.mask_colour import MaskColourConfig
 from teacher.merge import MergeConfig
 from teacher.record import RecordConfig
 
@@ -35,6 +36,7 @@ class TeacherConfig(Section):
 
     segmenter_weights: Path | None = None
     segmenter_batch: int = Field(8, ge=1, le=64)
+    mask_colour: MaskColourConfig = MaskColourConfig()
     fusion: FusionConfig = FusionConfig()
     completion: CompletionConfig = CompletionConfig()
     hand_fit: HandFitConfig = HandFitConfig()

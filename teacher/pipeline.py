@@ -122,11 +122,13 @@ class _Stages:
         return out
 
 
-def _labels(frames: DemoFrames, config: TeacherConfig, progress) -> tuple[np.ndarray, float, str]:
-    """The masks: the user's (``--masks``) or the segmenter's, with a confidence."""
+def _labels(frames: DemoFrames, config: TeacherConfig, progress) -> tuple[np.ndarray, float, str, dict | None]:
+    """The masks: the user's (``--masks``) or the segmenter's corrected by the demonstration's
+    colours (:mod:`teacher.mask_colour`), with a confidence and what the colours moved.
+    """
     if frames.masks is not None:
         progress.update(frames.count)
-        return frames.masks, 1.0, "user"
+        return frames.masks, 1.0, "user", None
     from teacher.segmentation import Segmenter
 
     segmenter = Segmenter.load(config.segmenter_weights)
@@ -139,7 +141,10 @@ def _labels(frames: DemoFrames, config: TeacherConfig, progress) -> tuple[np.nda
         for k, (frame_labels, conf) in enumerate(segmenter.predict_many(frames.color[start:stop], depth_m, step)):
             labels[start + k], confidence[start + k] = frame_labels, conf
         progress.update(stop - start)
-    return labels, float(np.mean(confidence)), "segmenter"
+    from teacher.mask_colour import relabel_by_colour
+
+    labels, moved = relabel_by_colour(frames.color, labels, config.mask_colour)
+    return labels, float(np.mean(confidence)), "segmenter", moved.to_dict()
 
 
 def _check_masks(labels: np.ndarray, root: Path) -> None:
@@ -200,7 +205,7 @@ class Teacher:
         cfg = self.config
         stages = _Stages(self.show_progress)
         frames = stages.run("frames", load_frames, Path(demo_dir), use_masks)
-        labels, seg_confidence, source = stages.run("segment", _labels, frames, cfg, total=frames.count)
+        labels, seg_confidence, source, colour_moved = stages.run("segment", _labels, frames, cfg, total=frames.count)
         _check_masks(labels, frames.root)
         fusion = stages.run("fuse", _fuse, frames, labels, cfg, total=frames.count)
         obj_points, obj_normals, obj_colors = _cloud_arrays(fusion.object_cloud())
@@ -290,6 +295,7 @@ class Teacher:
             provenance["segmenter"] = {
                 "weights_sha256": manifest.get("weights_sha256"),
                 "trained": manifest.get("created", manifest.get("trained_unix")),
+                "colour_relabel": colour_moved,  # what the demonstration's colours moved (teacher.mask_colour)
             }
         record = stages.run(
             "record",
