@@ -8,9 +8,13 @@ YcbMustardBottle, YcbPowerDrill, YcbCrackerBox, YcbTomatoSoupCan from ../shared/
 none of them is ever in the segmenter's training data, see teacher/data/split.json), every
 grasp kind and every seed, a demonstration is recorded with ``demograsp sim record-demo``
 (default, i.e. drawn, appearance: hand size, skin, sleeve, light, background; depth noise
-on; ``--frames`` frames over one whole turn), and the segmenter labels every frame. IoU of
-the object and of the hand (with forearm) against gt/mask are summed over all frames of an
-object (intersection / union of all its pixels) and also averaged per frame. Time per
+on; ``--frames`` frames over one whole turn), and the segmenter labels every frame; then the
+teacher's colour correction (``teacher/mask_colour.py``: the demonstration's own colour
+histograms of hand and object) runs over the demonstration's frames, as ``demograsp teach``
+does before fusion. IoU of the object and of the hand (with forearm) against gt/mask are
+summed over all frames of an object (intersection / union of all its pixels) and also
+averaged per frame, for the masks the teacher uses (network + colour, the headline) and for
+the network alone (``*_network``). Time per
 640x480 frame is measured for single-frame ``predict`` and batched ``predict_many``.
 Object/grasp pairs the simulated hand cannot hold are listed as skipped.
 
@@ -48,11 +52,14 @@ def record(out: Path, name: str, grasp: str, seed: int, frames: int, object_dirs
     return json.loads(result.stdout)
 
 
-def evaluate(segmenter, folder) -> dict:
+def evaluate(segmenter, folder, colour_config) -> dict:
     import numpy as np
+
+    from teacher.mask_colour import relabel_by_colour
 
     inter = np.zeros(3)
     union = np.zeros(3)
+    inter_net, union_net = np.zeros(3), np.zeros(3)
     per_frame = {1: [], 2: []}
     rgbs = [folder.color(k) for k in range(folder.frame_count)]
     depths = [folder.depth_m(k) for k in range(folder.frame_count)]
@@ -65,17 +72,27 @@ def evaluate(segmenter, folder) -> dict:
         t0 = time.perf_counter()
         segmenter.predict(rgb, depth)
         single.append(time.perf_counter() - t0)
-    for (labels, _), truth in zip(batched, truths):
+    network = np.stack([labels for labels, _ in batched])
+    t0 = time.perf_counter()
+    corrected, moved = relabel_by_colour(np.stack(rgbs), network, colour_config)
+    colour_s = time.perf_counter() - t0
+    for labels, net, truth in zip(corrected, network, truths):
         for c in range(3):
             i, u = ((labels == c) & (truth == c)).sum(), ((labels == c) | (truth == c)).sum()
             inter[c] += i
             union[c] += u
             if c and u:
                 per_frame[c].append(i / u)
+            inter_net[c] += ((net == c) & (truth == c)).sum()
+            union_net[c] += ((net == c) | (truth == c)).sum()
     return {
         "frames": len(rgbs),
         "intersection": inter.tolist(),
         "union": union.tolist(),
+        "intersection_network": inter_net.tolist(),
+        "union_network": union_net.tolist(),
+        "colour_relabel": moved.to_dict(),
+        "ms_per_frame_colour": round(1000 * colour_s / len(rgbs), 2),
         "per_frame_iou_hand": [round(float(v), 4) for v in per_frame[1]],
         "per_frame_iou_object": [round(float(v), 4) for v in per_frame[2]],
         "ms_per_frame_batched": round(1000 * batched_s, 2),
@@ -90,6 +107,9 @@ def main() -> int:
     parser.add_argument("--grasps", default="side,top", help="grasp kinds (default: %(default)s)")
     parser.add_argument("--frames", type=int, default=60, help="frames per demonstration (default: %(default)s)")
     parser.add_argument("--weights", type=Path, default=None, help="segmenter weights (default: the shipped ones)")
+    parser.add_argument(
+        "--no-colour", action="store_true", help="leave out the colour correction (headline = the network's masks)"
+    )
     parser.add_argument("--json", type=Path, default=Path("out/segmentation_bench.json"), help="where to write JSON")
     parser.add_argument(
         "--demos",
@@ -104,6 +124,7 @@ def main() -> int:
 
     from demograsp.demo_folder import read_demo_folder
     from demograsp.paths import ycb_dir
+    from teacher.mask_colour import MaskColourConfig
     from teacher.segmentation import Segmenter
 
     names = [n for n in args.objects.split(",") if n]
@@ -132,13 +153,15 @@ def main() -> int:
                     continue
                 folder = read_demo_folder(out)
                 info, _ = folder.gt()
-                result = evaluate(segmenter, folder)
+                result = evaluate(segmenter, folder, MaskColourConfig(enabled=not args.no_colour))
                 result.update(object=name, grasp=grasp, seed=seed, appearance=info["appearance"])
                 runs.append(result)
                 i, u = result["intersection"], result["union"]
                 iou_o, iou_h = i[2] / max(u[2], 1), i[1] / max(u[1], 1)
+                i, u = result["intersection_network"], result["union_network"]
                 print(
                     f"  {name} {grasp} seed {seed}: IoU object {iou_o:.3f} hand {iou_h:.3f} "
+                    f"(network alone {i[2] / max(u[2], 1):.3f} / {i[1] / max(u[1], 1):.3f}) "
                     f"({info['appearance']['background']}, skin {info['appearance']['skin_tone']:.2f}, "
                     f"hand {info['appearance']['hand_length_m']:.3f} m)",
                     file=sys.stderr,
@@ -152,6 +175,8 @@ def main() -> int:
             continue
         inter = np.sum([r["intersection"] for r in mine], axis=0)
         union = np.sum([r["union"] for r in mine], axis=0)
+        inter_net = np.sum([r["intersection_network"] for r in mine], axis=0)
+        union_net = np.sum([r["union_network"] for r in mine], axis=0)
         rows.append(
             {
                 "object": name,
@@ -159,6 +184,8 @@ def main() -> int:
                 "frames": sum(r["frames"] for r in mine),
                 "iou_object": round(float(inter[2] / max(union[2], 1)), 4),
                 "iou_hand": round(float(inter[1] / max(union[1], 1)), 4),
+                "iou_object_network": round(float(inter_net[2] / max(union_net[2], 1)), 4),
+                "iou_hand_network": round(float(inter_net[1] / max(union_net[1], 1)), 4),
                 "mean_frame_iou_object": round(float(np.mean([v for r in mine for v in r["per_frame_iou_object"]])), 4),
                 "mean_frame_iou_hand": round(float(np.mean([v for r in mine for v in r["per_frame_iou_hand"]])), 4),
                 "worst_frame_iou_object": round(float(min(v for r in mine for v in r["per_frame_iou_object"])), 4),
@@ -179,16 +206,25 @@ def main() -> int:
         f"segmentation of demonstrations of evaluation objects: seeds {seeds}, grasps {grasps}, "
         f"{args.frames} frames per demonstration (every frame evaluated), drawn appearance, depth noise on"
     )
-    print(f"{'object':<18} {'demos':>5} {'frames':>6} {'IoU obj':>8} {'IoU hand':>8} {'frame obj':>9} {'worst':>6}")
+    print("IoU: the teacher's masks (network + colour correction); net: the network alone")
+    print(
+        f"{'object':<18} {'demos':>5} {'frames':>6} {'IoU obj':>8} {'IoU hand':>8} {'net obj':>8} {'net hand':>8} "
+        f"{'frame obj':>9} {'worst':>6}"
+    )
     for r in rows:
         print(
             f"{r['object']:<18} {r['demos']:5d} {r['frames']:6d} {r['iou_object']:8.3f} {r['iou_hand']:8.3f} "
+            f"{r['iou_object_network']:8.3f} {r['iou_hand_network']:8.3f} "
             f"{r['mean_frame_iou_object']:9.3f} {r['worst_frame_iou_object']:6.3f}"
         )
     if rows:
+        mean = {
+            k: statistics.mean(r[k] for r in rows)
+            for k in ("iou_object", "iou_hand", "iou_object_network", "iou_hand_network")
+        }
         print(
-            f"{'mean of objects':<18} {'':5} {'':6} {statistics.mean(r['iou_object'] for r in rows):8.3f} "
-            f"{statistics.mean(r['iou_hand'] for r in rows):8.3f}"
+            f"{'mean of objects':<18} {'':5} {'':6} {mean['iou_object']:8.3f} {mean['iou_hand']:8.3f} "
+            f"{mean['iou_object_network']:8.3f} {mean['iou_hand_network']:8.3f}"
         )
     if single:
         print(
@@ -205,6 +241,7 @@ def main() -> int:
                 "machine": machine,
                 "weights": str(args.weights or "teacher/weights/segmenter.pt"),
                 "weights_sha256": segmenter.manifest.get("weights_sha256"),
+                "colour_correction": not args.no_colour,
                 "seeds": seeds,
                 "grasps": grasps,
                 "frames_per_demo": args.frames,

@@ -102,7 +102,9 @@ def _boxes(labels: np.ndarray, pad: int) -> list[tuple[int, int, int, int] | Non
         if not len(rows):
             out.append(None)
             continue
-        out.append((max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, h), max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, w)))
+        out.append(
+            (max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, h), max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, w))
+        )
     return out
 
 
@@ -175,12 +177,17 @@ def relabel_by_colour(
             lab = current[t, r0:r1, c0:c1]
             r = ratio[index]
             moves = []
-            for value, other, wants in ((MASK_HAND, MASK_OBJECT, r > config.ratio), (MASK_OBJECT, MASK_HAND, r < 1.0 / config.ratio)):
+            for value, other, wants in (
+                (MASK_HAND, MASK_OBJECT, r > config.ratio),
+                (MASK_OBJECT, MASK_HAND, r < 1.0 / config.ratio),
+            ):
                 mine = lab == value
                 move = mine & bright & wants
                 if config.window_px > 1 and move.any():  # the share of the label's pixels about it that move
                     movers = uniform_filter(move.astype(np.float32), config.window_px, mode="constant")
-                    move &= movers >= config.support * uniform_filter(mine.astype(np.float32), config.window_px, mode="constant")
+                    move &= movers >= config.support * uniform_filter(
+                        mine.astype(np.float32), config.window_px, mode="constant"
+                    )
                 moves.append((move, other))
             out = nxt[t, r0:r1, c0:c1]
             for move, other in moves:
