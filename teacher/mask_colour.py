@@ -35,7 +35,8 @@ __all__ = ["MaskColourConfig", "ColourRelabel", "relabel_by_colour"]
 
 
 class MaskColourConfig(Section):
-    """Settings of :func:`relabel_by_colour`.
+    """Settings of :func:`relabel_by_colour` (chosen on renders of training shapes, the segmenter's
+    validation data of ``demograsp sim make-training-data``, never on evaluation objects).
 
     Attributes:
         enabled: correct the segmenter's masks by colour at all (``--masks`` never is).
@@ -58,7 +59,7 @@ class MaskColourConfig(Section):
     sigma_bins: float = Field(1.0, ge=0.0, le=8.0)
     ratio: float = Field(3.0, gt=1.0)
     rounds: int = Field(4, ge=1, le=20)
-    min_brightness: float = Field(60.0, ge=0.0, le=765.0)
+    min_brightness: float = Field(15.0, ge=0.0, le=765.0)
     window_px: int = Field(5, ge=1, le=31)
     support: float = Field(0.5, ge=0.0, le=1.0)
     max_share: float = Field(0.4, gt=0.0, le=1.0)
@@ -168,7 +169,7 @@ def relabel_by_colour(
         obj = _density(np.concatenate(samples[MASK_OBJECT]), config.bins, config.sigma_bins)
         eps = 1e-6
         ratio = (obj + eps) / (hand + eps)  # > 1: the object's colour
-        nxt = current.copy()
+        # each frame's moves come from its own labels and this round's histograms: in place
         for t, crop in enumerate(crops):
             if crop is None:
                 continue
@@ -184,15 +185,15 @@ def relabel_by_colour(
                 mine = lab == value
                 move = mine & bright & wants
                 if config.window_px > 1 and move.any():  # the share of the label's pixels about it that move
-                    movers = uniform_filter(move.astype(np.float32), config.window_px, mode="constant")
-                    move &= movers >= config.support * uniform_filter(
-                        mine.astype(np.float32), config.window_px, mode="constant"
-                    )
+                    rows, cols = np.flatnonzero(move.any(axis=1)), np.flatnonzero(move.any(axis=0))
+                    pad = config.window_px // 2 + 1  # the windows of every candidate lie inside this part
+                    part = np.s_[max(rows[0] - pad, 0) : rows[-1] + 1 + pad, max(cols[0] - pad, 0) : cols[-1] + 1 + pad]
+                    movers = uniform_filter(move[part].astype(np.float32), config.window_px, mode="constant")
+                    mine_near = uniform_filter(mine[part].astype(np.float32), config.window_px, mode="constant")
+                    move[part] &= movers >= config.support * mine_near
                 moves.append((move, other))
-            out = nxt[t, r0:r1, c0:c1]
             for move, other in moves:
-                out[move] = other
-        current = nxt
+                lab[move] = other
     to_object = float(((original == MASK_HAND) & (current == MASK_OBJECT)).sum() / n_hand)
     to_hand = float(((original == MASK_OBJECT) & (current == MASK_HAND)).sum() / n_object)
     if max(to_object, to_hand) > config.max_share:

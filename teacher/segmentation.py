@@ -290,17 +290,24 @@ def refine_with_depth(logits, depth_m: np.ndarray, box: CropBox, config: Segment
     import torch
     import torch.nn.functional as F
 
-    labels = logits.argmax(0)
+    # argmax over the three logits by comparisons (the first of equal ones wins, as argmax; a
+    # fraction of the time of torch's argmax over the leading dimension)
+    l0, l1, l2 = logits[0], logits[1], logits[2]
+    fg = torch.where(l2 > l1, 2, 1)  # the likelier of hand and object
+    labels = torch.where(torch.maximum(l1, l2) > l0, fg, 0)
     if not config.depth_refine:
         return labels.to(torch.uint8).numpy()
     depth = torch.from_numpy(np.ascontiguousarray(depth_m))
     valid = depth > 0
     labels = torch.where(valid & (depth > box.far_m + config.depth_gate_m), 0, labels)
     if config.grow_px > 0:
-        k = 2 * config.grow_px + 1
-        near_fg = F.max_pool2d((labels > 0).float()[None, None], k, stride=1, padding=config.grow_px)[0, 0] > 0
-        grow = near_fg & (labels == 0) & valid & (depth <= box.far_m)
-        labels = torch.where(grow, 1 + logits[1:].argmax(0), labels)
+        k, r = 2 * config.grow_px + 1, config.grow_px
+        near_fg = (labels > 0).float()[None, None]  # a square max filter, as two passes (the same result)
+        near_fg = F.max_pool2d(
+            F.max_pool2d(near_fg, (1, k), stride=1, padding=(0, r)), (k, 1), stride=1, padding=(r, 0)
+        )
+        grow = (near_fg[0, 0] > 0) & (labels == 0) & valid & (depth <= box.far_m)
+        labels = torch.where(grow, fg, labels)
     return labels.to(torch.uint8).numpy()
 
 
