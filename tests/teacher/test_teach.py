@@ -62,6 +62,8 @@ def test_a_small_demonstration_is_taught_end_to_end(small_demo, tmp_path):
     with Library(lib) as library:
         record = library.checkout().record("mug")
     assert record.provenance["masks"] == "segmenter" and record.T_camera0_object is not None
+    moved = record.provenance["segmenter"]["colour_relabel"]  # the demonstration's colours corrected the masks
+    assert set(moved) == {"applied", "to_object", "to_hand", "why"} and 0.0 <= moved["to_object"] <= 0.4
     assert len(record.geometry.points_m) > 200 and len(record.geometry.faces) > 100
     completion = record.provenance["completion"]  # on by default, with the shipped network
     assert completion["ran"] and len(completion["weights_sha256"]) == 64 and summary["completion"] == completion
