@@ -16,7 +16,8 @@ only where most of its neighbourhood moves too (no speckle). Where the object is
 like the hand (a red can in a dark hand), neither histogram holds the colour much more densely
 than the other and nothing moves; and when more than ``max_share`` of either label would
 move, the colour model, not the segmenter, is taken to be wrong, and nothing moves at all
-(an object coloured like the skin of a hand mostly sleeve would otherwise take the fingers).
+(an object coloured like the skin of a hand mostly sleeve would otherwise take the fingers; a
+brown can in a hand with a brown sleeve took the sleeve's lit side: 29% of the hand pixels).
 
 Measured on the simulated demonstrations of evaluation objects (one each, 100 of 300 frames;
 ``benchmarks/segmentation_bench.py`` reports it per object): object IoU 0.60 -> 0.80 on
@@ -62,7 +63,7 @@ class MaskColourConfig(Section):
     min_brightness: float = Field(15.0, ge=0.0, le=765.0)
     window_px: int = Field(5, ge=1, le=31)
     support: float = Field(0.5, ge=0.0, le=1.0)
-    max_share: float = Field(0.4, gt=0.0, le=1.0)
+    max_share: float = Field(0.25, gt=0.0, le=1.0)
     pixel_stride: int = Field(2, ge=1, le=16)
 
 

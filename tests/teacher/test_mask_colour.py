@@ -17,7 +17,7 @@ def _demo(object_rgb=YELLOW, frames=12, seed=0):
 
     Returns the colour images, the true labels and "segmenter" labels that call the disc hand
     in two frames of three (as the shipped segmenter does a small object before the palm),
-    and in the others the palm right round the disc object.
+    and in half the others the palm right round the disc object.
     """
     rng = np.random.default_rng(seed)
     h, w = 60, 80
@@ -41,8 +41,8 @@ def _demo(object_rgb=YELLOW, frames=12, seed=0):
     for t in range(frames):
         if t % 3:
             labels[t][truth[t] == 2] = 1  # the object called hand
-        else:  # the palm right round the disc called object
-            ring = ((v - 33) ** 2 + (u - 46 - t % 5) ** 2 < 11**2) & (truth[t] == 1)
+        elif t % 2 == 0:  # the palm right round the disc called object
+            ring = ((v - 33) ** 2 + (u - 46 - t % 5) ** 2 < 10**2) & (truth[t] == 1)
             labels[t][ring] = 2
     return colour, truth, labels
 
