@@ -19,9 +19,8 @@ move, the colour model, not the segmenter, is taken to be wrong, and nothing mov
 (an object coloured like the skin of a hand mostly sleeve would otherwise take the fingers; a
 brown can in a hand with a brown sleeve took the sleeve's lit side: 29% of the hand pixels).
 
-Measured on the simulated demonstrations of evaluation objects (one each, 100 of 300 frames;
-``benchmarks/segmentation_bench.py`` reports it per object): object IoU 0.60 -> 0.80 on
-average, hand 0.91 -> 0.95, no object worse.
+Measured by ``benchmarks/segmentation_bench.py`` (8 evaluation objects, 63 simulated
+demonstrations of 30 frames): mean object IoU 0.71 -> 0.87, hand 0.89 -> 0.95, no object worse.
 """
 
 from __future__ import annotations
