@@ -247,9 +247,14 @@ class _Frame:
         return out
 
 
+_MIN_INTEGRATED_PX = 16  # fewer readings of a kind in a frame are not integrated (one reading touched no block)
+
+
 def _integrate(volume, depth_mm: np.ndarray, color: np.ndarray, K, T_camera_model: np.ndarray, config: FusionConfig):
     import open3d as o3d
 
+    if np.count_nonzero((depth_mm > 0) & (depth_mm <= 1000.0 * config.depth_max_m)) < _MIN_INTEGRATED_PX:
+        return  # (almost) nothing of this kind in the frame: Open3D aborts on a depth that touches no block
     o3c = _o3c()
     depth = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth_mm)))
     colour = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(color)))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from demograsp.camera import CameraIntrinsics
-from teacher.fusion import MASK_HAND, MASK_OBJECT, FusionConfig, Track, object_consensus
+from teacher.fusion import MASK_HAND, MASK_OBJECT, FusionConfig, Track, _integrate, _new_volume, object_consensus
 
 K = CameraIntrinsics.from_fov(64, 48, 58.0)
 
@@ -132,3 +132,24 @@ def test_frames_the_segmenter_calls_all_hand_are_tracked_by_the_hand_and_not_fus
     off = FusionConfig(min_hand_pixels=10**9)  # hand tracking off: those frames are skipped
     skipped = track_and_fuse(color, depth_mm, labels, demo.intrinsics, off).track
     assert [skipped.status[t] for t in hidden] == ["skipped"] * len(hidden)
+
+
+def test_a_frame_with_nothing_of_a_kind_integrates_nothing_and_does_not_fail():
+    """A fused frame may hold no hand pixels (or none of the object) once the masks are final:
+    Open3D aborts on a depth that touches no block; the volume must just stay as it was."""
+    import open3d as o3d
+
+    config = FusionConfig()
+    volume = _new_volume(config)
+    K = o3d.core.Tensor(np.array([[100.0, 0, 32], [0, 100.0, 24], [0, 0, 1]]), o3d.core.float64)
+    colour = np.zeros((48, 64, 3), np.uint8)
+    _integrate(volume, np.zeros((48, 64), np.uint16), colour, K, np.eye(4), config)
+    far = np.full((48, 64), int(1000 * config.depth_max_m) + 500, np.uint16)  # all beyond the range
+    _integrate(volume, far, colour, K, np.eye(4), config)
+    one = np.zeros((48, 64), np.uint16)
+    one[10, 10] = 554  # a single reading (a banana's fused frame had one hand pixel left)
+    _integrate(volume, one, colour, K, np.array([[1.0, 0, 0, 0.4], [0, 1, 0, 0], [0, 0, 1, 0.8], [0, 0, 0, 1]]), config)
+    assert volume.hashmap().size() == 0
+    near = np.full((48, 64), 500, np.uint16)
+    _integrate(volume, near, colour, K, np.eye(4), config)
+    assert volume.hashmap().size() > 0
