@@ -118,6 +118,27 @@ def _density(index: np.ndarray, bins: int, sigma: float) -> np.ndarray:
     return (counts / max(counts.sum(), 1e-12)).reshape(-1)
 
 
+def _keep_object_pieces(original: np.ndarray, current: np.ndarray, boxes) -> None:
+    """Object pixels the colours added stay only in pieces of the object mask that hold some of
+    the segmenter's own object pixels: the object is one thing in the hand, and a patch of the
+    table beside the sleeve's far end that the segmenter called hand, coloured like the object
+    (an orange table, a gold brick), goes back. In place.
+    """
+    from scipy.ndimage import label
+
+    for t, box in enumerate(boxes):
+        if box is None:
+            continue
+        r0, r1, c0, c1 = box
+        now, before = current[t, r0:r1, c0:c1], original[t, r0:r1, c0:c1]
+        added = (now == MASK_OBJECT) & (before == MASK_HAND)
+        if not added.any():
+            continue
+        pieces, _ = label(now == MASK_OBJECT)
+        own = np.unique(pieces[before == MASK_OBJECT])
+        now[added & ~np.isin(pieces, own[own > 0])] = MASK_HAND
+
+
 def relabel_by_colour(
     color: np.ndarray, labels: np.ndarray, config: MaskColourConfig = MaskColourConfig()
 ) -> tuple[np.ndarray, ColourRelabel]:
@@ -194,6 +215,7 @@ def relabel_by_colour(
                 moves.append((move, other))
             for move, other in moves:
                 lab[move] = other
+    _keep_object_pieces(original, current, boxes)
     to_object = float(((original == MASK_HAND) & (current == MASK_OBJECT)).sum() / n_hand)
     to_hand = float(((original == MASK_OBJECT) & (current == MASK_HAND)).sum() / n_object)
     if max(to_object, to_hand) > config.max_share:

@@ -16,7 +16,8 @@ def _demo(object_rgb=YELLOW, frames=12, seed=0):
     """Frames of a hand (palm, sleeve) holding a disc before the palm, drifting across the image.
 
     Returns the colour images, the true labels and "segmenter" labels that call the disc hand
-    in two frames of three (as the shipped segmenter does a small object before the palm),
+    but for a corner in two frames of three (as the shipped segmenter does a small object
+    before the palm),
     and in half the others the palm right round the disc object.
     """
     rng = np.random.default_rng(seed)
@@ -39,8 +40,8 @@ def _demo(object_rgb=YELLOW, frames=12, seed=0):
     colour = np.clip(colour * gain + rng.normal(0, 5, colour.shape), 0, 255).astype(np.uint8)
     labels = truth.copy()
     for t in range(frames):
-        if t % 3:
-            labels[t][truth[t] == 2] = 1  # the object called hand
+        if t % 3:  # the object called hand, but for a corner of it
+            labels[t][(truth[t] == 2) & ~((v < 29) & (u > 48 + dx))] = 1
         elif t % 2 == 0:  # the palm right round the disc called object
             ring = ((v - 33) ** 2 + (u - 46 - t % 5) ** 2 < 10**2) & (truth[t] == 1)
             labels[t][ring] = 2
@@ -89,3 +90,15 @@ def test_mismatched_shapes_are_refused():
     colour, _, labels = _demo()
     with pytest.raises(ValueError, match="does not match"):
         relabel_by_colour(colour[:3], labels)
+
+
+def test_a_patch_coloured_like_the_object_apart_from_it_stays_hand():
+    """Table beside the sleeve's end that the segmenter called hand, coloured like the object:
+    the object is one piece in the hand, so the patch goes back (it fused into the record as
+    a smear of table before)."""
+    colour, truth, labels = _demo()
+    colour[:, 50:56, 2:10] = YELLOW  # a patch at the sleeve's far end, called hand
+    labels[:, 50:56, 2:10] = 1
+    new, _ = relabel_by_colour(colour, labels, MaskColourConfig())
+    assert (new[:, 50:56, 2:10] == 1).all()
+    assert _iou(new, truth, 2) > 0.9
