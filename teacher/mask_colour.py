@@ -20,7 +20,7 @@ move, the colour model, not the segmenter, is taken to be wrong, and nothing mov
 brown can in a hand with a brown sleeve took the sleeve's lit side: 29% of the hand pixels).
 
 Measured by ``benchmarks/segmentation_bench.py`` (8 evaluation objects, 63 simulated
-demonstrations of 30 frames): mean object IoU 0.71 -> 0.87, hand 0.89 -> 0.95, no object worse.
+demonstrations of 30 frames): mean object IoU 0.71 -> 0.85, hand 0.89 -> 0.94, no object worse.
 """
 
 from __future__ import annotations
