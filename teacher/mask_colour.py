@@ -12,7 +12,10 @@ each from the labels the round before left, take the contamination out of both h
 
 Only the hand / object boundary moves (background stays background, and nothing becomes
 background); dark pixels (whose colour says little) keep the segmenter's label; a pixel moves
-only where most of its neighbourhood moves too (no speckle). Where the object is coloured
+only where most of its neighbourhood moves too (no speckle); object pixels so added stay
+only in pieces of the object mask that hold some of the segmenter's own object pixels (the
+object is one thing in the hand: an orange table beside the sleeve's end, called hand and
+coloured like a gold brick, stays hand). Where the object is coloured
 like the hand (a red can in a dark hand), neither histogram holds the colour much more densely
 than the other and nothing moves; and when more than ``max_share`` of either label would
 move, the colour model, not the segmenter, is taken to be wrong, and nothing moves at all
