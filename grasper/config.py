@@ -260,6 +260,15 @@ class VerifyConfig(Section):
         distinct_m, distinct_deg: poses closer than this (position and turn) are one pose.
         support_tolerance_m: a model point this far below the table top is in the table.
         max_below_support: at most this fraction of the posed model may be in the table.
+        support_band_m: a posed model's points this close to the table top (to its lowest
+            point, when that is above the top) are what it rests on.
+        min_balance_m: an object standing alone must have its centre, seen from above, at
+            least this far inside the outline of what it rests on, or it would topple: the
+            taught duck posed on a lego brick's cluster had its centre 1-3.4 mm outside (and
+            explained 82-88% of the cluster at fit 0.93-0.99: coverage no longer told them
+            apart once the duck was taught well), the right poses of 60 single-object scenes
+            9.6 mm or more inside.
+        lean_gap_m: a cluster with another this close may lean on it: its balance is not judged.
         unseen_max_m: an unexplained point facing an unseen way is left out of ``coverage``
             only within this distance of the posed model (0: at any distance), unless the
             record is partial (no completion: its unseen sides are not there at all). Shape
@@ -299,6 +308,9 @@ class VerifyConfig(Section):
     distinct_deg: float = Field(10.0, ge=0)
     support_tolerance_m: float = Field(0.01, ge=0)
     max_below_support: float = Field(0.05, ge=0, le=1)
+    support_band_m: float = Field(0.005, gt=0)
+    min_balance_m: float = Field(0.003)
+    lean_gap_m: float = Field(0.02, ge=0)
     unseen_max_m: float = Field(0.02, ge=0)
 
 

@@ -58,9 +58,21 @@ class _Probe:
     points: np.ndarray
     colours: np.ndarray
     normals: np.ndarray  # base frame, facing the camera: those of the nearest matcher cloud point
+    alone: bool = False  # no other cluster within ``lean_gap_m``: only the table can hold the object up
 
 
-def _probe(frame, cluster, scene_cloud, count: int) -> _Probe:
+def _alone(scene, index: int, gap_m: float) -> bool:
+    """Whether cluster ``index`` has no other cluster within ``gap_m`` (nothing it could lean on)."""
+    from scipy.spatial import cKDTree
+
+    others = [c.points for k, c in enumerate(scene.clusters) if k != index and len(c.points)]
+    if not others:
+        return True
+    tree = cKDTree(scene.clusters[index].points)
+    return all(np.isinf(tree.query(points, distance_upper_bound=gap_m)[0]).all() for points in others)
+
+
+def _probe(frame, cluster, scene_cloud, count: int, alone: bool = False) -> _Probe:
     from scipy.spatial import cKDTree
 
     step = max(1, -(-len(cluster.points) // count))
@@ -69,7 +81,7 @@ def _probe(frame, cluster, scene_cloud, count: int) -> _Probe:
     if scene_cloud.point_tree is None:
         scene_cloud.point_tree = cKDTree(scene_cloud.points)
     _, nearest = scene_cloud.point_tree.query(points)
-    return _Probe(points, frame.rgb[pixels[:, 1], pixels[:, 0]], scene_cloud.normals[nearest])
+    return _Probe(points, frame.rgb[pixels[:, 1], pixels[:, 0]], scene_cloud.normals[nearest], alone)
 
 
 def _check_many(frame, scene, probe: _Probe, model, T_model_scenes, config: GrasperConfig) -> list[Pose]:
@@ -93,6 +105,7 @@ def _check_many(frame, scene, probe: _Probe, model, T_model_scenes, config: Gras
         probe.colours,
         np.stack([rotate(T, probe.normals) for T in T_model_scene]),
         support,
+        probe.alone,
     )
     return [Pose(T, verdict) for T, verdict in zip(T_base_object, verdicts)]
 
@@ -144,7 +157,8 @@ def localize(frame, scene, index: int, models, matcher, config: GrasperConfig, a
     colours = frame.rgb[cluster.pixels[:, 1], cluster.pixels[:, 0]]
     descriptor = cluster_descriptor(scene_cloud.points, scene_cloud.features, viewpoint, colours, config.descriptor)
     candidates = models.index.shortlist(descriptor, allowed)
-    check_points = _probe(frame, cluster, scene_cloud, config.verify.probe_points)
+    alone = _alone(scene, index, config.verify.lean_gap_m)
+    check_points = _probe(frame, cluster, scene_cloud, config.verify.probe_points, alone)
     up = scene.plane.normal
     best: tuple[Pose, object] | None = None
 

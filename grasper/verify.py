@@ -26,6 +26,16 @@ Two numbers, both in 0..1:
   as its own banana (coverage 0.83-0.9, fit 0.65-0.79, colour 0.75-0.8), with 8-25% of its
   points under the top; right poses leave at most a few per cent there (the records'
   stray points and completed wobble).
+- ``balance_m``: for an object standing alone on the table, how far (m) the model's centre,
+  seen from above, lies inside the outline of the points it rests on (those within
+  ``support_band_m`` of the table top, or of its lowest point when it floats a little):
+  negative, the object would topple. Nothing holds a lone object up but the table, so a
+  pose that would fall is not how it stands: a taught duck posed on a lego brick's cluster
+  explained 82-88% of it at fit 0.93-0.99 and colour 0.94-0.99, its centre 1-3.4 mm
+  outside its support, while the right poses of the benchmark's 60 single-object scenes
+  had theirs 9.6 mm or more inside. Judged only where asked (``balance=True``: the cluster
+  has no neighbour it could lean on) and for records of a whole turn (a partial record's
+  centre is biased to the side it saw).
 
 A wrong object (or none of the library's) leaves part of the cluster unexplained, pokes
 into seen free space or into the table, or has the wrong colours where it lies; the pose
@@ -35,6 +45,7 @@ score, clears ``min_score_full`` (``min_score`` for a partial or short record).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +57,9 @@ __all__ = ["Verdict", "verify", "verify_many"]
 
 @dataclass(frozen=True)
 class Verdict:
-    """Render-check result: ``fit``, ``coverage``, ``colour``, ``score`` (their product), pixels compared, accepted."""
+    """Render-check result: ``fit``, ``coverage``, ``colour``, ``score`` (their product), pixels compared, accepted;
+    ``coverage_all``, ``below`` and ``balance_m`` as the module says.
+    """
 
     fit: float
     coverage: float
@@ -56,6 +69,7 @@ class Verdict:
     accepted: bool
     coverage_all: float = 0.0
     below: float = 0.0
+    balance_m: float = math.inf  # inf: not judged
 
 
 def _posed_many(T: np.ndarray, points: np.ndarray, *, move: bool = True) -> np.ndarray:
@@ -153,6 +167,31 @@ def _unseen(model, normals: np.ndarray, config: VerifyConfig) -> np.ndarray | No
     return ~np.isfinite(dist)
 
 
+_BALANCE_DIRECTIONS = 32  # the support outline's extent is taken in this many directions about the normal
+
+
+def _balance(posed: np.ndarray, heights: np.ndarray, normal: np.ndarray, band_m: float) -> np.ndarray:
+    """(S,): signed distance (m) of each posed model's centre, projected on the table, inside the
+    convex outline of its points within ``band_m`` of the table top (of its lowest point if that
+    is above the top); negative outside. The outline's extent is taken in evenly spaced
+    directions (the distance then errs by at most 1 - cos(pi / directions), 0.5%).
+    """
+    a = np.cross(normal, [1.0, 0.0, 0.0])
+    if np.linalg.norm(a) < 0.1:
+        a = np.cross(normal, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(normal, a)
+    angles = np.linspace(0.0, 2 * np.pi, _BALANCE_DIRECTIONS, endpoint=False)
+    directions = np.outer(np.cos(angles), a) + np.outer(np.sin(angles), b)  # (K, 3), in the table's plane
+    out = np.empty(len(posed))
+    for s in range(len(posed)):
+        h = heights[s]
+        support = posed[s][h <= max(float(h.min()), 0.0) + band_m]
+        centre = posed[s].mean(axis=0)
+        out[s] = float(np.min((support @ directions.T).max(axis=0) - directions @ centre))
+    return out
+
+
 def verify(
     depth_m: np.ndarray,
     intrinsics,
@@ -163,6 +202,7 @@ def verify(
     cluster_colours: np.ndarray | None = None,
     cluster_normals: np.ndarray | None = None,
     support_camera: tuple[np.ndarray, float] | None = None,
+    balance: bool = False,
 ) -> Verdict:
     """Check a posed model against the depth image and its cluster.
 
@@ -177,7 +217,8 @@ def verify(
         cluster_normals: (N, 3) their unit normals in the model frame (facing the camera), or
             None: then every unexplained point counts against ``coverage``.
         support_camera: the table as (unit normal, offset) in the camera frame (the height of
-            p above it is ``normal @ p + offset``), or None: then ``below`` is not judged.
+            p above it is ``normal @ p + offset``), or None: then ``below`` and ``balance_m`` are not judged.
+        balance: judge ``balance_m`` (the object stands alone: only the table can hold it up).
     """
     normals = None if cluster_normals is None else np.asarray(cluster_normals)[None]
     return verify_many(
@@ -190,6 +231,7 @@ def verify(
         cluster_colours,
         normals,
         support_camera,
+        balance,
     )[0]
 
 
@@ -203,6 +245,7 @@ def verify_many(
     cluster_colours: np.ndarray | None = None,
     cluster_normals: np.ndarray | None = None,
     support_camera: tuple[np.ndarray, float] | None = None,
+    balance: bool = False,
 ) -> list[Verdict]:
     """:func:`verify` of S poses of one model at once: ``T_camera_models`` (S, 4, 4), ``cluster_models``
     (S, N, 3) the cluster's points in each pose's model frame, ``cluster_normals`` (S, N, 3) or None;
@@ -230,11 +273,14 @@ def verify_many(
     counted = ~unseen | explained if unseen is not None else np.ones((S, P), dtype=bool)
     counts = counted.sum(axis=1)
     coverage = np.where(counts > 0, explained.sum(axis=1) / np.maximum(counts, 1), 0.0)
-    below = np.zeros(S)
+    below, balances = np.zeros(S), np.full(S, math.inf)
+    whole = not (getattr(model, "partial", False) or getattr(model, "short", False))
     if support_camera is not None and posed.shape[1]:
         normal, offset = support_camera
         heights = posed @ np.asarray(normal, dtype=np.float64) + float(offset)
         below = np.mean(heights < -config.support_tolerance_m, axis=1)
+        if balance and whole:
+            balances = _balance(posed, heights, np.asarray(normal, dtype=np.float64), config.support_band_m)
     # a record of a whole turn (or from a mesh) is held to more than a partial or short one
     min_score, min_coverage_all = config.min_score_full, config.min_coverage_all_full
     if getattr(model, "partial", False) or getattr(model, "short", False):
@@ -259,10 +305,19 @@ def verify_many(
             and colour >= config.min_colour
             and score >= min_score
             and below[s] <= config.max_below_support
+            and balances[s] >= config.min_balance_m
         )
         out.append(
             Verdict(
-                fit, cover, colour, score, int(compared[s]), bool(accepted), float(coverage_all[s]), float(below[s])
+                fit,
+                cover,
+                colour,
+                score,
+                int(compared[s]),
+                bool(accepted),
+                float(coverage_all[s]),
+                float(below[s]),
+                float(balances[s]),
             )
         )
     return out

@@ -282,3 +282,50 @@ def test_icp_leans_on_the_seen_surface_of_a_whole_turn_record_not_on_a_completed
     assert z[1.0] > 0.004
     short = _model(parts, {"turn_deg": 100.0, "frames_fused": 200})
     assert short.icp_weights is None  # a short record is mostly completed: all of it counts
+
+
+def test_a_lone_pose_that_would_topple_is_refused():
+    """An object alone on the table rests on it: a pose whose centre, seen from above, is outside
+    what it stands on (a cube on one edge, tilted 20 degrees) would fall, and is refused; a pose
+    resting on its face is kept, and where the object could lean on a neighbour it is not judged."""
+    from scipy.spatial.transform import Rotation
+
+    model = _model([_part(*f) for f in SEEN_FOUR])
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    depth = np.full((48, 64), 1.0, np.float32)
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[2, 3] = 1.0 + HALF
+    face, _ = _face(2, 1.0)
+    config = VerifyConfig(stride=1)
+    posed = model.dense @ T[:3, :3].T + T[:3, 3]
+
+    def table(normal):
+        normal = np.asarray(normal, dtype=float)
+        return normal, float(-(posed @ normal).min())  # its top through the model's lowest point
+
+    level = table([0.0, 0.0, -1.0])
+    tilted = table(Rotation.from_rotvec([np.radians(20.0), 0.0, 0.0]).apply([0.0, 0.0, -1.0]))
+    resting = verify(depth, k, T, model, face, config, support_camera=level, balance=True)
+    # the record lacks its +x side: its centre sits 1.2 cm toward -x, 3.8 cm inside the bottom's edge
+    assert resting.accepted and resting.balance_m == pytest.approx(HALF - HALF / 4, abs=0.003)
+    on_edge = verify(depth, k, T, model, face, config, support_camera=tilted, balance=True)
+    assert on_edge.balance_m < -0.01 and not on_edge.accepted
+    assert (on_edge.fit, on_edge.coverage, on_edge.below) == (resting.fit, resting.coverage, 0.0)
+    leaning = verify(depth, k, T, model, face, config, support_camera=tilted)
+    assert leaning.accepted and leaning.balance_m == np.inf
+
+
+def test_a_cluster_is_alone_when_no_other_comes_within_the_lean_gap():
+    from types import SimpleNamespace
+
+    from grasper.localize import _alone
+    from grasper.scene import Cluster
+
+    def cluster(x):
+        points = np.array([[x, 0.0, 0.0], [x + 0.05, 0.0, 0.0]])
+        return Cluster(points, np.zeros((2, 2), dtype=np.int64))
+
+    scene = SimpleNamespace(clusters=[cluster(0.0), cluster(0.06), cluster(0.5)])  # the first two 1 cm apart
+    assert [_alone(scene, i, 0.02) for i in range(3)] == [False, False, True]
+    assert _alone(scene, 0, 0.005)
+    assert _alone(SimpleNamespace(clusters=[cluster(0.0)]), 0, 0.02)
