@@ -277,3 +277,15 @@ def test_bad_silhouettes_and_config_are_input_errors():
         fit_hand(dataclasses.replace(_observation(), silhouettes=(Silhouette(mask & False, mask, k, np.eye(4)),)))
     with pytest.raises(InputError, match="unknown joints"):
         fit_hand(_observation(), HandFitConfig(natural_posture={"pinky_wiggle": 0.1}))
+
+
+def test_a_curl_alternative_sets_one_to_all_of_its_fingers_joints():
+    from pydantic import ValidationError
+
+    assert HandFitConfig(thumb_curls=((0.0, 0.05),), finger_curls=((0.2,), (0.1, 0.2, 0.3))).thumb_curls == (
+        (0.0, 0.05),
+    )
+    with pytest.raises(ValidationError, match="1 to 4 joint angles"):
+        HandFitConfig(thumb_curls=((0.0, 0.1, 0.2, 0.3, 0.4),))
+    with pytest.raises(ValidationError, match="1 to 3 joint angles"):
+        HandFitConfig(finger_curls=((),))
