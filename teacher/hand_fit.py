@@ -99,9 +99,9 @@ class HandFitConfig(Section):
         thumb_curls: alternative (CMC abduction, CMC flexion, MCP, IP) tried for the thumb.
             An alternative of fewer values sets the finger's last joints only, the others
             keep the hypothesis's: (0.0, 0.05) straightens the thumb's MCP and IP where it
-            lies (a thumb fitted curled into the object's shadow, its straight surface
-            seen beside it: on 14 demonstrations of validation training shapes this took
-            one thumb from 71 to 17 mm and another from 2.4 to 2.2 mm, and changed none for the worse).
+            lies (a thumb fitted curled into the object's shadow, its straight surface seen
+            beside it). On 15 demonstrations of validation training shapes it changed three
+            fits, each for the better (a thumb 71 -> 17 mm off, another 2.4 -> 2.2 mm).
         coarse_points: hand points used in the coarse stage.
         coarse_samples: (rings, points per ring) and box grid of the coarse stage's samples.
         init_forearm_m: the forearm this far behind the wrist counts as seen when centring
