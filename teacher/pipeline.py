@@ -47,6 +47,8 @@ class TeachResult:
             with ``--no-completion``.
         observed_points, observed_normals: the fused object surface before completion (model frame).
         T_model_object: the object frame in the model frame (camera frame 0).
+        hand_observation: what the hand fit saw (:class:`teacher.hand_fit.HandObservation`),
+            to fit it again with other settings (``benchmarks/hand_fit_bench.py``).
     """
 
     record: object
@@ -68,6 +70,7 @@ class TeachResult:
     completion: object | None = None
     observed_points: np.ndarray | None = None
     observed_normals: np.ndarray | None = None
+    hand_observation: object | None = None
 
     def summary(self) -> dict:
         """The figures the CLI prints (and --json carries)."""
@@ -215,9 +218,10 @@ class Teacher:
                 f"{frames.root}: the object could not be reconstructed ({len(obj_points)} surface points); "
                 "keep it in view, about 0.3-0.8 m from the camera"
             )
-        fit, hand_points, hand_normals, hand_colors = stages.run(
+        fit, hand_observation, hand_colors = stages.run(
             "hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg
         )
+        hand_points, hand_normals = hand_observation.hand_points_m, hand_observation.hand_normals
         from teacher.hand_colour import split_by_colour
         from teacher.hand_fit import on_hand_surface
 
@@ -339,6 +343,7 @@ class Teacher:
             completion=completed,
             observed_points=obj_points,
             observed_normals=obj_normals,
+            hand_observation=hand_observation,
         )
 
 
@@ -379,7 +384,8 @@ def _with_completion(points, normals, colors, completed):
 
 
 def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, config: TeacherConfig):
-    """The hand fit, with the fused hand surface it was fitted to (model frame): points, normals, colours."""
+    """The hand fit, what it was fitted to (:class:`teacher.hand_fit.HandObservation`, model frame)
+    and the colours of its hand points."""
     from teacher.fusion import MASK_HAND, object_consensus
     from teacher.hand_fit import HandObservation, fit_hand
 
@@ -402,7 +408,7 @@ def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, confi
         obj_normals,
         _silhouettes(fusion, labels, frames.intrinsics, config.silhouette_frames),
     )
-    return fit_hand(observation, config.hand_fit), hand_points, hand_normals, hand_colors
+    return fit_hand(observation, config.hand_fit), observation, hand_colors
 
 
 def _consensus(fusion, labels, frames: DemoFrames, points, normals, colors):
