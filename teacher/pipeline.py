@@ -385,7 +385,8 @@ def _with_completion(points, normals, colors, completed):
 
 def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, config: TeacherConfig):
     """The hand fit, what it was fitted to (:class:`teacher.hand_fit.HandObservation`, model frame)
-    and the colours of its hand points."""
+    and the colours of its hand points.
+    """
     from teacher.fusion import MASK_HAND, object_consensus
     from teacher.hand_fit import HandObservation, fit_hand
 
