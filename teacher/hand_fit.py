@@ -100,8 +100,9 @@ class HandFitConfig(Section):
             An alternative of fewer values sets the finger's last joints only, the others
             keep the hypothesis's: (0.0, 0.05) straightens the thumb's MCP and IP where it
             lies (a thumb fitted curled into the object's shadow, its straight surface seen
-            beside it). On 15 demonstrations of validation training shapes it changed three
-            fits, each for the better (a thumb 71 -> 17 mm off, another 2.4 -> 2.2 mm).
+            beside it). On 15 demonstrations of validation training shapes it changed four
+            fits: a thumb 71 -> 17 mm off (its index 13 -> 10 mm), two by under 1 mm at each
+            tip, and a big box's, 5-10 cm off either way (``benchmarks/hand_fit_taught_bench.py``).
         coarse_points: hand points used in the coarse stage.
         coarse_samples: (rings, points per ring) and box grid of the coarse stage's samples.
         init_forearm_m: the forearm this far behind the wrist counts as seen when centring
