@@ -189,6 +189,7 @@ def main() -> int:
     import torch
     from pydantic import ValidationError
 
+    from demograsp.errors import DemoGraspError
     from teacher.config import TeacherConfig
     from teacher.hand_fit import fit_hand
 
@@ -206,8 +207,17 @@ def main() -> int:
         parser.error("give demonstration folders, or --validation-shapes")
     torch.set_num_threads(config.threads)
     rows = []
+    missing = [d for d in demos if not (d / "gt" / "frames.npz").is_file()]
+    if missing:
+        parser.error(
+            f"{missing[0]}: no gt/frames.npz; give simulated demonstration folders (demograsp sim record-demo)"
+        )
     for demo in demos:
-        entry = _observe(demo, args.work)
+        try:
+            entry = _observe(demo, args.work)
+        except DemoGraspError as exc:  # a folder the teacher refuses is skipped, and said so
+            print(f"skipping {demo}: {exc}", file=sys.stderr)
+            continue
         row = {"demo": demo.name, "fits": []}
         for seed in seeds:
             fit = fit_hand(entry["observation"], config.model_copy(update={"seed": seed}))
@@ -219,6 +229,9 @@ def main() -> int:
         if args.from_truth:
             line += f" | truth {_cell(row['from_truth'])}"
         print(f"{demo.name[:34]:34s} thumb/index/wrist mm, loss x1e-6: {line}", flush=True)
+    if not rows:
+        print("no demonstration could be taught", file=sys.stderr)
+        return 1
     summary = {f"seed_{s}": sum(_within(r["fits"][k]) for r in rows) for k, s in enumerate(seeds)}
     summary["lowest_loss_of_seeds"] = sum(_within(min(r["fits"], key=lambda f: f["loss"])) for r in rows)
     for key in ("thumb_tip_mm", "index_tip_mm", "wrist_mm", "mean21_mm"):
