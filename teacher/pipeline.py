@@ -48,7 +48,7 @@ class TeachResult:
         observed_points, observed_normals: the fused object surface before completion (model frame).
         T_model_object: the object frame in the model frame (camera frame 0).
         hand_observation: what the hand fit saw (:class:`teacher.hand_fit.HandObservation`),
-            to fit it again with other settings (``benchmarks/hand_fit_bench.py``).
+            to fit it again with other settings (``benchmarks/hand_fit_taught_bench.py``).
     """
 
     record: object
