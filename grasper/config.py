@@ -267,7 +267,8 @@ class VerifyConfig(Section):
             taught duck posed on a lego brick's cluster had its centre 1-3.4 mm outside (and
             explained 82-88% of the cluster at fit 0.93-0.99: coverage no longer told them
             apart once the duck was taught well), the right poses of 60 single-object scenes
-            9.6 mm or more inside.
+            9.6 mm or more inside. A duck taught again stood upright there (7.9-8.8 mm inside):
+            this check does not tell the two apart in general.
         lean_gap_m: a cluster with another this close may lean on it: its balance is not judged.
         unseen_max_m: an unexplained point facing an unseen way is left out of ``coverage``
             only within this distance of the posed model (0: at any distance), unless the
