@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import pickle
 import sys
 from pathlib import Path
@@ -190,6 +189,7 @@ def main() -> int:
     from pydantic import ValidationError
 
     from demograsp.errors import DemoGraspError
+    from sim.commands.evaluate import machine_info
     from teacher.config import TeacherConfig
     from teacher.hand_fit import fit_hand
 
@@ -199,7 +199,14 @@ def main() -> int:
         config = type(TeacherConfig().hand_fit).model_validate(base)
     except (json.JSONDecodeError, ValidationError) as exc:
         parser.error(f"--set: {exc}")
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    try:
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    except ValueError:
+        parser.error(f"--seeds {args.seeds!r}: give whole numbers, comma-separated, e.g. 0,1,2")
+    if not seeds:
+        parser.error("--seeds: give at least one seed, e.g. 0")
+    if args.validation_shapes and args.count < 1:
+        parser.error(f"--count {args.count}: give at least 1 validation shape")
     demos = list(args.demos) + (
         _record_validation(args.work, args.count, args.frames) if args.validation_shapes else []
     )
@@ -241,7 +248,7 @@ def main() -> int:
     summary["demonstrations"] = len(rows)
     print("all three keypoints within 10 mm (of", len(rows), "):", json.dumps(summary))
     report = {"benchmark": "hand_fit_taught", "settings": json.loads(args.set), "seeds": seeds, "rows": rows}
-    report["summary"], report["machine"] = summary, {"cpus": os.cpu_count(), "python": sys.version.split()[0]}
+    report["summary"], report["machine"] = summary, machine_info()
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(report, indent=2))
     print(f"wrote {args.json}")
