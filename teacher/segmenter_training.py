@@ -210,12 +210,21 @@ def train_segmenter(
     segmenter=None,
     log=print,
     data_source: dict | None = None,
+    init: Path | None = None,
+    command: str | None = None,
 ) -> dict:
     """Train on ``data_dir``, write ``out_dir/segmenter.pt`` and ``segmenter.json``; returns the manifest.
 
     Args:
         config: a :class:`teacher.segmentation.SegmenterTrainingConfig` (default: its defaults).
         segmenter: a :class:`teacher.segmentation.SegmenterConfig` (default: its defaults).
+        init: weights (with their manifest beside them) to start from instead of random ones;
+            their network settings are used, and the new manifest keeps theirs under
+            ``initialised_from`` (the whole chain of trainings, so each can be run again).
+        command: the command line that ran this training (kept in the manifest).
+
+    Raises:
+        NotFoundError, FormatError: ``init`` is missing, or not segmenter weights with a manifest.
     """
     import hashlib
     import os
@@ -234,7 +243,14 @@ def train_segmenter(
         build_segnet,
     )
 
-    seg = segmenter if segmenter is not None else SegmenterConfig()
+    start = None
+    if init is not None:
+        from teacher.segmentation import Segmenter
+
+        start = Segmenter.load(Path(init))  # checks the weights against their manifest
+        seg = start.config
+    else:
+        seg = segmenter if segmenter is not None else SegmenterConfig()
     config = config if config is not None else SegmenterTrainingConfig()
     torch.set_num_threads(config.threads)
     torch.manual_seed(seed)
@@ -248,6 +264,8 @@ def train_segmenter(
     loading_s = time.perf_counter() - started
     log(f"train-segmenter: {n_train} training and {len(val['near'])} validation frames read in {loading_s:.0f} s")
     net = build_segnet(seg)
+    if start is not None:
+        net.load_state_dict(start.net.state_dict())
     optimiser = torch.optim.AdamW(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, config.learning_rate, total_steps=config.steps)
     weights = torch.tensor(config.class_weights, dtype=torch.float32)
@@ -293,6 +311,7 @@ def train_segmenter(
         "parameters": int(sum(p.numel() for p in net.parameters())),
         "labels": {"background": 0, "hand": 1, "object": 2},
         "seed": seed,
+        "trained_by": command,
         "segmenter": seg.model_dump(mode="json"),
         "training": config.model_dump(mode="json"),
         "data": {
@@ -307,6 +326,7 @@ def train_segmenter(
             "evaluation_objects_excluded": data_manifest["evaluation_objects_excluded"],
         },
         "validation": {"full_resolution": full, "history": history},
+        "initialised_from": _provenance(start.manifest) if start is not None else None,
         "timing": {
             "loading_s": round(loading_s, 1),
             "training_s": round(training_s, 1),
@@ -326,6 +346,14 @@ def train_segmenter(
     }
     (out_dir / "segmenter.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return manifest
+
+
+def _provenance(manifest: dict) -> dict:
+    """What a later training keeps of the manifest of the weights it started from."""
+    keep = ("weights_sha256", "seed", "trained_by", "segmenter", "training", "data", "validation", "initialised_from")
+    out = {k: manifest.get(k) for k in keep}
+    out["validation"] = (manifest.get("validation") or {}).get("full_resolution")
+    return out
 
 
 def _validate_crops(net, val: dict, seg, config) -> dict:
@@ -354,7 +382,8 @@ def _run(args: argparse.Namespace) -> int:
     from teacher.training_cache import default_data_dir, make_data, training_config
 
     config = SegmenterTrainingConfig()
-    updates = {k: v for k, v in (("steps", args.steps), ("batch_size", args.batch_size)) if v is not None}
+    pairs = (("steps", args.steps), ("batch_size", args.batch_size), ("learning_rate", args.learning_rate))
+    updates = {k: v for k, v in pairs if v is not None}
     if updates:
         config = training_config(SegmenterTrainingConfig, updates)
     if args.count is not None and args.count < 1:
@@ -383,7 +412,17 @@ def _run(args: argparse.Namespace) -> int:
             log(f"train-segmenter: reusing the training data in {data}")
     elif not Path(data).is_dir():
         raise InputError(f"--data {data}: no such folder")
-    manifest = train_segmenter(Path(data), args.out, seed=args.seed, config=config, log=log, data_source=source)
+    if args.init is not None and not Path(args.init).is_file():
+        raise InputError(f"--init {args.init}: no such weights file (a segmenter.pt with its segmenter.json beside it)")
+    command = f"demograsp teacher train-segmenter --seed {args.seed}"
+    for flag, value in (("--steps", args.steps), ("--batch-size", args.batch_size), ("--count", args.count)):
+        command += f" {flag} {value}" if value is not None else ""
+    for flag, value in (("--val-count", args.val_count), ("--learning-rate", args.learning_rate)):
+        command += f" {flag} {value}" if value is not None else ""
+    command += f" --init {args.init}" if args.init is not None else ""
+    manifest = train_segmenter(
+        Path(data), args.out, args.seed, config, log=log, data_source=source, init=args.init, command=command
+    )
     summary = {
         "weights": str(Path(args.out) / manifest["weights"]),
         "weights_bytes": manifest["weights_bytes"],
@@ -411,6 +450,13 @@ def add_train_segmenter_command(group: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the data and of the training (default: 0)")
     p.add_argument("--steps", type=int, help="optimiser steps (default: the training config's)")
     p.add_argument("--batch-size", type=int, help="crops per step (default: the training config's)")
+    p.add_argument("--learning-rate", type=float, help="peak learning rate (default: the training config's)")
+    p.add_argument(
+        "--init",
+        type=Path,
+        metavar="WEIGHTS",
+        help="start from these weights (segmenter.pt with its manifest) instead of random ones",
+    )
     p.add_argument("--count", type=int, help="training frames to make without --data (default: the config's)")
     p.add_argument("--val-count", type=int, help="validation frames to make without --data (default: the config's)")
     p.add_argument("--workers", type=int, default=2, help="processes making the data (default: %(default)s)")

@@ -75,7 +75,7 @@ def _session(job: dict) -> dict:
     import demograsp
     from demograsp.camera import HSR_HEAD_INTRINSICS
     from demograsp.demo_folder import DemoFolderWriter
-    from demograsp.errors import UnreachableError
+    from demograsp.errors import FormatError, UnreachableError
     from demograsp.grasp_kinds import GRASP_KINDS
     from sim.config import SimConfig
     from sim.demonstrator.appearance import draw_appearance
@@ -103,10 +103,10 @@ def _session(job: dict) -> dict:
             pattern, texture = texture_image(rng)
             rgba = (1.0, 1.0, 1.0, 1.0)
         look = ObjectLook(tuple(float(v) for v in rgba), texture, pattern)
-        spec = training_spec(shape)
         height = cfg.camera_height_m
-        stage = HeldObjectStage(spec, grasp, appearance, height, intrinsics, noise, app_cfg, look)
         try:
+            spec = training_spec(shape)
+            stage = HeldObjectStage(spec, grasp, appearance, height, intrinsics, noise, app_cfg, look)
             with DemoFolderWriter(folder, intrinsics) as writer, stage:
                 centre = (stage.mesh.bounds[0] + stage.mesh.bounds[1]) / 2.0
                 poses, lights = [], []
@@ -142,7 +142,7 @@ def _session(job: dict) -> dict:
                         "notes": f"training sample {job['subset']}/{job['index']}: free poses, one grasp",
                     }
                 )
-        except UnreachableError as exc:
+        except (UnreachableError, FormatError) as exc:  # FormatError: random_urdf_168, an OBJ of NaN vertices
             failures.append({"shape": shape.name, "grasp": grasp, "why": str(exc)[:120]})
             continue
         return {

@@ -93,6 +93,30 @@ def test_training_data_is_seeded_and_holds_hand_and_object(tmp_path, shapes):
     assert json.loads((tmp_path / "one" / "manifest.json").read_text())["samples"] == one["samples"]
 
 
+def test_a_shape_whose_mesh_cannot_be_read_is_passed_over(tmp_path, shapes):
+    from dataclasses import asdict
+
+    from sim.commands.training_data import _session
+
+    broken = next(s for s in shapes if s.name == "random_urdf_168")  # its OBJ holds NaN vertices only
+    others = [s for s in shapes if s.kind != "random_urdf"][:6]
+    job = {
+        "out": str(tmp_path),
+        "subset": "train",
+        "index": 0,
+        "seed": 1,
+        "shapes": [asdict(broken)] + [asdict(s) for s in others],
+        "frames": 1,
+        "image_scale": 0.25,
+        "depth_noise": False,
+        "sim": _small_sim().model_dump(mode="json"),
+    }
+    result = _session(job)
+    assert result["shape"] in {s.name for s in others}  # the next shape that can be held
+    assert read_demo_folder(tmp_path / result["folder"]).frame_count == 1
+    assert result["failures"][0]["shape"] == "random_urdf_168" and "no triangles" in result["failures"][0]["why"]
+
+
 def test_training_data_refuses_evaluation_meshes_and_bad_input(tmp_path, shapes):
     duck_path = evaluation_meshes()["duck"][0]
     entry = {
