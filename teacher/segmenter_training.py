@@ -286,10 +286,10 @@ def train_segmenter(
         schedule.step()
         if (step + 1) % max(config.steps // 12, 1) == 0 or step + 1 == config.steps:
             val_iou = _validate_crops(net, val, seg, config)
-            history.append({"step": step + 1, "loss": round(float(loss), 4), **val_iou})
+            history.append({"step": step + 1, "loss": round(loss.item(), 4), **val_iou})
             rate = (step + 1) * config.batch_size / (time.perf_counter() - train_started)
             log(
-                f"train-segmenter: step {step + 1}/{config.steps} loss {float(loss):.3f} "
+                f"train-segmenter: step {step + 1}/{config.steps} loss {loss.item():.3f} "
                 f"val IoU hand {val_iou['iou_hand']:.3f} object {val_iou['iou_object']:.3f} ({rate:.1f} crops/s)"
             )
             net.train()
