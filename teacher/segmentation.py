@@ -417,8 +417,9 @@ class Segmenter:
         c0, c1 = max(int(math.floor(box.u0)) - 1, 0), min(int(math.ceil(box.u0 + box.side)) + 1, w)
         if r1 <= r0 or c1 <= c0:
             r0, r1, c0, c1 = 0, h, 0, w
-        rgb_t = torch.from_numpy(np.ascontiguousarray(rgb[r0:r1, c0:c1])).permute(2, 0, 1)[None].float()
-        depth_t = torch.from_numpy(np.ascontiguousarray(depth[r0:r1, c0:c1]))[None, None]
+        # copies (np.array): the frames may be read-only views, which torch will not wrap
+        rgb_t = torch.from_numpy(np.array(rgb[r0:r1, c0:c1])).permute(2, 0, 1)[None].float()
+        depth_t = torch.from_numpy(np.array(depth[r0:r1, c0:c1]))[None, None]
         local = CropBox(box.u0 - c0, box.v0 - r0, box.side, box.near_m, box.far_m)
         return sample_crops(rgb_t, depth_t, [local], self.config)[0]
 
