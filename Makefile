@@ -6,7 +6,7 @@ PYTEST_ARGS ?=
 # the default suite runs in this many pytest-xdist workers (0: in this process, one test at a time)
 PYTEST_WORKERS ?= 2
 
-.PHONY: demo lint test test-slow bench clean-venv
+.PHONY: demo lint test test-slow bench segmenter clean-venv
 
 $(STAMP): pyproject.toml scripts/bootstrap.sh
 	bash scripts/bootstrap.sh $(VENV)
@@ -28,6 +28,12 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/sim_bench.py
 	$(PY) benchmarks/library_bench.py
+
+# the shipped segmenter (teacher/weights/segmenter.*): a first training on the seed-0 data, then a
+# second from its weights on the seed-1 data (docs/segmentation.md); about 2 h on 2 CPU cores
+segmenter: $(STAMP)
+	$(VENV)/bin/demograsp teacher train-segmenter --seed 0 --out build/segmenter-seed0
+	$(VENV)/bin/demograsp teacher train-segmenter --seed 1 --init build/segmenter-seed0/segmenter.pt --learning-rate 0.002
 
 clean-venv:
 	rm -rf $(VENV)

@@ -55,12 +55,18 @@ class FusionConfig(Section):
         lost_fitness, lost_rmse_m: a registration below this fitness or above this RMSE has
             lost track; the frame is re-localised against the whole model.
         relocalise_voxel_m: voxel of the FPFH features used to re-localise.
+        track_max_deg: a frame registered from the frame just before it (by the object and
+            hand, or the hand alone) ends at most this far from the predicted pose; else it is
+            re-localised, or lost.
         relocalise_max_deg: a re-localisation this far from the predicted pose is not believed
             (a symmetric object matched the wrong way round); the bound grows by the tracked
             turn per frame for every frame since the last tracked one.
         loop_fraction: after a full turn, this share of the sequence at each end is
             registered across (loop closure).
         loop_min_turn_deg: loop closure only when the tracked turn reaches this angle.
+        loop_max_correction_deg: a loop registration that turns the tracked relative pose of its
+            two frames by more than this is left out (chosen on demonstrations of validation
+            training shapes: the edges that turned more made the trajectory worse there).
         model_weight_threshold: TSDF weight a voxel must exceed to be part of the tracking model.
         surface_weight_threshold: TSDF weight a voxel must exceed to be part of the fused surfaces.
         seed: seeds Open3D's random draws (the RANSAC of re-localisation and loop closure), so
@@ -97,9 +103,11 @@ class FusionConfig(Section):
     lost_fitness: float = 0.5
     lost_rmse_m: float = 0.005
     relocalise_voxel_m: float = 0.008
+    track_max_deg: float = Field(15.0, gt=0)
     relocalise_max_deg: float = Field(45.0, gt=0)
     loop_fraction: float = Field(0.12, ge=0, le=0.5)
     loop_min_turn_deg: float = 300.0
+    loop_max_correction_deg: float = Field(3.0, gt=0)
     model_weight_threshold: float = 0.5
     surface_weight_threshold: float = 1.5
     seed: int = 0
@@ -516,11 +524,15 @@ def track_and_fuse(
         result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
         ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
         T_model_camera = result.transformation.numpy()
-        if ok and (t - good[-1] > 1 or frame.hand_only):
+        if ok and t - good[-1] > 1:
             # after a gap, ICP from a doubtful prediction can settle on a turned copy of a
-            # symmetric shape (and a hand alone is a weaker hold): a registration far from the
-            # prediction is not believed
+            # symmetric shape: a registration far from the prediction is not believed
             ok = _rotation_deg(T_model_camera @ T_pred) <= _relocalise_bound_deg(poses, good, t, config)
+        elif ok:
+            # nor, from the frame before, one that turns much more than the steady turn predicts
+            # (the duck's side demonstration, 2 runs in 6: ICP slid 36-54 degrees in one frame
+            # where the object came back into view after 50 frames tracked by the hand)
+            ok = _rotation_deg(T_model_camera @ T_pred) <= config.track_max_deg
         how = "hand" if frame.hand_only else "tracked"
         if not ok and not frame.hand_only:
             guess = _relocalise(frame.points, model, config)
@@ -532,6 +544,8 @@ def track_and_fuse(
                 result = _icp(frame.points, model, guess, config)
                 ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
                 T_model_camera = result.transformation.numpy()
+                # and where ICP took it from there, too
+                ok = ok and _rotation_deg(T_model_camera @ T_pred) <= _relocalise_bound_deg(poses, good, t, config)
                 how = "relocalised"
         fitness[t], rmse[t] = float(result.fitness), float(result.inlier_rmse)
         if not ok:
@@ -693,6 +707,11 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
                 cloud(a), cloud(b), 2.5 * config.icp_distances_m[0], T_init, reg.TransformationEstimationPointToPlane()
             )
             if result.fitness < config.lost_fitness or result.inlier_rmse > config.lost_rmse_m:
+                continue
+            # an edge that turns the tracked relative pose by more than a turn's drift slid (flat
+            # faces): the cracker box's one edge turned it 6.4 degrees where tracking had drifted 0.9
+            correction = np.asarray(result.transformation) @ np.linalg.inv(T_init)
+            if _rotation_deg(correction) > config.loop_max_correction_deg:
                 continue
             info = reg.get_information_matrix_from_point_clouds(cloud(a), cloud(b), 2 * voxel, result.transformation)
             graph.edges.append(reg.PoseGraphEdge(index[a], index[b], result.transformation, info, uncertain=True))

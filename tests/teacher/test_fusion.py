@@ -153,3 +153,41 @@ def test_a_frame_with_nothing_of_a_kind_integrates_nothing_and_does_not_fail():
     near = np.full((48, 64), 500, np.uint16)
     _integrate(volume, near, colour, K, np.eye(4), config)
     assert volume.hashmap().size() > 0
+
+
+def test_a_frame_that_jumps_far_from_the_steady_turn_is_not_tracked(demo_dir):
+    """A frame three frames (18 degrees) ahead of its place in the turn: ICP from the frame before
+    follows it, but so far from the steady turn a registration is not believed from tracking
+    (``track_max_deg``) and the frame goes to re-localisation or is lost.
+    """
+    from demograsp.demo_folder import read_demo_folder
+    from teacher.fusion import track_and_fuse
+
+    demo = read_demo_folder(demo_dir)
+    n = demo.frame_count
+    color = np.stack([demo.color(t) for t in range(n)])
+    depth_mm = np.stack([np.round(demo.depth_m(t) * 1000).astype(np.uint16) for t in range(n)])
+    labels = np.stack([demo.gt_mask(t) for t in range(n)])
+    k = 20
+    for a in (color, depth_mm, labels):
+        a[k] = a[k + 3]
+    believed = track_and_fuse(color, depth_mm, labels, demo.intrinsics, FusionConfig(track_max_deg=90.0)).track
+    assert believed.status[k] == "tracked"  # ICP does follow the jump
+    track = track_and_fuse(color, depth_mm, labels, demo.intrinsics, FusionConfig()).track
+    assert track.status[k] in ("relocalised", "lost")
+    assert track.status[k - 1] == "tracked" and track.status[k + 1] == "tracked"
+
+
+def test_loop_edges_that_turn_the_tracked_pose_too_far_are_left_out(demo_dir):
+    from demograsp.demo_folder import read_demo_folder
+    from teacher.fusion import track_and_fuse
+
+    demo = read_demo_folder(demo_dir)
+    n = demo.frame_count
+    color = np.stack([demo.color(t) for t in range(n)])
+    depth_mm = np.stack([np.round(demo.depth_m(t) * 1000).astype(np.uint16) for t in range(n)])
+    labels = np.stack([demo.gt_mask(t) for t in range(n)])
+    closed = track_and_fuse(color, depth_mm, labels, demo.intrinsics, FusionConfig()).track
+    assert closed.loop_edges > 0  # a whole turn: the last frames register to the first
+    strict = FusionConfig(loop_max_correction_deg=1e-4)  # no registration corrects the drift so little
+    assert track_and_fuse(color, depth_mm, labels, demo.intrinsics, strict).track.loop_edges == 0
