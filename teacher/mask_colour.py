@@ -17,10 +17,12 @@ only in pieces of the object mask that hold some of the segmenter's own object p
 object is one thing in the hand: an orange table beside the sleeve's end, called hand and
 coloured like a gold brick, stays hand). Where the object is coloured
 like the hand (a red can in a dark hand), neither histogram holds the colour much more densely
-than the other and nothing moves; and when more than ``max_share`` of either label would
-move, the colour model, not the segmenter, is taken to be wrong, and nothing moves at all
-(an object coloured like the skin of a hand mostly sleeve would otherwise take the fingers; a
-brown can in a hand with a brown sleeve took the sleeve's lit side: 29% of the hand pixels).
+than the other and nothing moves; and when more than ``max_share`` of a label would move,
+the colour model, not the segmenter, is taken to be wrong that way, and none of that label's
+pixels move (an object coloured like the skin of a hand mostly sleeve would otherwise take the
+fingers; a brown can in a hand with a brown sleeve took the sleeve's lit side: 29% of the hand
+pixels); the other label's moves stand (a duck whose object pixels would go 31% to the hand
+still gets back the duck pixels called hand: object IoU 0.28 -> 0.84 on its folder).
 
 Measured by ``benchmarks/segmentation_bench.py`` (8 evaluation objects, 63 simulated
 demonstrations of 30 frames): mean object IoU 0.71 -> 0.85, hand 0.89 -> 0.94, no object worse.
@@ -52,8 +54,9 @@ class MaskColourConfig(Section):
         min_brightness: pixels darker than this (r+g+b of 0-255 channels) keep their label.
         window_px: side of the neighbourhood a move must be supported in ...
         support: ... by at least this share of the pixels of the same label there moving too.
-        max_share: when more than this share of the pixels of either label would move, nothing
-            does (the colour model is taken to be wrong, not the segmenter).
+        max_share: when more than this share of the pixels of a label would move, none of them
+            does (the colour model is taken to be wrong that way, not the segmenter); the other
+            label's moves stand unless they exceed it too.
         pixel_stride: the histograms count every this-many-th pixel of a row and column.
     """
 
@@ -221,11 +224,21 @@ def relabel_by_colour(
     _keep_object_pieces(original, current, boxes)
     to_object = float(((original == MASK_HAND) & (current == MASK_OBJECT)).sum() / n_hand)
     to_hand = float(((original == MASK_OBJECT) & (current == MASK_HAND)).sum() / n_object)
-    if max(to_object, to_hand) > config.max_share:
+    over_object, over_hand = to_object > config.max_share, to_hand > config.max_share
+    if over_object and over_hand:
         return original, ColourRelabel(
             False,
             to_object,
             to_hand,
             f"refused: {max(to_object, to_hand):.0%} of one label would move (over {config.max_share:.0%})",
         )
+    if over_object or over_hand:  # that direction is refused; the other one's moves stand
+        kept = original.copy()
+        if not over_object:
+            kept[(original == MASK_HAND) & (current == MASK_OBJECT)] = MASK_OBJECT
+        if not over_hand:
+            kept[(original == MASK_OBJECT) & (current == MASK_HAND)] = MASK_HAND
+        share, towards = (to_object, "object") if over_object else (to_hand, "hand")
+        why = f"partly: {share:.0%} of one label would move to {towards} (over {config.max_share:.0%}), refused"
+        return kept, ColourRelabel(True, 0.0 if over_object else to_object, 0.0 if over_hand else to_hand, why)
     return current, ColourRelabel(bool(to_object or to_hand), to_object, to_hand)

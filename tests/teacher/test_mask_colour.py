@@ -77,6 +77,26 @@ def test_when_too_much_would_move_nothing_does():
     assert not what.applied and "refused" in what.why and (new == labels).all()
 
 
+def test_a_direction_that_would_move_too_much_is_refused_and_the_other_stands():
+    """Only one direction over ``max_share``: its moves are refused, the other's are kept (a duck
+    whose object pixels the colours would give 31% to the hand still gets its hand pixels back).
+    """
+    colour, _, labels = _demo()
+    _, full = relabel_by_colour(colour, labels, MaskColourConfig())
+    assert full.to_object > 0 and full.to_hand > 0 and full.to_object != full.to_hand
+    limit = (full.to_object + full.to_hand) / 2  # between the two: the larger one is refused
+    new, what = relabel_by_colour(colour, labels, MaskColourConfig(max_share=limit))
+    assert what.applied and "partly" in what.why
+    moved = new != labels
+    assert moved.any()
+    if full.to_object > full.to_hand:  # hand -> object refused: only object pixels went to the hand
+        assert what.to_object == 0 and what.to_hand == full.to_hand
+        assert ((labels[moved] == 2) & (new[moved] == 1)).all()
+    else:
+        assert what.to_hand == 0 and what.to_object == full.to_object
+        assert ((labels[moved] == 1) & (new[moved] == 2)).all()
+
+
 def test_disabled_or_one_label_missing_changes_nothing():
     colour, _, labels = _demo()
     new, what = relabel_by_colour(colour, labels, MaskColourConfig(enabled=False))
