@@ -44,9 +44,16 @@ def test_the_shipped_weights_are_what_the_manifest_says(segmenter):
     manifest = json.loads(WEIGHTS_PATH.with_suffix(".json").read_text())
     assert manifest["weights_sha256"] == hashlib.sha256(WEIGHTS_PATH.read_bytes()).hexdigest()
     assert WEIGHTS_PATH.stat().st_size == manifest["weights_bytes"] < 20 * 2**20
-    assert manifest["seed"] == 0 and manifest["data"]["task"] == "segmentation"
-    assert {"training", "segmenter", "data", "validation", "machine"} <= set(manifest)
-    assert set(manifest["data"]["evaluation_objects_excluded"]) >= {"mug", "duck", "block", "lego"}
+    assert {"training", "segmenter", "data", "validation", "machine", "trained_by"} <= set(manifest)
+    # every training of the chain (make segmenter: seed 0, then seed 1 from its weights) on training shapes
+    chain, step = [], manifest
+    while step is not None:
+        chain.append(step)
+        step = step.get("initialised_from")
+    assert [c["seed"] for c in chain] == [1, 0]
+    for c in chain:
+        assert c["data"]["task"] == "segmentation" and f"--seed {c['seed']}" in c["data"]["made_by"]
+        assert set(c["data"]["evaluation_objects_excluded"]) >= {"mug", "duck", "block", "lego"}
     assert manifest["validation"]["full_resolution"]["iou_object"] > 0.5
     assert all(p.device.type == "cpu" for p in segmenter.net.parameters())
 
