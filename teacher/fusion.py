@@ -530,7 +530,7 @@ def track_and_fuse(
             ok = _rotation_deg(T_model_camera @ T_pred) <= _relocalise_bound_deg(poses, good, t, config)
         elif ok:
             # nor, from the frame before, one that turns much more than the steady turn predicts
-            # (the duck's side demonstration, 2 runs in 6: ICP slid 36-54 degrees in one frame
+            # (the duck's side demonstration, 6 runs in 18: ICP slid 36-54 degrees in one frame
             # where the object came back into view after 50 frames tracked by the hand)
             ok = _rotation_deg(T_model_camera @ T_pred) <= config.track_max_deg
         how = "hand" if frame.hand_only else "tracked"
