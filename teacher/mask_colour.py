@@ -22,7 +22,8 @@ the colour model, not the segmenter, is taken to be wrong that way, and none of 
 pixels move (an object coloured like the skin of a hand mostly sleeve would otherwise take the
 fingers; a brown can in a hand with a brown sleeve took the sleeve's lit side: 29% of the hand
 pixels); the other label's moves stand (a duck whose object pixels would go 31% to the hand
-still gets back the duck pixels called hand: object IoU 0.28 -> 0.84 on its folder).
+still gets back the duck pixels called hand: object IoU 0.28 -> 0.79 on the grasper
+benchmark's duck folder).
 
 Measured by ``benchmarks/segmentation_bench.py`` (8 evaluation objects, 63 simulated
 demonstrations of 30 frames): mean object IoU 0.71 -> 0.85, hand 0.89 -> 0.94, no object worse.

@@ -388,6 +388,8 @@ def _run(args: argparse.Namespace) -> int:
         config = training_config(SegmenterTrainingConfig, updates)
     if args.count is not None and args.count < 1:
         raise InputError(f"--count {args.count}: need at least one training frame")
+    if args.init is not None and not Path(args.init).is_file():  # before any data is made
+        raise InputError(f"--init {args.init}: no such weights file (a segmenter.pt with its segmenter.json beside it)")
     count = args.count or config.count
     val_count = args.val_count if args.val_count is not None else config.val_count
 
@@ -412,14 +414,16 @@ def _run(args: argparse.Namespace) -> int:
             log(f"train-segmenter: reusing the training data in {data}")
     elif not Path(data).is_dir():
         raise InputError(f"--data {data}: no such folder")
-    if args.init is not None and not Path(args.init).is_file():
-        raise InputError(f"--init {args.init}: no such weights file (a segmenter.pt with its segmenter.json beside it)")
+    flags = (
+        ("--steps", args.steps),
+        ("--batch-size", args.batch_size),
+        ("--count", args.count),
+        ("--val-count", args.val_count),
+        ("--learning-rate", args.learning_rate),
+        ("--init", args.init),
+    )
     command = f"demograsp teacher train-segmenter --seed {args.seed}"
-    for flag, value in (("--steps", args.steps), ("--batch-size", args.batch_size), ("--count", args.count)):
-        command += f" {flag} {value}" if value is not None else ""
-    for flag, value in (("--val-count", args.val_count), ("--learning-rate", args.learning_rate)):
-        command += f" {flag} {value}" if value is not None else ""
-    command += f" --init {args.init}" if args.init is not None else ""
+    command += "".join(f" {flag} {value}" for flag, value in flags if value is not None)
     manifest = train_segmenter(
         Path(data), args.out, args.seed, config, log=log, data_source=source, init=args.init, command=command
     )
