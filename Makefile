@@ -29,11 +29,13 @@ bench: $(STAMP)
 	$(PY) benchmarks/sim_bench.py
 	$(PY) benchmarks/library_bench.py
 
-# the shipped segmenter (teacher/weights/segmenter.*): a first training on the seed-0 data, then a
-# second from its weights on the seed-1 data (docs/segmentation.md); about 2 h on 2 CPU cores
+# the shipped segmenter (teacher/weights/segmenter.*): a first training on the seed-0 data, a
+# second from its weights on the seed-1 data (both with one look), a third from those on the seed-2
+# data that also learns the close look at the object (docs/segmentation.md); about 3 h on 2 CPU cores
 segmenter: $(STAMP)
-	$(VENV)/bin/demograsp teacher train-segmenter --seed 0 --out build/segmenter-seed0
-	$(VENV)/bin/demograsp teacher train-segmenter --seed 1 --init build/segmenter-seed0/segmenter.pt --learning-rate 0.002
+	$(VENV)/bin/demograsp teacher train-segmenter --seed 0 --no-close-look --out build/segmenter-seed0
+	$(VENV)/bin/demograsp teacher train-segmenter --seed 1 --init build/segmenter-seed0/segmenter.pt --learning-rate 0.002 --out build/segmenter-seed1
+	$(VENV)/bin/demograsp teacher train-segmenter --seed 2 --init build/segmenter-seed1/segmenter.pt --learning-rate 0.002 --close-look
 
 clean-venv:
 	rm -rf $(VENV)

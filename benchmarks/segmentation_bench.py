@@ -110,6 +110,11 @@ def main() -> int:
     parser.add_argument(
         "--no-colour", action="store_true", help="leave out the colour correction (headline = the network's masks)"
     )
+    parser.add_argument(
+        "--no-close-look",
+        action="store_true",
+        help="leave out the segmenter's second, closer look at the object (an ablation)",
+    )
     parser.add_argument("--json", type=Path, default=Path("out/segmentation_bench.json"), help="where to write JSON")
     parser.add_argument(
         "--demos",
@@ -137,6 +142,8 @@ def main() -> int:
         names = [n for n in names if not n.startswith("Ycb")]
         print(f"note: ../shared/objects/ycb is absent: {', '.join(skipped_ycb)} skipped", file=sys.stderr)
     segmenter = Segmenter.load(args.weights)
+    if args.no_close_look:
+        segmenter.config = segmenter.config.model_copy(update={"close_look": False})
     work = args.demos or Path(tempfile.mkdtemp(prefix="segbench_"))
     work.mkdir(parents=True, exist_ok=True)
     runs, skipped = [], []
@@ -242,6 +249,7 @@ def main() -> int:
                 "weights": str(args.weights or "teacher/weights/segmenter.pt"),
                 "weights_sha256": segmenter.manifest.get("weights_sha256"),
                 "colour_correction": not args.no_colour,
+                "close_look": segmenter.config.close_look,
                 "seeds": seeds,
                 "grasps": grasps,
                 "frames_per_demo": args.frames,

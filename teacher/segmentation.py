@@ -6,7 +6,11 @@ around its nearest depth readings (:func:`crop_box`); the crop is resampled to
 ``input_size_px`` and a small U-Net (:func:`build_segnet`) labels it background / hand (with
 forearm) / object from RGB plus normalised depth. Its logits are resampled back onto the
 crop's full-resolution pixels (everything outside the crop is background), so the
-boundaries are as fine as the input image's. Training samples use the very same crop
+boundaries are as fine as the input image's. A small object in a crop that also holds a long
+forearm is then a few dozen network pixels across and each finger on it a few, so the network
+looks again, closer (``close_look``): a second pass over a square about the first pass's
+object pixels (:func:`close_box`), whose labels replace the first pass's inside it. Training
+samples use the very same crops (the first and, about the true object pixels, the close one)
 and resampling (:func:`sample_crops`), so there is no train/test gap in the geometry.
 
 The network is trained from scratch on the project's own renders of training shapes held
@@ -36,6 +40,7 @@ __all__ = [
     "crop_grid",
     "CropBox",
     "crop_box",
+    "close_box",
     "refine_with_depth",
     "sample_crops",
     "network_input",
@@ -72,6 +77,13 @@ class SegmenterConfig(Section):
         depth_gate_m: a reading this far behind the foreground's depth range is background.
         grow_px: background-labelled pixels this close to the hand or object, with a reading in the
             foreground's range, join them.
+        close_look: look again, closer, at the object (:func:`close_box`): a second pass of the
+            network over a square around the first pass's object pixels, whose labels replace the
+            first pass's there. A small object in a long-armed crop is a few dozen network pixels,
+            and the fingers on it a few each; the close look sees it two to three times larger.
+        close_scale: the close square's side, in sides of the object pixels' bounding box.
+        close_min_zoom: look closer only where the close square is at least this many times
+            smaller than the first crop (else the second pass sees nothing new).
         threads: torch CPU threads for inference.
     """
 
@@ -87,6 +99,9 @@ class SegmenterConfig(Section):
     depth_refine: bool = True
     depth_gate_m: float = 0.05
     grow_px: int = 5
+    close_look: bool = True
+    close_scale: float = Field(1.6, ge=1.0, le=4.0)
+    close_min_zoom: float = Field(1.3, ge=1.0)
     threads: int = 2
 
 
@@ -160,6 +175,26 @@ def crop_box(depth_m: np.ndarray, config: SegmenterConfig = SegmenterConfig()) -
     side = max(float(r1 - r0), float(c1 - c0))
     side = max(side * (1.0 + 2.0 * config.crop_margin), float(config.min_crop_px))
     return CropBox((c0 + c1) / 2.0 - side / 2.0, (r0 + r1) / 2.0 - side / 2.0, side, near, far)
+
+
+def close_box(labels: np.ndarray, box: CropBox, config: SegmenterConfig = SegmenterConfig()) -> CropBox | None:
+    """The square the network looks at again, closer (``config.close_look``): ``close_scale`` times the
+    bounding box of the object pixels of ``labels`` (their 1st to 99th percentile of rows and of
+    columns: a stray pixel does not widen it), about its centre, at the depths of the first crop
+    ``box``. None where there are too few object pixels or the square would not be at least
+    ``close_min_zoom`` times smaller than ``box``.
+    """
+    rows, cols = np.nonzero(np.asarray(labels) == MASK_OBJECT)
+    if rows.size < 16:
+        return None
+    r0, r1 = np.percentile(rows, [1.0, 99.0])
+    c0, c1 = np.percentile(cols, [1.0, 99.0])
+    side = max(float(r1 - r0 + 1), float(c1 - c0 + 1)) * config.close_scale
+    side = max(side, float(config.min_crop_px))
+    if box.side < config.close_min_zoom * side:
+        return None
+    cu, cv = (c0 + c1 + 1) / 2.0, (r0 + r1 + 1) / 2.0
+    return CropBox(cu - side / 2.0, cv - side / 2.0, side, box.near_m, box.far_m)
 
 
 def crop_grid(boxes, size: int, width: int, height: int, jitter=None):
@@ -425,7 +460,6 @@ class Segmenter:
 
     def _batch(self, frames) -> list[tuple[np.ndarray, float]]:
         import torch
-        import torch.nn.functional as F
 
         h, w = frames[0][1].shape
         boxes = [crop_box(depth, self.config) for _, depth in frames]
@@ -435,22 +469,40 @@ class Segmenter:
         results = []
         for k, box in enumerate(boxes):
             prob = torch.softmax(logits[k : k + 1], dim=1)
-            # the crop's own pixels, at full resolution: sample the logits back at their centres
-            c0, c1 = max(int(math.floor(box.u0)), 0), min(int(math.ceil(box.u0 + box.side)), w)
-            r0, r1 = max(int(math.floor(box.v0)), 0), min(int(math.ceil(box.v0 + box.side)), h)
             labels = np.zeros((h, w), dtype=np.uint8)
             if box.near_m > self.config.foreground_max_m:  # nothing within a hand's reach of the camera
                 results.append((labels, 0.0))
                 continue
-            if c1 > c0 and r1 > r0:
-                u = (torch.arange(c0, c1, dtype=torch.float32) + 0.5 - box.u0) / box.side * 2.0 - 1.0
-                v = (torch.arange(r0, r1, dtype=torch.float32) + 0.5 - box.v0) / box.side * 2.0 - 1.0
-                gv, gu = torch.meshgrid(v, u, indexing="ij")
-                grid = torch.stack([gu, gv], dim=-1)[None]
-                full = F.grid_sample(logits[k : k + 1], grid, mode="bilinear", align_corners=False)[0]
-                labels[r0:r1, c0:c1] = refine_with_depth(full, frames[k][1][r0:r1, c0:c1], box, self.config)
+            self._paint(labels, logits[k], frames[k][1], box)
             winner = prob[0].max(0)
             found = winner.indices > 0
             confidence = float(winner.values[found].mean()) if bool(found.any()) else 0.0
             results.append((labels, confidence))
+        if self.config.close_look:
+            close = [(k, close_box(labels, box, self.config)) for k, ((labels, _), box) in enumerate(zip(results, boxes))]
+            close = [(k, b) for k, b in close if b is not None and boxes[k].near_m <= self.config.foreground_max_m]
+            if close:
+                x = torch.cat([self._input(*frames[k], b) for k, b in close])
+                logits = self.net(x)
+                for (k, b), frame_logits in zip(close, logits):
+                    self._paint(results[k][0], frame_logits, frames[k][1], b)
         return results
+
+    def _paint(self, labels: np.ndarray, logits, depth: np.ndarray, box: CropBox) -> None:
+        """Write the labels of the box's own pixels (at full resolution: the logits sampled back at
+        the pixels' centres, the depth settling the background) into ``labels``, in place.
+        """
+        import torch
+        import torch.nn.functional as F
+
+        h, w = labels.shape
+        c0, c1 = max(int(math.floor(box.u0)), 0), min(int(math.ceil(box.u0 + box.side)), w)
+        r0, r1 = max(int(math.floor(box.v0)), 0), min(int(math.ceil(box.v0 + box.side)), h)
+        if c1 <= c0 or r1 <= r0:
+            return
+        u = (torch.arange(c0, c1, dtype=torch.float32) + 0.5 - box.u0) / box.side * 2.0 - 1.0
+        v = (torch.arange(r0, r1, dtype=torch.float32) + 0.5 - box.v0) / box.side * 2.0 - 1.0
+        gv, gu = torch.meshgrid(v, u, indexing="ij")
+        grid = torch.stack([gu, gv], dim=-1)[None]
+        full = F.grid_sample(logits[None], grid, mode="bilinear", align_corners=False)[0]
+        labels[r0:r1, c0:c1] = refine_with_depth(full, depth[r0:r1, c0:c1], box, self.config)

@@ -3,8 +3,9 @@
 The data comes from ``demograsp sim make-training-data --task segmentation`` (training
 shapes of ``teacher/data/split.json`` held by varied hands; never an evaluation object),
 run as a subprocess when ``--data`` is not given: the teacher never imports the simulator.
-Each frame is cropped as at inference (:func:`teacher.segmentation.crop_box`) into a slightly
-larger pre-crop kept in memory; every training step resamples jittered crops of it
+Each frame is cropped as at inference (:func:`teacher.segmentation.crop_box`, and where the
+segmenter looks closer also :func:`teacher.segmentation.close_box` about the true object pixels)
+into slightly larger pre-crops kept in memory; every training step resamples jittered crops of it
 (scale, shift, rotation) with colour and depth jitter, and the network is trained with
 cross-entropy plus a soft IoU (Dice) term. The result is ``segmenter.pt`` (a state dict,
 loaded with ``weights_only=True``) and ``segmenter.json`` (data, seed, settings, hash,
@@ -38,12 +39,15 @@ def iou(predicted, truth, label: int) -> float:
 
 
 def _read_sample(job):
-    """Pre-crops of every frame of one sample folder (runs in a loader process)."""
+    """Pre-crops of every frame of one sample folder (runs in a loader process): the first crop's
+    and, where the segmenter looks closer (``close_look``), the close square's about the true
+    object pixels (:func:`teacher.segmentation.close_box`), each tagged with its view (0, 1).
+    """
     import numpy as np
     import torch
 
     from demograsp.demo_folder import read_demo_folder
-    from teacher.segmentation import CropBox, SegmenterConfig, crop_box, crop_grid
+    from teacher.segmentation import CropBox, SegmenterConfig, close_box, crop_box, crop_grid
 
     folder_path, seg_dump, pre_crop, size = job
     seg = SegmenterConfig.model_validate(seg_dump)
@@ -51,28 +55,36 @@ def _read_sample(job):
     out = []
     for k in range(folder.frame_count):
         rgb, depth, mask = folder.color(k), folder.depth_m(k), folder.gt_mask(k)
-        box = crop_box(depth, seg)
-        grow = box.side * (pre_crop - 1.0) / 2.0
-        pre = CropBox(box.u0 - grow, box.v0 - grow, box.side * pre_crop, box.near_m, box.far_m)
-        grid = crop_grid([pre], size, rgb.shape[1], rgb.shape[0])
         planes = torch.from_numpy(np.concatenate([rgb, depth[..., None], mask[..., None]], axis=2)).permute(2, 0, 1)
         planes = planes.float()[None]
-        rgb_c = torch.nn.functional.grid_sample(planes[:, :3], grid, mode="bilinear", align_corners=False)
-        rest = torch.nn.functional.grid_sample(planes[:, 3:], grid, mode="nearest", align_corners=False)
-        out.append(
-            (
-                rgb_c[0].round().clamp(0, 255).to(torch.uint8).numpy(),
-                rest[0, 0].numpy().astype(np.float16),
-                rest[0, 1].round().to(torch.uint8).numpy(),
-                box.near_m,
+        box = crop_box(depth, seg)
+        views = [(0, box)]
+        if seg.close_look:
+            close = close_box(mask, box, seg)
+            if close is not None:
+                views.append((1, close))
+        for view, b in views:
+            grow = b.side * (pre_crop - 1.0) / 2.0
+            pre = CropBox(b.u0 - grow, b.v0 - grow, b.side * pre_crop, b.near_m, b.far_m)
+            grid = crop_grid([pre], size, rgb.shape[1], rgb.shape[0])
+            rgb_c = torch.nn.functional.grid_sample(planes[:, :3], grid, mode="bilinear", align_corners=False)
+            rest = torch.nn.functional.grid_sample(planes[:, 3:], grid, mode="nearest", align_corners=False)
+            out.append(
+                (
+                    rgb_c[0].round().clamp(0, 255).to(torch.uint8).numpy(),
+                    rest[0, 0].numpy().astype(np.float16),
+                    rest[0, 1].round().to(torch.uint8).numpy(),
+                    b.near_m,
+                    view,
+                )
             )
-        )
     return out
 
 
 def load_frames(data_dir: Path, subset: str, seg, config) -> dict:
-    """Every frame of a subset as in-memory pre-crops: rgb (N, 3, P, P) uint8, depth (N, P, P)
-    float16 metres, labels (N, P, P) uint8, near (N,) metres.
+    """Every frame of a subset as in-memory pre-crops (a frame's first crop and its close look's
+    each one entry): rgb (N, 3, P, P) uint8, depth (N, P, P) float16 metres, labels (N, P, P)
+    uint8, near (N,) metres, view (N,) 0 first crop / 1 close look.
 
     Raises:
         FormatError: ``data_dir`` is not training data made for segmentation.
@@ -101,6 +113,7 @@ def load_frames(data_dir: Path, subset: str, seg, config) -> dict:
         "depth": np.stack([f[1] for f in frames]),
         "labels": np.stack([f[2] for f in frames]),
         "near": np.array([f[3] for f in frames], dtype=np.float32),
+        "view": np.array([f[4] for f in frames], dtype=np.uint8),
     }
 
 
@@ -212,6 +225,7 @@ def train_segmenter(
     data_source: dict | None = None,
     init: Path | None = None,
     command: str | None = None,
+    close_look: bool | None = None,
 ) -> dict:
     """Train on ``data_dir``, write ``out_dir/segmenter.pt`` and ``segmenter.json``; returns the manifest.
 
@@ -222,6 +236,8 @@ def train_segmenter(
             their network settings are used, and the new manifest keeps theirs under
             ``initialised_from`` (the whole chain of trainings, so each can be run again).
         command: the command line that ran this training (kept in the manifest).
+        close_look: train (and infer) with the close look or without it, whatever the network
+            settings (``segmenter``'s, or ``init``'s) say; None keeps theirs.
 
     Raises:
         NotFoundError, FormatError: ``init`` is missing, or not segmenter weights with a manifest.
@@ -251,6 +267,8 @@ def train_segmenter(
         seg = start.config
     else:
         seg = segmenter if segmenter is not None else SegmenterConfig()
+    if close_look is not None:
+        seg = seg.model_copy(update={"close_look": close_look})
     config = config if config is not None else SegmenterTrainingConfig()
     torch.set_num_threads(config.threads)
     torch.manual_seed(seed)
@@ -262,7 +280,10 @@ def train_segmenter(
     val = load_frames(data_dir, "val", seg, config)
     n_train = len(train["near"])
     loading_s = time.perf_counter() - started
-    log(f"train-segmenter: {n_train} training and {len(val['near'])} validation frames read in {loading_s:.0f} s")
+    log(
+        f"train-segmenter: {n_train} training and {len(val['near'])} validation crops read in {loading_s:.0f} s "
+        f"({int(train['view'].sum())} and {int(val['view'].sum())} of them close looks)"
+    )
     net = build_segnet(seg)
     if start is not None:
         net.load_state_dict(start.net.state_dict())
@@ -424,8 +445,18 @@ def _run(args: argparse.Namespace) -> int:
     )
     command = f"demograsp teacher train-segmenter --seed {args.seed}"
     command += "".join(f" {flag} {value}" for flag, value in flags if value is not None)
+    if args.close_look is not None:
+        command += " --close-look" if args.close_look else " --no-close-look"
     manifest = train_segmenter(
-        Path(data), args.out, args.seed, config, log=log, data_source=source, init=args.init, command=command
+        Path(data),
+        args.out,
+        args.seed,
+        config,
+        log=log,
+        data_source=source,
+        init=args.init,
+        command=command,
+        close_look=args.close_look,
     )
     summary = {
         "weights": str(Path(args.out) / manifest["weights"]),
@@ -460,6 +491,13 @@ def add_train_segmenter_command(group: argparse._SubParsersAction) -> None:
         type=Path,
         metavar="WEIGHTS",
         help="start from these weights (segmenter.pt with its manifest) instead of random ones",
+    )
+    p.add_argument(
+        "--close-look",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="train the segmenter's second, closer look at the object (crops about the true object pixels as well) "
+        "or not (default: as --init's manifest says, on where it says nothing)",
     )
     p.add_argument("--count", type=int, help="training frames to make without --data (default: the config's)")
     p.add_argument("--val-count", type=int, help="validation frames to make without --data (default: the config's)")
