@@ -479,8 +479,11 @@ class Segmenter:
             confidence = float(winner.values[found].mean()) if bool(found.any()) else 0.0
             results.append((labels, confidence))
         if self.config.close_look:
-            close = [(k, close_box(labels, box, self.config)) for k, ((labels, _), box) in enumerate(zip(results, boxes))]
-            close = [(k, b) for k, b in close if b is not None and boxes[k].near_m <= self.config.foreground_max_m]
+            close = []
+            for k, ((labels, _), box) in enumerate(zip(results, boxes)):
+                square = close_box(labels, box, self.config)
+                if square is not None and box.near_m <= self.config.foreground_max_m:
+                    close.append((k, square))
             if close:
                 x = torch.cat([self._input(*frames[k], b) for k, b in close])
                 logits = self.net(x)

@@ -121,7 +121,8 @@ def test_the_close_square_is_about_the_object():
     box = CropBox(100.0, 50.0, 400.0, 0.4, 0.9)
     square = close_box(labels, box, config)
     assert square.side == pytest.approx(50 * config.close_scale, rel=0.05)
-    assert square.u0 + square.side / 2 == pytest.approx(320, abs=1) and square.v0 + square.side / 2 == pytest.approx(225, abs=1)
+    centre = (square.u0 + square.side / 2, square.v0 + square.side / 2)
+    assert centre == pytest.approx((320, 225), abs=1)
     assert (square.near_m, square.far_m) == (0.4, 0.9)
     assert close_box(labels, CropBox(100.0, 50.0, 90.0, 0.4, 0.9), config) is None  # no closer than the crop
     assert close_box(np.zeros((480, 640), np.uint8), box, config) is None  # no object pixels
