@@ -25,7 +25,10 @@ Two numbers, both in 0..1:
   banana-sized record posed half into the table explains a duck's cluster about as well
   as its own banana (coverage 0.83-0.9, fit 0.65-0.79, colour 0.75-0.8), with 8-25% of its
   points under the top; right poses leave at most a few per cent there (the records'
-  stray points and completed wobble).
+  stray points). Of a completed record only the surface the demonstration saw counts:
+  completion's guess of the unseen sides is not where the object is (a soup can taught from a
+  side grasp, completed 10-17 mm past its top, stood right side down with 7-19% of its points,
+  all of the bulge, in the table, and was refused in 5 of 25 scenes).
 - ``balance_m``: for an object standing alone on the table, how far (m) the model's centre,
   seen from above, lies inside the outline of the points it rests on (those within
   ``support_band_m`` of the table top, or of its lowest point when it floats a little):
@@ -278,7 +281,11 @@ def verify_many(
     if support_camera is not None and posed.shape[1]:
         normal, offset = support_camera
         heights = posed @ np.asarray(normal, dtype=np.float64) + float(offset)
-        below = np.mean(heights < -config.support_tolerance_m, axis=1)
+        sunk = heights < -config.support_tolerance_m
+        observed = getattr(model, "dense_observed", None)
+        if observed is not None and bool(np.any(observed)):
+            sunk = sunk[:, np.asarray(observed, dtype=bool)]  # completion's guess may poke into the table
+        below = np.mean(sunk, axis=1)
         if balance and whole:
             balances = _balance(posed, heights, np.asarray(normal, dtype=np.float64), config.support_band_m)
     # a record of a whole turn (or from a mesh) is held to more than a partial or short one

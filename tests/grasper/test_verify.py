@@ -221,6 +221,24 @@ def test_a_pose_standing_in_the_table_is_refused():
     assert verify(depth, k, T, model, face, config).accepted  # no table known: not judged
 
 
+def test_completed_surface_in_the_table_does_not_refuse_a_pose():
+    """Completion's guess of the unseen bottom may bulge into the table; what was seen may not."""
+    seen = [_part(*f) for f in SEEN_FOUR]
+    guessed_bottom = _part(2, -1.0, seen=False, shift=(0.0, 0.0, -0.02))  # 2 cm too low: all of it in the table
+    seen_bottom = _part(2, -1.0, seen=True, shift=(0.0, 0.0, -0.02))
+    k = CameraIntrinsics(64, 48, 50.0, 50.0, 32.0, 24.0)
+    depth = np.full((48, 64), 1.0, np.float32)
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[2, 3] = 1.0 + HALF
+    face, _ = _face(2, 1.0)
+    table = (np.array([0.0, 0.0, -1.0]), 1.0 + 2 * HALF)  # the true bottom at height 0
+    config = VerifyConfig(stride=1)
+    completed = verify(depth, k, T, _model([*seen, guessed_bottom]), face, config, support_camera=table)
+    observed = verify(depth, k, T, _model([*seen, seen_bottom]), face, config, support_camera=table)
+    assert completed.below == 0.0 and completed.accepted
+    assert observed.below == pytest.approx(0.2, abs=0.02) and not observed.accepted  # one face of five
+
+
 def test_poses_checked_together_get_the_verdicts_each_gets_alone():
     """``verify_many`` (one product and one search for all poses, a z-buffer box per pose) gives each
     pose the verdict ``verify`` gives it: right, turned, slid, out of the image and behind the camera."""
