@@ -479,11 +479,9 @@ class Segmenter:
             confidence = float(winner.values[found].mean()) if bool(found.any()) else 0.0
             results.append((labels, confidence))
         if self.config.close_look:
-            close = []
-            for k, ((labels, _), box) in enumerate(zip(results, boxes)):
-                square = close_box(labels, box, self.config)
-                if square is not None and box.near_m <= self.config.foreground_max_m:
-                    close.append((k, square))
+            # (a frame with nothing near holds no object pixels, so no square)
+            squares = [close_box(labels, box, self.config) for (labels, _), box in zip(results, boxes)]
+            close = [(k, square) for k, square in enumerate(squares) if square is not None]
             if close:
                 x = torch.cat([self._input(*frames[k], b) for k, b in close])
                 logits = self.net(x)

@@ -230,9 +230,10 @@ def test_train_segmenter_makes_its_data_by_subprocess_and_is_reproducible(tmp_pa
     assert labels.shape == (60, 80)
     # a further training from those weights keeps where they came from
     more = ["--data", str(data), "--out", str(tmp_path / "c"), "--init", str(tmp_path / "b" / "segmenter.pt")]
-    args = parser.parse_args(["train-segmenter", *more, "--learning-rate", "0.001", *tiny])
+    args = parser.parse_args(["train-segmenter", *more, "--learning-rate", "0.001", "--no-close-look", *tiny])
     assert args.func(args) == 0
     c = json.loads((tmp_path / "c" / "segmenter.json").read_text())
+    assert b["segmenter"]["close_look"] and not c["segmenter"]["close_look"] and "--no-close-look" in c["trained_by"]
     assert c["initialised_from"]["weights_sha256"] == b["weights_sha256"] and b["initialised_from"] is None
     assert c["training"]["learning_rate"] == 0.001 and "--init" in c["trained_by"]
     assert c["weights_sha256"] != b["weights_sha256"]
