@@ -402,7 +402,8 @@ class Segmenter:
         digest = _sha256(path)
         if manifest.get("weights_sha256") != digest:
             raise FormatError(f"segmenter weights {path}: sha256 {digest[:12]}.. is not the manifest's; retrain")
-        config = SegmenterConfig.model_validate(manifest["segmenter"])
+        # weights whose manifest predates the close look were trained without it
+        config = SegmenterConfig.model_validate({"close_look": False, **manifest["segmenter"]})
         net = build_segnet(config)
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)

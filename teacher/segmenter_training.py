@@ -497,7 +497,7 @@ def add_train_segmenter_command(group: argparse._SubParsersAction) -> None:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="train the segmenter's second, closer look at the object (crops about the true object pixels as well) "
-        "or not (default: as --init's manifest says, on where it says nothing)",
+        "or not (default: as --init's weights were trained, else on)",
     )
     p.add_argument("--count", type=int, help="training frames to make without --data (default: the config's)")
     p.add_argument("--val-count", type=int, help="validation frames to make without --data (default: the config's)")

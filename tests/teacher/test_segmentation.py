@@ -74,8 +74,9 @@ def test_a_turn_of_an_evaluation_object_is_segmented(segmenter, tmp_path_factory
     demonstration's own colours (teacher.mask_colour). The thresholds guard against regressions; they are
     below the 0.90 target (benchmarks/segmentation_bench.py and teach_bench.py report per object). The
     network alone has a lower floor: on this mug's look (light skin, grey sleeve, teal brick wall) the
-    shipped network calls much of the red mug hand (object IoU over these six views 0.50; the weights
-    before it, over all eight frames of the turn, 0.67), which the colours put right (0.96).
+    shipped network calls much of the red mug hand (object IoU over all eight frames of the turn 0.44,
+    the weights before it 0.59; over the six views here 0.50), which the colours put right (0.92 over
+    the eight, 0.96 over the six).
     """
     from teacher.mask_colour import relabel_by_colour
 
@@ -240,3 +241,13 @@ def test_train_segmenter_makes_its_data_by_subprocess_and_is_reproducible(tmp_pa
     args = parser.parse_args(["train-segmenter", "--data", str(data), "--init", str(tmp_path / "none.pt"), *tiny])
     with pytest.raises(InputError, match="--init"):
         args.func(args)
+
+
+def test_weights_from_before_the_close_look_are_used_without_it(tmp_path):
+    """A manifest that predates the close look (no ``close_look`` key) means weights trained without it."""
+    manifest = json.loads(WEIGHTS_PATH.with_suffix(".json").read_text())
+    del manifest["segmenter"]["close_look"]
+    shutil.copy(WEIGHTS_PATH, tmp_path / "segmenter.pt")
+    (tmp_path / "segmenter.json").write_text(json.dumps(manifest))
+    assert not Segmenter.load(tmp_path / "segmenter.pt").config.close_look
+    assert Segmenter.load().config.close_look  # the shipped weights learned it
