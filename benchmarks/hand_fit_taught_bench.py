@@ -99,7 +99,7 @@ def _record_validation(work: Path, count: int, frames: int) -> list[Path]:
     return demos
 
 
-def _observe(demo: Path, work: Path) -> dict:
+def _observe(demo: Path, work: Path, teacher_config=None) -> dict:
     """The hand fit's input of one teaching of ``demo`` and the truth to compare with (cached)."""
     cache = work / "observations" / f"{demo.name}.pkl"
     if cache.is_file():
@@ -108,7 +108,7 @@ def _observe(demo: Path, work: Path) -> dict:
     from teacher.config import TeacherConfig
     from teacher.pipeline import Teacher
 
-    result = Teacher(TeacherConfig()).run(demo, "bench")
+    result = Teacher(teacher_config or TeacherConfig()).run(demo, "bench")
     _, gt = read_demo_folder(demo).gt()
     first = int(result.fusion.track.first)
     info = json.loads((demo / "gt" / "info.json").read_text())
@@ -178,6 +178,12 @@ def main() -> int:
     parser.add_argument("--work", type=Path, default=ROOT / "out" / "hand_fit_taught", help="observations cache")
     parser.add_argument("--seeds", default="0", help="hand-point subsampling seeds, comma-separated")
     parser.add_argument("--set", default="{}", help="JSON of [teacher.hand_fit] settings to change")
+    parser.add_argument(
+        "--fusion-set",
+        default="{}",
+        help="JSON of [teacher.fusion] settings the teachings use (a new --work: observations are cached), "
+        "e.g. '{\"refine_rounds\": 0}'",
+    )
     parser.add_argument("--from-truth", action="store_true", help="also the fine stage from the true hand")
     parser.add_argument("--validation-shapes", action="store_true", help="record validation-shape demos first")
     parser.add_argument("--count", type=int, default=8, help="validation shapes (--validation-shapes)")
@@ -200,6 +206,14 @@ def main() -> int:
     except (json.JSONDecodeError, ValidationError) as exc:
         parser.error(f"--set: {exc}")
     try:
+        teacher_config = TeacherConfig()
+        fusion = teacher_config.fusion.model_dump()
+        fusion.update(json.loads(args.fusion_set))
+        fusion = type(teacher_config.fusion).model_validate(fusion)
+        teacher_config = teacher_config.model_copy(update={"fusion": fusion})
+    except (json.JSONDecodeError, ValidationError) as exc:
+        parser.error(f"--fusion-set: {exc}")
+    try:
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     except ValueError:
         parser.error(f"--seeds {args.seeds!r}: give whole numbers, comma-separated, e.g. 0,1,2")
@@ -221,7 +235,7 @@ def main() -> int:
         )
     for demo in demos:
         try:
-            entry = _observe(demo, args.work)
+            entry = _observe(demo, args.work, teacher_config)
         except DemoGraspError as exc:  # a folder the teacher refuses is skipped, and said so
             print(f"skipping {demo}: {exc}", file=sys.stderr)
             continue

@@ -1,6 +1,7 @@
 """Tracking benchmark: the teacher's tracking and fusion stage alone, against ground truth, run several times.
 
-Usage: python benchmarks/tracking_bench.py DEMO_DIR [DEMO_DIR ...] [--runs 3] [--json out/tracking_bench.json]
+Usage: python benchmarks/tracking_bench.py DEMO_DIR [DEMO_DIR ...] [--runs 3] [--refine-rounds 0,2]
+       [--json out/tracking_bench.json]
 
 Each simulated demonstration folder is segmented once (the shipped segmenter: segmentation is
 deterministic), then tracked and fused ``--runs`` times (``teacher.fusion.track_and_fuse``;
@@ -56,6 +57,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("demos", nargs="+", type=Path, help="simulated demonstration folders (with gt/)")
     parser.add_argument("--runs", type=int, default=3, help="tracking runs per folder")
+    parser.add_argument(
+        "--refine-rounds",
+        default=None,
+        help="comma list of [teacher.fusion] refine_rounds to run each folder with (default: the config's; "
+        "0,2: the ablation and the default, on the same masks)",
+    )
     parser.add_argument("--json", type=Path, default=ROOT / "out" / "tracking_bench.json")
     args = parser.parse_args()
 
@@ -67,7 +74,16 @@ def main() -> int:
     from teacher.config import TeacherConfig
     from teacher.frames import load_frames
 
-    config = TeacherConfig()
+    base = TeacherConfig()
+    if args.refine_rounds is None:
+        rounds = [base.fusion.refine_rounds]
+    else:
+        try:
+            rounds = [int(r) for r in args.refine_rounds.split(",")]
+        except ValueError:
+            parser.error(f"--refine-rounds {args.refine_rounds!r}: a comma list of whole numbers, e.g. 0,2")
+    configs = [base.model_copy(update={"fusion": base.fusion.model_copy(update={"refine_rounds": r})}) for r in rounds]
+    config = base
     rows = []
     for demo in args.demos:
         try:
@@ -83,20 +99,22 @@ def main() -> int:
             )
             return 2
         labels = pipeline._labels(frames, config, _Quiet())[0]
-        for run in range(args.runs):
-            row = {"demo": demo.name, "run": run}
+        for run, cfg in ((run, cfg) for run in range(args.runs) for cfg in configs):
+            row = {"demo": demo.name, "run": run, "refine_rounds": cfg.fusion.refine_rounds}
             try:
                 with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-                    fusion = pipeline._fuse(frames, labels, config)
+                    fusion = pipeline._fuse(frames, labels, cfg)
                 row.update(errors(fusion.track, gt["T_camera_object"]))
+                row["fusion_timings_s"] = dict(fusion.timings_s)
             except InputError as exc:
                 row["refused"] = str(exc)
             rows.append(row)
             if "refused" in row:
-                print(f"{demo.name:>24} run {run}: refused: {row['refused']}", flush=True)
+                print(f"{demo.name:>24} run {run} refine {row['refine_rounds']}: refused: {row['refused']}", flush=True)
             else:
                 print(
-                    f"{demo.name:>24} run {run}: {row['frames_used']} frames, rotation RMS/max "
+                    f"{demo.name:>24} run {run} refine {row['refine_rounds']}: {row['frames_used']} frames, "
+                    f"rotation RMS/max "
                     f"{row['rot_rms_deg']:.2f}/{row['rot_max_deg']:.1f} deg, translation RMS/max "
                     f"{row['trans_rms_mm']:.1f}/{row['trans_max_mm']:.1f} mm, "
                     f"{row['frames_over_5_deg']} frames over 5 deg, {row['hand_frames']} tracked by the hand",

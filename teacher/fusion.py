@@ -8,7 +8,10 @@ against the surface of a joint TSDF (Open3D's tensor ``VoxelBlockGrid``) seen fr
 predicted pose, then integrated into it. A frame whose registration fails is re-localised
 against the whole model (FPFH features + RANSAC, then ICP). After a full turn the last
 frames are registered to the first ones and a pose graph spreads the drift (loop
-closure). Finally object and hand are fused into separate volumes with the corrected poses.
+closure). Then every third fused frame is registered again, twice, to the surface fused from
+all of them at their poses so far (refinement: a stretch that drifted while the hand alone was
+tracked is drawn back onto what the other frames agree on, and the trajectory's translation
+drift goes). Finally object and hand are fused into separate volumes with the corrected poses.
 
 Frames: the MODEL frame is the camera frame of the first frame; ``T_camera_model[t]``
 maps model points into camera frame t (the TSDF's extrinsic). Depth in metres.
@@ -67,6 +70,15 @@ class FusionConfig(Section):
         loop_max_correction_deg: a loop registration that turns the tracked relative pose of its
             two frames by more than this is left out (chosen on demonstrations of validation
             training shapes: the edges that turned more made the trajectory worse there).
+        refine_rounds: after loop closure, the frames are registered again this many times to
+            the surface fused from them at their poses so far (:func:`_refine`; 0: never): a
+            frame that drifted while the hand alone was tracked (the object hidden) is drawn
+            back toward the surface the other frames agree on.
+        refine_stride: every this-many-th fused frame is fused and registered again; the
+            corrections of the frames between are interpolated.
+        refine_levels: the finest this-many ICP scales are used to register again.
+        refine_max_deg: a registration that would turn a frame by more than this is not believed
+            (the frame keeps its pose that round).
         model_weight_threshold: TSDF weight a voxel must exceed to be part of the tracking model.
         surface_weight_threshold: TSDF weight a voxel must exceed to be part of the fused surfaces.
         seed: seeds Open3D's random draws (the RANSAC of re-localisation and loop closure), so
@@ -108,6 +120,10 @@ class FusionConfig(Section):
     loop_fraction: float = Field(0.12, ge=0, le=0.5)
     loop_min_turn_deg: float = 300.0
     loop_max_correction_deg: float = Field(3.0, gt=0)
+    refine_rounds: int = Field(2, ge=0, le=20)
+    refine_stride: int = Field(3, ge=1)
+    refine_levels: int = Field(2, ge=1)
+    refine_max_deg: float = Field(4.0, gt=0)
     model_weight_threshold: float = 0.5
     surface_weight_threshold: float = 1.5
     seed: int = 0
@@ -579,6 +595,10 @@ def track_and_fuse(
     track.loop_edges = _close_loop(track, frames, config)
     timings["loop_closure"] = time.perf_counter() - t1
 
+    t1 = time.perf_counter()
+    _refine(track, frames, K, config)
+    timings["refinement"] = time.perf_counter() - t1
+
     t2 = time.perf_counter()
     object_volume, hand_volume = _new_volume(config), _new_volume(config)
     for t in np.flatnonzero(track.used):
@@ -728,3 +748,63 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
     for t in used:
         track.T_camera_model[t] = np.linalg.inv(graph.nodes[index[t]].pose)
     return added
+
+
+def _refine(track: Track, frames, K, config: FusionConfig) -> None:
+    """Register the fused frames again to the surface fused from all of them, ``refine_rounds`` times.
+
+    Frame-to-model tracking keeps the error of a stretch tracked by the hand alone (the object
+    hidden behind it) in every frame after it, and loop closure spreads the error at the turn's
+    end over the whole turn: the duck's side demonstration came back 2.5-3.5 degrees off where the
+    object reappeared, and most side demonstrations drifted 2-5 mm. Each round fuses every
+    ``refine_stride``-th frame at its pose so far into one surface and registers those frames to
+    it again (the finest ``refine_levels`` ICP scales, half their iterations); the corrections of
+    the frames between are interpolated, and the first frame stays the model frame. A
+    registration that fails, or turns a frame by more than ``refine_max_deg``, leaves it where it
+    was that round. Each frame's own surface is part of the one it is registered to, and a nearly
+    round object lets a registration slide about its axis: more rounds spread a drift rather than
+    remove it (two were chosen; see ``benchmarks/tracking_bench.py --refine-rounds``).
+    """
+    from scipy.spatial.transform import Rotation
+
+    used = np.flatnonzero(track.used)
+    if config.refine_rounds <= 0 or len(used) < 3:
+        return
+    levels = min(config.refine_levels, len(config.icp_voxels_m))
+    fine = config.model_copy(
+        update={
+            "icp_voxels_m": config.icp_voxels_m[-levels:],
+            "icp_distances_m": config.icp_distances_m[-levels:],
+            "icp_iterations": tuple(max(1, i // 2) for i in config.icp_iterations[-levels:]),
+            "icp_max_source_points": min(config.icp_max_source_points, 1500),
+            "icp_max_model_points": min(config.icp_max_model_points, 8000),
+        }
+    )
+    keys = np.unique(np.r_[used[:: config.refine_stride], used[-1]])
+    sources = {t: _downsample(frames[t].points, min(fine.icp_voxels_m)) for t in keys}
+    poses = track.T_camera_model
+    for _ in range(config.refine_rounds):
+        volume = _new_volume(config)
+        for t in keys:
+            _integrate(volume, frames[t].depth("joint"), frames[t].color, K, poses[t], config)
+        model = _Model(volume, fine)
+        model.refresh()
+        rotvecs = np.zeros((len(keys), 3))
+        shifts = np.zeros((len(keys), 3))
+        for i, t in enumerate(keys):
+            result = _icp(sources[t], model, np.linalg.inv(poses[t]), fine)
+            if float(result.fitness) < config.lost_fitness or float(result.inlier_rmse) > config.lost_rmse_m:
+                continue
+            correction = np.linalg.inv(result.transformation.numpy()) @ np.linalg.inv(poses[t])  # camera frame
+            if _rotation_deg(correction) > config.refine_max_deg:
+                continue
+            rotvecs[i] = Rotation.from_matrix(correction[:3, :3]).as_rotvec()
+            shifts[i] = correction[:3, 3]
+        corrections = np.tile(np.eye(4), (len(used), 1, 1))
+        rv = np.stack([np.interp(used, keys, rotvecs[:, j]) for j in range(3)], axis=1)
+        corrections[:, :3, :3] = Rotation.from_rotvec(rv).as_matrix()
+        corrections[:, :3, 3] = np.stack([np.interp(used, keys, shifts[:, j]) for j in range(3)], axis=1)
+        first = list(used).index(track.first)
+        anchor = np.linalg.inv(corrections[first] @ poses[track.first]) @ poses[track.first]
+        for i, t in enumerate(used):
+            poses[t] = corrections[i] @ poses[t] @ anchor

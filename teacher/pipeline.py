@@ -2,7 +2,7 @@
 
     frames     (teacher.frames)        demonstration folder -> frames in memory, checked
     segment    (teacher.segmentation)  RGB-D -> background / hand / object masks (or the user's, --masks)
-    fuse       (teacher.fusion)        joint tracking into a TSDF, loop closure, object and hand volumes
+    fuse       (teacher.fusion)        joint tracking into a TSDF, loop closure, refinement, object and hand volumes
     complete   (teacher.completion)    the 3D U-Net fills in what was never seen (off with --no-completion)
     object     (teacher.grasp)         the object frame (T_camera0_object)
     hand       (teacher.hand_fit)      the articulated hand fitted to the fused hand surface and masks

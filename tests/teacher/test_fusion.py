@@ -191,3 +191,53 @@ def test_loop_edges_that_turn_the_tracked_pose_too_far_are_left_out(demo_dir):
     assert closed.loop_edges > 0  # a whole turn: the last frames register to the first
     strict = FusionConfig(loop_max_correction_deg=1e-4)  # no registration corrects the drift so little
     assert track_and_fuse(color, depth_mm, labels, demo.intrinsics, strict).track.loop_edges == 0
+
+
+def test_frames_a_few_degrees_off_are_drawn_back_onto_the_surface_the_others_agree_on(demo_dir):
+    """A short stretch of the turn tracked 3 degrees off (as after a few frames tracked by the hand
+    alone): registering the frames again to the surface fused from all of them (``_refine``)
+    brings it well on the way back, keeps the first frame as the model frame; with no rounds
+    nothing moves.
+    """
+    import open3d as o3d
+
+    from demograsp.demo_folder import read_demo_folder
+    from teacher.fusion import _Frame, _refine, _rotation_deg
+
+    demo = read_demo_folder(demo_dir)
+    n = demo.frame_count
+    _, gt = demo.gt()
+    T_co = gt["T_camera_object"]
+    config = FusionConfig()
+    frames = []
+    for t in range(n):
+        depth_mm = np.round(demo.depth_m(t) * 1000).astype(np.uint16)
+        frames.append(_Frame(demo.color(t), depth_mm, demo.gt_mask(t), demo.intrinsics, config))
+    truth = np.stack([T_co[t] @ np.linalg.inv(T_co[0]) for t in range(n)])  # T_camera_model
+    off = np.eye(4)
+    angle = np.radians(3.0)
+    off[:3, :3] = [[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]]
+    centre = T_co[0][:3, 3]  # turned about the object's centre, in the model frame
+    off[:3, 3] = centre - off[:3, :3] @ centre
+    drifted = list(range(20, 27))
+    rest = [t for t in range(n) if t not in drifted]
+    poses = truth.copy()
+    for t in drifted:
+        poses[t] = truth[t] @ off
+
+    def errors(P):
+        return np.array([_rotation_deg(P[t] @ np.linalg.inv(truth[t])) for t in range(n)])
+
+    K = o3d.core.Tensor(demo.intrinsics.matrix(), o3d.core.float64)
+    still = Track(poses.copy(), ["first"] + ["tracked"] * (n - 1), np.ones(n), np.zeros(n))
+    _refine(still, frames, K, FusionConfig(refine_rounds=0))
+    np.testing.assert_array_equal(still.T_camera_model, poses)
+    track = Track(poses.copy(), ["first"] + ["tracked"] * (n - 1), np.ones(n), np.zeros(n))
+    _refine(track, frames, K, config)
+    before, after = errors(poses), errors(track.T_camera_model)
+    assert before[drifted].min() > 2.9
+    assert np.median(after[drifted]) < 2.0, after[drifted]  # about halfway back in two rounds here
+    # the others move a little with it (on this half-resolution mug, about 1 degree: a nearly round
+    # surface lets each registration slide), never as far as the stretch was off
+    assert after.max() < 0.8 * before.max() and np.median(after[rest]) < 1.5, after
+    np.testing.assert_allclose(track.T_camera_model[0], np.eye(4), atol=1e-9)
