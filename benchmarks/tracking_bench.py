@@ -67,6 +67,7 @@ def main() -> int:
     args = parser.parse_args()
 
     import open3d as o3d
+    from pydantic import ValidationError
 
     from demograsp.demo_folder import read_demo_folder
     from demograsp.errors import DemoGraspError, InputError
@@ -82,7 +83,13 @@ def main() -> int:
             rounds = [int(r) for r in args.refine_rounds.split(",")]
         except ValueError:
             parser.error(f"--refine-rounds {args.refine_rounds!r}: a comma list of whole numbers, e.g. 0,2")
-    configs = [base.model_copy(update={"fusion": base.fusion.model_copy(update={"refine_rounds": r})}) for r in rounds]
+    configs = []
+    for r in rounds:
+        try:
+            fusion = type(base.fusion).model_validate({**base.fusion.model_dump(), "refine_rounds": r})
+        except ValidationError as exc:
+            parser.error(f"--refine-rounds {r}: {exc.errors()[0]['msg']}")
+        configs.append(base.model_copy(update={"fusion": fusion}))
     config = base
     rows = []
     for demo in args.demos:

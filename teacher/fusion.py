@@ -9,7 +9,7 @@ predicted pose, then integrated into it. A frame whose registration fails is re-
 against the whole model (FPFH features + RANSAC, then ICP). After a full turn the last
 frames are registered to the first ones and a pose graph spreads the drift (loop
 closure). Then every third fused frame is registered again, twice, to the surface fused from
-all of them at their poses so far (refinement: a stretch that drifted while the hand alone was
+those frames at their poses so far (refinement: a stretch that drifted while the hand alone was
 tracked is drawn back onto what the other frames agree on, and the trajectory's translation
 drift goes). Finally object and hand are fused into separate volumes with the corrected poses.
 
@@ -751,7 +751,7 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
 
 
 def _refine(track: Track, frames, K, config: FusionConfig) -> None:
-    """Register the fused frames again to the surface fused from all of them, ``refine_rounds`` times.
+    """Register the fused frames again to the surface fused from them, ``refine_rounds`` times.
 
     Frame-to-model tracking keeps the error of a stretch tracked by the hand alone (the object
     hidden behind it) in every frame after it, and loop closure spreads the error at the turn's
