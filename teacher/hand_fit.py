@@ -20,7 +20,10 @@ terms of Hasson et al. 2019), all in one batch of hypotheses, by torch autograd 
    briefly; fingers whose alternative scores better are switched (a copy).
 5. Fine stage, the best six (and the re-curled copy): every term on all points, the data
    kernel's scale shrinking from wide to sharp and the step sizes decaying.
-6. The hypothesis with the lowest final loss wins.
+6. Final re-curling: the fine stage's winner's alternative curls are tried once more, on all
+   the points; where a finger's beats it, the winner and the re-curled copy both run a few
+   more steps, and the lowest loss wins (:func:`_final_recurl`).
+7. The hypothesis with the lowest final loss wins.
 
 Terms (per hypothesis; weights in :class:`HandFitConfig`):
 
@@ -95,6 +98,8 @@ class HandFitConfig(Section):
             filled up with the best of the rest when fewer differ).
         coarse_iterations, middle_iterations, fine_iterations: Adam steps of each stage.
         variant_iterations: Adam steps of the finger re-curling trial (:func:`_finger_variants`).
+        final_recurl_iterations: steps of the fine stage's winner and its re-curled copy after
+            the final re-curling trial (:func:`_final_recurl`; 0: no final trial).
         finger_curls: alternative (MCP, PIP, DIP) flexions tried for each long finger.
         thumb_curls: alternative (CMC abduction, CMC flexion, MCP, IP) tried for the thumb.
             An alternative of fewer values sets the finger's last joints only, the others
@@ -162,6 +167,7 @@ class HandFitConfig(Section):
     middle_iterations: int = 40
     fine_iterations: int = 100
     variant_iterations: int = 25
+    final_recurl_iterations: int = Field(30, ge=0)
     finger_curls: tuple[tuple[float, ...], ...] = ((0.1, 0.1, 0.1), (1.1, 1.6, 1.0))
     thumb_curls: tuple[tuple[float, ...], ...] = ((-0.2, -0.2, 0.0, 0.1), (1.0, 0.5, 0.6, 1.3), (0.0, 0.05))
     coarse_points: int = 300
@@ -970,6 +976,46 @@ def _finger_variants(problem: _Problem, base: _Hypotheses, points, config: HandF
     return tuple(changed), out
 
 
+def _final_recurl(problem: _Problem, hyp: _Hypotheses, loss, w: int, diagnostics: InitDiagnostics, config: HandFitConfig):
+    """Re-curl the fine stage's winner: a finger can end in the wrong basin after the fine stage too.
+
+    The middle stage's re-curling (:func:`_finger_variants`) tries the alternatives on the
+    middle stage's best only, on the coarse points; the winner of the fine stage is often
+    another hypothesis, or the same one after its fingers settled. Here its alternatives are
+    tried once more on all the hand points; when some finger's beats it, the winner and the
+    re-curled copy both run ``final_recurl_iterations`` more steps at the sharp kernel and the
+    fine stage's last step sizes, and the lowest loss of the three (the winner as it was, after
+    those steps, the copy after them) wins.
+
+    Returns:
+        (hypotheses, their losses, the winner's index): unchanged when no finger changed.
+    """
+    import torch
+
+    winner = hyp.select(torch.tensor([w]))
+    recurled, copy = _finger_variants(problem, winner, problem.hand, config)
+    if not recurled:
+        return hyp, loss, w
+    both = _concat(winner, copy)
+    samples = (tuple(config.samples_per_capsule), config.samples_per_box_edge)
+    sharp = (config.robust_m, config.robust_m)
+    polish = _Stage(config.final_recurl_iterations, _TERMS, True, samples, 1.0, True, sharp)
+    saved = (config.lr_rotation, config.lr_translation_m, config.lr_joints, config.lr_scale, config.lr_finger)
+    last = config.model_copy(update={k: v * config.lr_decay for k, v in zip(_LR_FIELDS, saved)})
+    both_loss, out = _run_stage(problem, both, problem.hand, polish, last)
+    k = int(float(both_loss[1]) < float(both_loss[0]))
+    if float(both_loss[k]) >= float(loss[w]):  # the steps did not help: the fine stage's winner stays
+        return hyp, loss, w
+    if k:
+        diagnostics.fingers_recurled = tuple(dict.fromkeys((*diagnostics.fingers_recurled, *recurled)))
+    diagnostics.fine_loss = float(both_loss[k])
+    diagnostics.terms = {name: float(value[k]) for name, value in out.items()}
+    return both, both_loss, k
+
+
+_LR_FIELDS = ("lr_rotation", "lr_translation_m", "lr_joints", "lr_scale", "lr_finger")
+
+
 def _distinct(hyp: _Hypotheses, loss, count: int, min_angle_rad: float):
     """Indices of up to ``count`` hypotheses, best loss first, each turned at least
     ``min_angle_rad`` from those before (several restarts that reached one pose count once).
@@ -1025,11 +1071,13 @@ def _optimise(problem: _Problem, config: HandFitConfig) -> tuple[_Best, list[Ini
             diagnostics[index].fine_loss = float(fine_loss[k])
             diagnostics[index].terms = {name: float(value[k]) for name, value in out.items()}
     w = int(torch.argmin(fine_loss))
+    if config.final_recurl_iterations:
+        fine_hyp, fine_loss, w = _final_recurl(problem, fine_hyp, fine_loss, w, diagnostics[int(order[w])], config)
     with torch.no_grad():
         T = np.eye(4)
         T[:3, :3] = fine_hyp.rotation()[w].double().numpy()
         T[:3, 3] = fine_hyp.t[w].double().numpy()
-        sdf = fine_hyp.state(problem.model).solids.sdf(problem.hand[None].expand(len(order), -1, -1))[w]
+        sdf = fine_hyp.state(problem.model).solids.sdf(problem.hand[None].expand(len(fine_loss), -1, -1))[w]
         U, _, Vt = np.linalg.svd(T[:3, :3])  # re-orthonormalise (float32 rotations drift slightly)
         T[:3, :3] = U @ Vt
         best = _Best(

@@ -218,8 +218,8 @@ class Teacher:
                 f"{frames.root}: the object could not be reconstructed ({len(obj_points)} surface points); "
                 "keep it in view, about 0.3-0.8 m from the camera"
             )
-        fit, hand_observation, hand_colors = stages.run(
-            "hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, cfg
+        fit, hand_observation, hand_colors, share_before_fit = stages.run(
+            "hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, obj_colors, cfg
         )
         hand_points, hand_normals = hand_observation.hand_points_m, hand_observation.hand_normals
         from teacher.hand_colour import split_by_colour
@@ -278,6 +278,7 @@ class Teacher:
             "grasp_width_m": float(grasp.width_m),
             "object_points_on_hand": share_on_hand,
             "object_points_hand_coloured": share_by_colour,
+            "object_points_hand_coloured_before_fit": share_before_fit,
             "object_points_from_hand": share_from_hand,
         }
         provenance = {
@@ -383,11 +384,12 @@ def _with_completion(points, normals, colors, completed):
     return all_points, all_normals, np.concatenate([colors, colors[nearest]])
 
 
-def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, config: TeacherConfig):
-    """The hand fit, what it was fitted to (:class:`teacher.hand_fit.HandObservation`, model frame)
-    and the colours of its hand points.
+def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, obj_colors, config: TeacherConfig):
+    """The hand fit, what it was fitted to (:class:`teacher.hand_fit.HandObservation`, model frame),
+    the colours of its hand points and the share of object points left out of it as hand-coloured.
     """
     from teacher.fusion import MASK_HAND, object_consensus
+    from teacher.hand_colour import hand_coloured_before_fit
     from teacher.hand_fit import HandObservation, fit_hand
 
     hand_points, hand_normals, hand_colors = _cloud_arrays(fusion.hand_cloud())
@@ -402,14 +404,20 @@ def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, confi
             f"{frames.root}: too little of the hand was reconstructed ({len(hand_points)} points); "
             "hold the object with the hand visible to the camera"
         )
+    # fingers the segmenter called object would read to the fit as object surface on the fingers
+    drop = np.zeros(len(obj_points), dtype=bool)
+    if config.hand_colour.before_fit:
+        drop = hand_coloured_before_fit(obj_points, obj_colors, hand_points, hand_colors, config.hand_colour)
+        if len(obj_points) - drop.sum() < config.hand_fit.min_object_points:
+            drop[:] = False
     observation = HandObservation(
         hand_points,
         hand_normals,
-        obj_points,
-        obj_normals,
+        obj_points[~drop],
+        obj_normals[~drop],
         _silhouettes(fusion, labels, frames.intrinsics, config.silhouette_frames),
     )
-    return fit_hand(observation, config.hand_fit), observation, hand_colors
+    return fit_hand(observation, config.hand_fit), observation, hand_colors, float(drop.mean()) if len(drop) else 0.0
 
 
 def _consensus(fusion, labels, frames: DemoFrames, points, normals, colors):

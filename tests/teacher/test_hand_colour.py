@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from teacher.hand_colour import HandColourConfig, split_by_colour
+from teacher.hand_colour import HandColourConfig, hand_coloured_before_fit, split_by_colour
 
 SKIN = (150, 100, 70)
 YELLOW = (220, 190, 40)
@@ -99,3 +99,16 @@ def test_without_colours_or_samples_or_when_switched_off_nothing_moves(scene):
     assert hand_coloured.shape == (len(s["points"]),) and object_coloured.shape == (len(s["hand_points"]),)
     again = _split(s)  # seeded: the same input gives the same masks
     assert (again[0] == hand_coloured).all() and (again[1] == object_coloured).all()
+
+
+def test_before_the_fit_the_fused_hand_stands_for_the_hand_and_takes_the_finger_out_of_the_object(scene):
+    s = scene
+    hand_points, hand_colours = s["hand_points"][s["finger_top"]], s["hand_colours"][s["finger_top"]]
+    drop = hand_coloured_before_fit(s["points"], s["colours"], hand_points, hand_colours)
+    assert drop[s["fingers"]].mean() > 0.95  # the finger fused as object
+    assert drop[s["slab"]].mean() < 0.01  # the slab, right beside the finger, stays
+    rng = np.random.default_rng(2)
+    skin_object = _colours(len(s["points"]), SKIN, rng)  # colours overlap: nothing is taken out
+    assert hand_coloured_before_fit(s["points"], skin_object, hand_points, hand_colours).mean() < 0.05
+    assert not hand_coloured_before_fit(s["points"], None, hand_points, hand_colours).any()
+    assert not hand_coloured_before_fit(s["points"], s["colours"], hand_points, hand_colours, HandColourConfig(radius_m=0.0)).any()

@@ -289,3 +289,30 @@ def test_a_curl_alternative_sets_one_to_all_of_its_fingers_joints():
         HandFitConfig(thumb_curls=((0.0, 0.1, 0.2, 0.3, 0.4),))
     with pytest.raises(ValidationError, match="1 to 3 joint angles"):
         HandFitConfig(finger_curls=((),))
+
+
+def test_a_finger_left_in_the_wrong_basin_after_the_fine_stage_is_re_curled(hand_observation):
+    import teacher.hand_fit as hf
+
+    observation, truth = hand_observation
+    config = HandFitConfig()
+    problem = hf._Problem.build(*hf._validate(observation, config), observation.silhouettes, config)
+    names = problem.model.joint_names
+    q = torch.tensor([[truth.joint_angles[n] for n in names]], dtype=torch.float32)
+    thumb = [names.index(n) for n in ("thumb_mcp", "thumb_ip")]
+    q[0, thumb] = torch.tensor([1.2, 1.5])  # the thumb curled far past where it held the mug
+    T = torch.as_tensor(truth.T_model_hand, dtype=torch.float32)
+    hyp = hf._Hypotheses(T[None, :3, :3], T[None, :3, 3], q, torch.zeros(1), torch.ones(1, 5))
+    samples = (tuple(config.samples_per_capsule), config.samples_per_box_edge)
+    settle = hf._Stage(40, hf._TERMS, True, samples, config.lr_decay, True, (config.robust_m, config.robust_m))
+    loss, _ = hf._run_stage(problem, hyp, problem.hand, settle, config)  # a fine stage's end, thumb still curled
+    diagnostics = hf.InitDiagnostics("curled thumb", float(loss[0]))
+
+    def thumb_error_mm(h, k):
+        return 1000 * float((h.state(problem.model).keypoints[k, 4].detach() - torch.as_tensor(truth.keypoints_model[4])).norm())
+
+    before = thumb_error_mm(hyp, 0)
+    out, out_loss, w = hf._final_recurl(problem, hyp, loss, 0, diagnostics, config)
+    assert "thumb" in diagnostics.fingers_recurled and float(out_loss[w]) < float(loss[0])
+    assert diagnostics.fine_loss == float(out_loss[w])
+    assert thumb_error_mm(out, w) < 0.5 * before, (before, thumb_error_mm(out, w))
