@@ -976,7 +976,9 @@ def _finger_variants(problem: _Problem, base: _Hypotheses, points, config: HandF
     return tuple(changed), out
 
 
-def _final_recurl(problem: _Problem, hyp: _Hypotheses, loss, w: int, diagnostics: InitDiagnostics, config: HandFitConfig):
+def _final_recurl(
+    problem: _Problem, hyp: _Hypotheses, loss, w: int, diagnostics: InitDiagnostics, config: HandFitConfig
+):
     """Re-curl the fine stage's winner: a finger can end in the wrong basin after the fine stage too.
 
     The middle stage's re-curling (:func:`_finger_variants`) tries the alternatives on the

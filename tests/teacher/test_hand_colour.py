@@ -111,4 +111,6 @@ def test_before_the_fit_the_fused_hand_stands_for_the_hand_and_takes_the_finger_
     skin_object = _colours(len(s["points"]), SKIN, rng)  # colours overlap: nothing is taken out
     assert hand_coloured_before_fit(s["points"], skin_object, hand_points, hand_colours).mean() < 0.05
     assert not hand_coloured_before_fit(s["points"], None, hand_points, hand_colours).any()
-    assert not hand_coloured_before_fit(s["points"], s["colours"], hand_points, hand_colours, HandColourConfig(radius_m=0.0)).any()
+    assert not hand_coloured_before_fit(
+        s["points"], s["colours"], hand_points, hand_colours, HandColourConfig(radius_m=0.0)
+    ).any()

@@ -309,7 +309,9 @@ def test_a_finger_left_in_the_wrong_basin_after_the_fine_stage_is_re_curled(hand
     diagnostics = hf.InitDiagnostics("curled thumb", float(loss[0]))
 
     def thumb_error_mm(h, k):
-        return 1000 * float((h.state(problem.model).keypoints[k, 4].detach() - torch.as_tensor(truth.keypoints_model[4])).norm())
+        return 1000 * float(
+            (h.state(problem.model).keypoints[k, 4].detach() - torch.as_tensor(truth.keypoints_model[4])).norm()
+        )
 
     before = thumb_error_mm(hyp, 0)
     out, out_loss, w = hf._final_recurl(problem, hyp, loss, 0, diagnostics, config)
