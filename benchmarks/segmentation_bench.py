@@ -18,6 +18,12 @@ the network alone (``*_network``). Time per
 640x480 frame is measured for single-frame ``predict`` and batched ``predict_many``.
 Object/grasp pairs the simulated hand cannot hold are listed as skipped.
 
+``--teach`` also teaches every demonstration with the whole teacher (``teacher.pipeline.Teacher``,
+as ``demograsp teach`` runs it, nothing stored) and measures its final masks
+(``TeachResult.labels``: after the hand fit, corrected by the fitted hand,
+``teacher/hand_masks.py``) the same way (``*_taught``); a demonstration the teacher refuses is
+listed with its error and its frames count against nothing.
+
 Prints a table per object and writes everything (seeds, sizes, machine) as JSON.
 """
 
@@ -100,6 +106,33 @@ def evaluate(segmenter, folder, colour_config) -> dict:
     }
 
 
+def evaluate_taught(folder, name: str) -> dict:
+    """IoU sums of the teacher's final masks over the frames of ``folder`` (or its error)."""
+    import numpy as np
+
+    from demograsp.errors import InputError
+    from teacher.config import TeacherConfig
+    from teacher.pipeline import Teacher
+
+    t0 = time.perf_counter()
+    try:
+        result = Teacher(TeacherConfig()).run(folder.root, name)
+    except InputError as error:
+        return {"taught_error": str(error)}
+    inter, union = np.zeros(3), np.zeros(3)
+    for k in range(folder.frame_count):
+        labels, truth = result.labels[k], folder.gt_mask(k)
+        for c in range(3):
+            inter[c] += ((labels == c) & (truth == c)).sum()
+            union[c] += ((labels == c) | (truth == c)).sum()
+    return {
+        "intersection_taught": inter.tolist(),
+        "union_taught": union.tolist(),
+        "object_pixels_on_fitted_hand": result.quality.get("object_pixels_on_fitted_hand"),
+        "teach_s": round(time.perf_counter() - t0, 2),
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", default=DEFAULT_OBJECTS, help="comma-separated names (default: %(default)s)")
@@ -116,6 +149,9 @@ def main() -> int:
         help="leave out the segmenter's second, closer look at the object (an ablation)",
     )
     parser.add_argument("--json", type=Path, default=Path("out/segmentation_bench.json"), help="where to write JSON")
+    parser.add_argument(
+        "--teach", action="store_true", help="also teach each demonstration and measure the teacher's final masks"
+    )
     parser.add_argument(
         "--demos",
         type=Path,
@@ -162,12 +198,20 @@ def main() -> int:
                 info, _ = folder.gt()
                 result = evaluate(segmenter, folder, MaskColourConfig(enabled=not args.no_colour))
                 result.update(object=name, grasp=grasp, seed=seed, appearance=info["appearance"])
+                if args.teach:
+                    result.update(evaluate_taught(folder, name))
                 runs.append(result)
                 i, u = result["intersection"], result["union"]
                 iou_o, iou_h = i[2] / max(u[2], 1), i[1] / max(u[1], 1)
                 i, u = result["intersection_network"], result["union_network"]
+                taught = ""
+                if "intersection_taught" in result:
+                    it, ut = result["intersection_taught"], result["union_taught"]
+                    taught = f"taught {it[2] / max(ut[2], 1):.3f} / {it[1] / max(ut[1], 1):.3f} "
+                elif "taught_error" in result:
+                    taught = f"taught: refused ({result['taught_error'][:60]}) "
                 print(
-                    f"  {name} {grasp} seed {seed}: IoU object {iou_o:.3f} hand {iou_h:.3f} "
+                    f"  {name} {grasp} seed {seed}: IoU object {iou_o:.3f} hand {iou_h:.3f} {taught}"
                     f"(network alone {i[2] / max(u[2], 1):.3f} / {i[1] / max(u[1], 1):.3f}) "
                     f"({info['appearance']['background']}, skin {info['appearance']['skin_tone']:.2f}, "
                     f"hand {info['appearance']['hand_length_m']:.3f} m)",
@@ -198,6 +242,28 @@ def main() -> int:
                 "worst_frame_iou_object": round(float(min(v for r in mine for v in r["per_frame_iou_object"])), 4),
             }
         )
+        taught = [r for r in mine if "intersection_taught" in r]
+        if args.teach:
+            inter_t = np.sum([r["intersection_taught"] for r in taught], axis=0) if taught else np.zeros(3)
+            union_t = np.sum([r["union_taught"] for r in taught], axis=0) if taught else np.ones(3)
+            rows[-1].update(
+                demos_taught=len(taught),
+                iou_object_taught=round(float(inter_t[2] / max(union_t[2], 1)), 4),
+                iou_hand_taught=round(float(inter_t[1] / max(union_t[1], 1)), 4),
+                # the colour-corrected masks over the same (taught) demonstrations, to compare with
+                iou_object_same_demos=round(
+                    float(
+                        np.sum([r["intersection"][2] for r in taught]) / max(np.sum([r["union"][2] for r in taught]), 1)
+                    ),
+                    4,
+                ),
+                iou_hand_same_demos=round(
+                    float(
+                        np.sum([r["intersection"][1] for r in taught]) / max(np.sum([r["union"][1] for r in taught]), 1)
+                    ),
+                    4,
+                ),
+            )
     single = [v for r in runs for v in r["ms_per_frame_single"]]
     batched = [r["ms_per_frame_batched"] for r in runs]
     machine = {
@@ -224,6 +290,14 @@ def main() -> int:
             f"{r['iou_object_network']:8.3f} {r['iou_hand_network']:8.3f} "
             f"{r['mean_frame_iou_object']:9.3f} {r['worst_frame_iou_object']:6.3f}"
         )
+    if args.teach and rows:
+        print("\nthe teacher's final masks (after the hand fit), on the demonstrations it taught:")
+        print(f"{'object':<18} {'taught':>6} {'IoU obj':>8} {'IoU hand':>8} {'before':>8} {'before':>8}")
+        for r in rows:
+            print(
+                f"{r['object']:<18} {r['demos_taught']:6d} {r['iou_object_taught']:8.3f} {r['iou_hand_taught']:8.3f} "
+                f"{r['iou_object_same_demos']:8.3f} {r['iou_hand_same_demos']:8.3f}"
+            )
     if rows:
         mean = {
             k: statistics.mean(r[k] for r in rows)
@@ -250,6 +324,7 @@ def main() -> int:
                 "weights_sha256": segmenter.manifest.get("weights_sha256"),
                 "colour_correction": not args.no_colour,
                 "close_look": segmenter.config.close_look,
+                "taught": args.teach,
                 "seeds": seeds,
                 "grasps": grasps,
                 "frames_per_demo": args.frames,

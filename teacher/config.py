@@ -17,6 +17,7 @@ from teacher.fusion import FusionConfig
 from teacher.grasp import GraspConfig
 from teacher.hand_colour import HandColourConfig
 from teacher.hand_fit import HandFitConfig
+from teacher.hand_masks import HandMaskConfig
 from teacher.mask_colour import MaskColourConfig
 from teacher.merge import MergeConfig
 from teacher.record import RecordConfig
@@ -41,6 +42,7 @@ class TeacherConfig(Section):
     completion: CompletionConfig = CompletionConfig()
     hand_fit: HandFitConfig = HandFitConfig()
     hand_colour: HandColourConfig = HandColourConfig()
+    hand_masks: HandMaskConfig = HandMaskConfig()
     grasp: GraspConfig = GraspConfig()
     record: RecordConfig = RecordConfig()
     merge: MergeConfig = MergeConfig()

@@ -28,7 +28,7 @@ from teacher.frames import DemoFrames, load_frames
 
 __all__ = ["Teacher", "TeachResult", "teach", "STAGES"]
 
-STAGES = ("frames", "segment", "fuse", "complete", "object", "hand", "grasp", "record")
+STAGES = ("frames", "segment", "fuse", "complete", "object", "hand", "masks", "grasp", "record")
 
 
 @dataclass
@@ -221,6 +221,11 @@ class Teacher:
         fit, hand_observation, hand_colors, share_before_fit = stages.run(
             "hand", _fit_hand, fusion, labels, frames, obj_points, obj_normals, obj_colors, cfg
         )
+        share_relabelled = 0.0
+        if source == "segmenter" and cfg.hand_masks.enabled:  # the user's masks are taken as they are
+            labels, share_relabelled, obj_points, obj_normals, obj_colors = stages.run(
+                "masks", _masks_by_hand, fusion, labels, frames, fit, obj_points, obj_normals, obj_colors, cfg
+            )
         hand_points, hand_normals = hand_observation.hand_points_m, hand_observation.hand_normals
         from teacher.hand_colour import split_by_colour
         from teacher.hand_fit import on_hand_surface
@@ -279,6 +284,7 @@ class Teacher:
             "object_points_on_hand": share_on_hand,
             "object_points_hand_coloured": share_by_colour,
             "object_points_hand_coloured_before_fit": share_before_fit,
+            "object_pixels_on_fitted_hand": share_relabelled,
             "object_points_from_hand": share_from_hand,
         }
         provenance = {
@@ -418,6 +424,32 @@ def _fit_hand(fusion, labels, frames: DemoFrames, obj_points, obj_normals, obj_c
         _silhouettes(fusion, labels, frames.intrinsics, config.silhouette_frames),
     )
     return fit_hand(observation, config.hand_fit), observation, hand_colors, float(drop.mean()) if len(drop) else 0.0
+
+
+def _masks_by_hand(fusion, labels, frames: DemoFrames, fit, points, normals, colors, config: TeacherConfig):
+    """The masks corrected by the fitted hand (:mod:`teacher.hand_masks`), the share of object pixels
+    moved, and the object surface voted on again with them.
+    """
+    from teacher.hand_masks import relabel_by_fitted_hand
+
+    track = fusion.track
+    labels, moved = relabel_by_fitted_hand(
+        labels,
+        frames.depth_mm,
+        frames.intrinsics,
+        track.T_camera_model,
+        track.status,
+        fit.mesh_vertices_m,
+        fit.mesh_faces,
+        config.hand_masks,
+    )
+    if moved > 0:
+        from teacher.fusion import object_consensus
+
+        keep = object_consensus(points, labels, frames.depth_mm, frames.intrinsics, track, fusion.config)
+        if keep.sum() >= 50:  # else the fit, not the surface, is wrong: keep the surface
+            points, normals, colors = points[keep], normals[keep], (colors[keep] if colors is not None else None)
+    return labels, moved, points, normals, colors
 
 
 def _consensus(fusion, labels, frames: DemoFrames, points, normals, colors):

@@ -64,6 +64,8 @@ def test_a_small_demonstration_is_taught_end_to_end(small_demo, tmp_path):
     assert record.provenance["masks"] == "segmenter" and record.T_camera0_object is not None
     moved = record.provenance["segmenter"]["colour_relabel"]  # the demonstration's colours corrected the masks
     assert set(moved) == {"applied", "to_object", "to_hand", "why"} and 0.0 <= moved["to_object"] <= 0.4
+    assert 0.0 <= record.quality["object_pixels_on_fitted_hand"] < 0.5  # the masks corrected by the fitted hand
+    assert "masks" in summary["timings_s"]
     assert len(record.geometry.points_m) > 200 and len(record.geometry.faces) > 100
     completion = record.provenance["completion"]  # on by default, with the shipped network
     assert completion["ran"] and len(completion["weights_sha256"]) == 64 and summary["completion"] == completion
@@ -85,6 +87,7 @@ def test_with_the_users_masks_the_grasp_is_the_demonstrated_one(small_demo, tmp_
     with Library(lib) as library:
         record = library.checkout().record("mug")
     assert record.provenance["masks"] == "user" and not record.provenance["completion"]["ran"]
+    assert record.quality["object_pixels_on_fitted_hand"] == 0.0  # the user's masks are taken as they are
     assert 320 < record.provenance["turn_deg"] < 420  # the demonstration turns the mug once
     assert record.geometry.completion_confidence == 0.0
     distance_m, angle_deg = _grasp_error(record, small_demo)
