@@ -271,6 +271,7 @@ class _Frame:
         return out
 
 
+_MIN_TRACK_POINTS = 50  # a frame tracked by the hand with fewer points left by its crop is skipped
 _MIN_INTEGRATED_PX = 16  # fewer readings of a kind in a frame are not integrated (one reading touched no block)
 
 
@@ -537,6 +538,8 @@ def track_and_fuse(
         if frame.hand_only:  # tracked by the hand about where the object should be; never fused
             centre_model = np.median(object_centres, axis=0)
             frame.crop_about(T_pred[:3, :3] @ centre_model + T_pred[:3, 3])
+            if len(frame.points) < _MIN_TRACK_POINTS:  # no hand near where the object should be: skipped
+                continue
         result = _icp(frame.points, model, np.linalg.inv(T_pred), config)
         ok = float(result.fitness) >= config.lost_fitness and float(result.inlier_rmse) <= config.lost_rmse_m
         T_model_camera = result.transformation.numpy()

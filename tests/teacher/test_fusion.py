@@ -241,3 +241,24 @@ def test_frames_a_few_degrees_off_are_drawn_back_onto_the_surface_the_others_agr
     # surface lets each registration slide), never as far as the stretch was off
     assert after.max() < 0.8 * before.max() and np.median(after[rest]) < 1.5, after
     np.testing.assert_allclose(track.T_camera_model[0], np.eye(4), atol=1e-9)
+
+
+def test_a_frame_whose_hand_is_nowhere_near_the_object_is_skipped_not_a_crash(demo_dir):
+    """A frame tracked by the hand keeps only the hand near where the object should be; when the
+    crop leaves (nearly) nothing, the frame is skipped (it used to raise from an empty point set)."""
+    from demograsp.demo_folder import read_demo_folder
+    from teacher.fusion import track_and_fuse
+
+    demo = read_demo_folder(demo_dir)
+    n = demo.frame_count
+    color = np.stack([demo.color(t) for t in range(n)])
+    depth_mm = np.stack([np.round(demo.depth_m(t) * 1000).astype(np.uint16) for t in range(n)])
+    labels = np.stack([demo.gt_mask(t) for t in range(n)])
+    hidden = range(15, 20)
+    for t in hidden:  # the object called hand, and every hand pixel measured 60 cm farther away
+        labels[t][labels[t] == MASK_OBJECT] = MASK_HAND
+        hand = (labels[t] == MASK_HAND) & (depth_mm[t] > 0)
+        depth_mm[t][hand] += 600
+    track = track_and_fuse(color, depth_mm, labels, demo.intrinsics, FusionConfig()).track
+    assert [track.status[t] for t in hidden] == ["skipped"] * len(hidden)
+    assert track.used[list(range(0, 15))].all()
