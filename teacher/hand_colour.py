@@ -127,6 +127,15 @@ def _judge(colors, to_hand, hand_colors, hand_side, config: HandColourConfig):
     return hand_share
 
 
+def _near_and_hand_coloured(colors, to_hand, hand_share, config: HandColourConfig) -> np.ndarray:
+    """Object points within ``radius_m`` of the hand whose nearest colour samples are nearly all the hand's."""
+    hand_coloured = np.zeros(len(colors), dtype=bool)
+    if config.radius_m > 0:
+        near = np.flatnonzero(to_hand < config.radius_m)
+        hand_coloured[near[hand_share(colors[near]) >= config.min_hand_share]] = True
+    return hand_coloured
+
+
 def hand_coloured_before_fit(
     points: np.ndarray,
     colors: np.ndarray | None,
@@ -153,11 +162,9 @@ def hand_coloured_before_fit(
 
     to_hand = cKDTree(hand_points).query(points)[0]
     hand_share = _judge(colors, to_hand, hand_colors, _bright(hand_colors, config), config)
-    hand_coloured = np.zeros(n, dtype=bool)
-    if hand_share is not None:
-        near = np.flatnonzero(to_hand < config.radius_m)
-        hand_coloured[near[hand_share(colors[near]) >= config.min_hand_share]] = True
-    return hand_coloured
+    if hand_share is None:
+        return np.zeros(n, dtype=bool)
+    return _near_and_hand_coloured(colors, to_hand, hand_share, config)
 
 
 def split_by_colour(
@@ -200,10 +207,7 @@ def split_by_colour(
     hand_share = _judge(colors, to_hand, hand_colors, hand_side, config)
     if hand_share is None:
         return none
-    hand_coloured = np.zeros(n, dtype=bool)
-    if config.radius_m > 0:
-        near = np.flatnonzero(to_hand < config.radius_m)
-        hand_coloured[near[hand_share(colors[near]) >= config.min_hand_share]] = True
+    hand_coloured = _near_and_hand_coloured(colors, to_hand, hand_share, config)
     object_coloured = np.zeros(h, dtype=bool)
     if config.object_near_m > 0:
         off = (hand_to_hand > config.away_m) & (
