@@ -1,7 +1,7 @@
 """Tracking benchmark: the teacher's tracking and fusion stage alone, against ground truth, run several times.
 
 Usage: python benchmarks/tracking_bench.py DEMO_DIR [DEMO_DIR ...] [--runs 3] [--refine-rounds 0,2]
-       [--json out/tracking_bench.json]
+       [--variant "KEY=VALUE ..."]... [--json out/tracking_bench.json]
 
 Each simulated demonstration folder is segmented once (the shipped segmenter: segmentation is
 deterministic), then tracked and fused ``--runs`` times (``teacher.fusion.track_and_fuse``;
@@ -9,6 +9,10 @@ Open3D's parallel ICP sums in a different order each run, so runs differ). Every
 pose is compared with gt/ (allowed here, in a benchmark), both taken relative to the first
 fused frame: the rotation angle and how far the object's origin is put off, RMS and max, and
 the frames off by more than 5 degrees. Prints a row per run, and writes a JSON.
+
+``--variant`` runs each folder once more per variant on the same masks: ``[teacher.fusion]``
+settings as KEY=VALUE pairs, values in JSON (``--variant "pair_odometry=false pair_key_steps=[]"``:
+the pose graph of tracked relative poses, the loop closure before its pairwise edges).
 """
 
 from __future__ import annotations
@@ -63,6 +67,13 @@ def main() -> int:
         help="comma list of [teacher.fusion] refine_rounds to run each folder with (default: the config's; "
         "0,2: the ablation and the default, on the same masks)",
     )
+    parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        help="[teacher.fusion] settings to run each folder with as well, KEY=VALUE pairs with JSON values, e.g. "
+        '"pair_odometry=false pair_key_steps=[]" (repeat for several variants)',
+    )
     parser.add_argument("--json", type=Path, default=ROOT / "out" / "tracking_bench.json")
     args = parser.parse_args()
 
@@ -89,7 +100,22 @@ def main() -> int:
             fusion = type(base.fusion).model_validate({**base.fusion.model_dump(), "refine_rounds": r})
         except ValidationError as exc:
             parser.error(f"--refine-rounds {r}: {exc.errors()[0]['msg']}")
-        configs.append(base.model_copy(update={"fusion": fusion}))
+        configs.append(("", base.model_copy(update={"fusion": fusion})))
+    for text in args.variant:
+        settings = {}
+        for pair in text.split():
+            key, _, value = pair.partition("=")
+            if key not in type(base.fusion).model_fields or not value:
+                parser.error(f"--variant {pair!r}: KEY=VALUE with KEY a [teacher.fusion] setting")
+            try:
+                settings[key] = json.loads(value)
+            except json.JSONDecodeError:
+                parser.error(f"--variant {pair!r}: the value is not JSON (true, 3, 0.5, [1, 2])")
+        try:
+            fusion = type(base.fusion).model_validate({**base.fusion.model_dump(), **settings})
+        except ValidationError as exc:
+            parser.error(f"--variant {text!r}: {exc.errors()[0]['msg']}")
+        configs.append((text, base.model_copy(update={"fusion": fusion})))
     config = base
     rows = []
     for demo in args.demos:
@@ -106,8 +132,8 @@ def main() -> int:
             )
             return 2
         labels = pipeline._labels(frames, config, _Quiet())[0]
-        for run, cfg in ((run, cfg) for run in range(args.runs) for cfg in configs):
-            row = {"demo": demo.name, "run": run, "refine_rounds": cfg.fusion.refine_rounds}
+        for run, (variant, cfg) in ((run, c) for run in range(args.runs) for c in configs):
+            row = {"demo": demo.name, "run": run, "refine_rounds": cfg.fusion.refine_rounds, "variant": variant}
             try:
                 with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
                     fusion = pipeline._fuse(frames, labels, cfg)
@@ -116,15 +142,17 @@ def main() -> int:
             except InputError as exc:
                 row["refused"] = str(exc)
             rows.append(row)
+            label = f"{demo.name:>24} run {run} refine {row['refine_rounds']}" + (f" [{variant}]" if variant else "")
             if "refused" in row:
-                print(f"{demo.name:>24} run {run} refine {row['refine_rounds']}: refused: {row['refused']}", flush=True)
+                print(f"{label}: refused: {row['refused']}", flush=True)
             else:
                 print(
-                    f"{demo.name:>24} run {run} refine {row['refine_rounds']}: {row['frames_used']} frames, "
+                    f"{label}: {row['frames_used']} frames, "
                     f"rotation RMS/max "
                     f"{row['rot_rms_deg']:.2f}/{row['rot_max_deg']:.1f} deg, translation RMS/max "
                     f"{row['trans_rms_mm']:.1f}/{row['trans_max_mm']:.1f} mm, "
-                    f"{row['frames_over_5_deg']} frames over 5 deg, {row['hand_frames']} tracked by the hand",
+                    f"{row['frames_over_5_deg']} frames over 5 deg, {row['hand_frames']} tracked by the hand, "
+                    f"{row['loop_edges']} loop edges, loop closure {fusion.timings_s.get('loop_closure', 0):.1f} s",
                     flush=True,
                 )
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -7,9 +7,10 @@ and the background left out) is registered frame-to-model by Open3D's point-to-p
 against the surface of a joint TSDF (Open3D's tensor ``VoxelBlockGrid``) seen from the
 predicted pose, then integrated into it. A frame whose registration fails is re-localised
 against the whole model (FPFH features + RANSAC, then ICP). After a full turn the last
-frames are registered to the first ones and a pose graph spreads the drift (loop
-closure). Then every third fused frame is registered again, twice, to the surface fused from
-those frames at their poses so far (refinement: a stretch that drifted while the hand alone was
+frames are registered to the first ones, every fused frame to its neighbours and to frames
+a few steps on, and a pose graph of those registrations spreads the drift (loop closure).
+Then every third fused frame is registered again, twice, to the surface fused from those
+frames at their poses so far (refinement: a stretch that drifted while the hand alone was
 tracked is drawn back onto what the other frames agree on, and the trajectory's translation
 drift goes). Finally object and hand are fused into separate volumes with the corrected poses.
 
@@ -70,6 +71,20 @@ class FusionConfig(Section):
         loop_max_correction_deg: a loop registration that turns the tracked relative pose of its
             two frames by more than this is left out (chosen on demonstrations of validation
             training shapes: the edges that turned more made the trajectory worse there).
+        pair_odometry: the pose graph's edge between two fused frames at most two apart is their
+            own registration (pairwise ICP from the tracked relative pose), not the tracked relative
+            pose: frame-to-model tracking snaps back where it sees surface fused before, and the
+            tracked relative poses of the frames where it does hold that correction, which a pose
+            graph of them would keep in the stretch before (:func:`_close_loop`).
+        pair_stride, pair_key_steps, pair_max_turn_deg: every ``pair_stride``-th fused frame is also
+            registered to the ones ``pair_key_steps`` such frames later, those the tracking puts
+            at most ``pair_max_turn_deg`` apart (enough surface in common), each an edge of the
+            pose graph: a stretch stays rigid where the tracked relative poses drift.
+        pair_voxel_m, pair_distances_m, pair_iterations, pair_max_points: those registrations:
+            point-to-plane ICP at one voxel, correspondence distance coarse to fine, iterations
+            per distance, a cap on each frame's points.
+        pair_max_correction_deg: a pairwise registration that turns the tracked relative pose by
+            more than this slid (a flat or round face), and is left out.
         refine_rounds: after loop closure, the frames are registered again this many times to
             the surface fused from them at their poses so far (:func:`_refine`; 0: never): a
             frame that drifted while the hand alone was tracked (the object hidden) is drawn
@@ -120,6 +135,15 @@ class FusionConfig(Section):
     loop_fraction: float = Field(0.12, ge=0, le=0.5)
     loop_min_turn_deg: float = 300.0
     loop_max_correction_deg: float = Field(3.0, gt=0)
+    pair_odometry: bool = True
+    pair_stride: int = Field(3, ge=1)
+    pair_key_steps: tuple[int, ...] = (1, 2, 4, 8)
+    pair_max_turn_deg: float = Field(30.0, gt=0)
+    pair_voxel_m: float = Field(0.004, gt=0.0005)
+    pair_distances_m: tuple[float, ...] = (0.012, 0.006)
+    pair_iterations: int = Field(15, ge=1)
+    pair_max_points: int = Field(1500, ge=100)
+    pair_max_correction_deg: float = Field(3.0, gt=0)
     refine_rounds: int = Field(2, ge=0, le=20)
     refine_stride: int = Field(3, ge=1)
     refine_levels: int = Field(2, ge=1)
@@ -690,7 +714,20 @@ def main_surface(points_model: np.ndarray, config: FusionConfig) -> np.ndarray:
 def _close_loop(track: Track, frames, config: FusionConfig) -> int:
     """Register the last frames of a full turn to the first ones and optimise a pose graph.
 
-    Returns the number of loop edges added (0 when the turn is not full or none registers).
+    The graph's nodes are the fused frames. Its edges: the loop registrations (last frames to
+    first ones, which may be pruned as outliers); between consecutive fused frames, their own
+    registration (``pair_odometry``; the tracked relative pose across a longer gap, or where
+    that registration fails); and the registrations of every ``pair_stride``-th frame to the
+    ones a few such frames later (``pair_key_steps``). Pairwise registrations rather than the
+    tracked relative poses: frame-to-model tracking draws a drifted stretch back onto surface
+    fused before as it comes into view again, over a few frames, and the tracked relative poses
+    of those frames hold that correction. Optimised with them, the stretch before kept its
+    drift (the duck's side demonstration: 1.5-2 degrees over the 70 frames after the object
+    came out from behind the hand, 3 degrees at most); the pairwise edges say the stretch is
+    rigid with the frames after it, which the loop ties to the first ones.
+
+    Returns the number of loop edges added (0 when the turn is not full or none registers:
+    then the poses are left as tracked).
     """
     import open3d as o3d
 
@@ -708,24 +745,28 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
         graph.nodes.append(reg.PoseGraphNode(np.linalg.inv(poses[t])))  # node pose: T_model_camera
     index = {t: i for i, t in enumerate(used)}
     voxel = config.icp_voxels_m[0]
-    clouds = {}
+    clouds: dict[tuple[int, float], object] = {}
 
-    def cloud(t):
-        if t not in clouds:
-            pc = _cloud(_downsample(frames[t].points, voxel)).to_legacy()
-            pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=30))
-            clouds[t] = pc
-        return clouds[t]
+    def cloud(t, at=voxel, most=None):
+        if (t, at) not in clouds:
+            points = _downsample(frames[t].points, at)
+            pc = _cloud(points if most is None else _cap(points, most)).to_legacy()
+            pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * at, max_nn=30))
+            clouds[t, at] = pc
+        return clouds[t, at]
 
-    for a, b in zip(used[:-1], used[1:]):  # odometry edges: the tracked relative poses
-        T_ab = poses[b] @ np.linalg.inv(poses[a])  # camera a -> camera b
+    def relative(a, b):  # the tracked camera a -> camera b
+        return poses[b] @ np.linalg.inv(poses[a])
+
+    def edge(a, b, T_ab, uncertain):
         info = reg.get_information_matrix_from_point_clouds(cloud(a), cloud(b), 2 * voxel, T_ab)
-        graph.edges.append(reg.PoseGraphEdge(index[a], index[b], T_ab, info, uncertain=False))
+        graph.edges.append(reg.PoseGraphEdge(index[a], index[b], T_ab, info, uncertain=uncertain))
+
     added = 0
     step = max(1, k // 4)
     for a in heads[::step]:
         for b in tails[::step]:
-            T_init = poses[b] @ np.linalg.inv(poses[a])
+            T_init = relative(a, b)
             result = reg.registration_icp(
                 cloud(a), cloud(b), 2.5 * config.icp_distances_m[0], T_init, reg.TransformationEstimationPointToPlane()
             )
@@ -736,11 +777,41 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
             correction = np.asarray(result.transformation) @ np.linalg.inv(T_init)
             if _rotation_deg(correction) > config.loop_max_correction_deg:
                 continue
-            info = reg.get_information_matrix_from_point_clouds(cloud(a), cloud(b), 2 * voxel, result.transformation)
-            graph.edges.append(reg.PoseGraphEdge(index[a], index[b], result.transformation, info, uncertain=True))
+            edge(a, b, np.asarray(result.transformation), uncertain=True)
             added += 1
     if not added:
         return 0
+
+    def pairwise(a, b):
+        """Frame a registered to frame b (T camera a -> camera b), or None."""
+        T_init = T = relative(a, b)
+        source = cloud(a, config.pair_voxel_m, config.pair_max_points)
+        target = cloud(b, config.pair_voxel_m, config.pair_max_points)
+        for distance in config.pair_distances_m:
+            result = reg.registration_icp(
+                source,
+                target,
+                distance,
+                T,
+                reg.TransformationEstimationPointToPlane(),
+                reg.ICPConvergenceCriteria(1e-7, 1e-7, config.pair_iterations),
+            )
+            T = np.asarray(result.transformation)
+        if result.fitness < config.lost_fitness or result.inlier_rmse > config.lost_rmse_m:
+            return None
+        return T if _rotation_deg(T @ np.linalg.inv(T_init)) <= config.pair_max_correction_deg else None
+
+    for a, b in zip(used[:-1], used[1:]):  # odometry
+        T_ab = pairwise(a, b) if config.pair_odometry and b - a <= 2 else None
+        edge(a, b, relative(a, b) if T_ab is None else T_ab, uncertain=False)
+    keys = used[:: config.pair_stride]
+    for i, a in enumerate(keys):
+        for s in config.pair_key_steps:
+            if i + s >= len(keys) or _rotation_deg(relative(a, keys[i + s])) > config.pair_max_turn_deg:
+                continue
+            T_ab = pairwise(a, keys[i + s])
+            if T_ab is not None:
+                edge(a, keys[i + s], T_ab, uncertain=False)
     option = reg.GlobalOptimizationOption(
         max_correspondence_distance=2 * voxel, edge_prune_threshold=0.25, reference_node=0
     )

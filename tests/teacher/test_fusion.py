@@ -262,3 +262,51 @@ def test_a_frame_whose_hand_is_nowhere_near_the_object_is_skipped_not_a_crash(de
     track = track_and_fuse(color, depth_mm, labels, demo.intrinsics, FusionConfig()).track
     assert [track.status[t] for t in hidden] == ["skipped"] * len(hidden)
     assert track.used[list(range(0, 15))].all()
+
+
+def test_a_stretch_the_tracking_drew_back_in_a_few_frames_is_drawn_back_whole_by_the_loop(demo_dir):
+    """Frames 15-44 tracked 2.5 degrees off, and the tracking drew frame 45 back onto the truth in
+    one step (as frame-to-model tracking does where surface fused before comes into view again):
+    the tracked relative poses 14 -> 15 and 44 -> 45 then hold the error, and a pose graph of
+    them, consistent around the loop, leaves the stretch where it was. With the frames' own
+    registrations as the graph's edges (``pair_odometry``, the pairs a few frames apart) the
+    stretch comes back with the frames after it.
+    """
+    from demograsp.demo_folder import read_demo_folder
+    from teacher.fusion import _close_loop, _Frame, _rotation_deg
+
+    demo = read_demo_folder(demo_dir)
+    n = demo.frame_count
+    _, gt = demo.gt()
+    T_co = gt["T_camera_object"]
+    config = FusionConfig()
+    frames = [
+        _Frame(
+            demo.color(t), np.round(demo.depth_m(t) * 1000).astype(np.uint16), demo.gt_mask(t), demo.intrinsics, config
+        )
+        for t in range(n)
+    ]
+    truth = np.stack([T_co[t] @ np.linalg.inv(T_co[0]) for t in range(n)])  # T_camera_model
+    angle = np.radians(2.5)
+    off = np.eye(4)
+    off[:3, :3] = [[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]]
+    centre = T_co[0][:3, 3]
+    off[:3, 3] = centre - off[:3, :3] @ centre
+    drifted = list(range(15, 45))
+    poses = truth.copy()
+    for t in drifted:
+        poses[t] = truth[t] @ off
+
+    def closed(cfg):
+        track = Track(poses.copy(), ["first"] + ["tracked"] * (n - 1), np.ones(n), np.zeros(n))
+        track.loop_edges = _close_loop(track, frames, cfg)
+        assert track.loop_edges > 0
+        return np.array([_rotation_deg(track.T_camera_model[t] @ np.linalg.inv(truth[t])) for t in range(n)])
+
+    tracked_edges = closed(FusionConfig(pair_odometry=False, pair_key_steps=()))
+    own_edges = closed(config)
+    assert np.median(tracked_edges[drifted]) > 2.2, tracked_edges  # consistent around the loop: kept
+    # back to the pairwise registrations' own noise on this half-resolution mug (about 0.8 degrees
+    # median, whatever the stretch's drift was)
+    assert np.median(own_edges[drifted]) < 0.5 * np.median(tracked_edges[drifted]), own_edges
+    assert own_edges.max() < 2.0, own_edges
