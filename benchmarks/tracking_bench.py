@@ -105,8 +105,10 @@ def main() -> int:
         settings = {}
         for pair in text.split():
             key, _, value = pair.partition("=")
-            if key not in type(base.fusion).model_fields or not value:
+            if key not in type(base.fusion).model_fields:
                 parser.error(f"--variant {pair!r}: KEY=VALUE with KEY a [teacher.fusion] setting")
+            if not value:
+                parser.error(f"--variant {pair!r}: no value after '=' (JSON: true, 3, 0.5, [1, 2])")
             try:
                 settings[key] = json.loads(value)
             except json.JSONDecodeError:

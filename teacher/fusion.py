@@ -747,13 +747,17 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
     voxel = config.icp_voxels_m[0]
     clouds: dict[tuple[int, float], object] = {}
 
-    def cloud(t, at=voxel, most=None):
+    def cloud(t, at=voxel, most=None, normals=False):
+        """Frame t's points at voxel ``at``; normals only where asked (a point-to-plane target:
+        the sources and the information matrices use the points alone).
+        """
         if (t, at) not in clouds:
             points = _downsample(frames[t].points, at)
-            pc = _cloud(points if most is None else _cap(points, most)).to_legacy()
+            clouds[t, at] = _cloud(points if most is None else _cap(points, most)).to_legacy()
+        pc = clouds[t, at]
+        if normals and not pc.has_normals():
             pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * at, max_nn=30))
-            clouds[t, at] = pc
-        return clouds[t, at]
+        return pc
 
     def relative(a, b):  # the tracked camera a -> camera b
         return poses[b] @ np.linalg.inv(poses[a])
@@ -768,7 +772,11 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
         for b in tails[::step]:
             T_init = relative(a, b)
             result = reg.registration_icp(
-                cloud(a), cloud(b), 2.5 * config.icp_distances_m[0], T_init, reg.TransformationEstimationPointToPlane()
+                cloud(a),
+                cloud(b, normals=True),
+                2.5 * config.icp_distances_m[0],
+                T_init,
+                reg.TransformationEstimationPointToPlane(),
             )
             if result.fitness < config.lost_fitness or result.inlier_rmse > config.lost_rmse_m:
                 continue
@@ -786,7 +794,7 @@ def _close_loop(track: Track, frames, config: FusionConfig) -> int:
         """Frame a registered to frame b (T camera a -> camera b), or None."""
         T_init = T = relative(a, b)
         source = cloud(a, config.pair_voxel_m, config.pair_max_points)
-        target = cloud(b, config.pair_voxel_m, config.pair_max_points)
+        target = cloud(b, config.pair_voxel_m, config.pair_max_points, normals=True)
         for distance in config.pair_distances_m:
             result = reg.registration_icp(
                 source,
